@@ -1,0 +1,49 @@
+# Build/test entry points for attitude_predictor (ROS 2 Jazzy, ament_python).
+
+SHELL := /bin/bash
+.DEFAULT_GOAL := test
+
+PYTHON ?= $(shell command -v python3.11 2>/dev/null || command -v python3)
+VENV   := $(CURDIR)/.venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+DEMO_DOMAIN_ID ?= 42
+TEST_DOMAIN_ID ?= 57
+
+# Common environment for every recipe that may touch ROS.
+ROS_ENV = AMENT_PREFIX_PATH=$(VENV) \
+	ROS_LOG_DIR=$(CURDIR)/.ros_log \
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
+	RMW_IMPLEMENTATION=rmw_fastrtps_cpp \
+	PYTHONDONTWRITEBYTECODE=1 \
+	PATH=$(BIN):$$PATH
+
+.PHONY: venv test test-slow demo bench clean
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt setup.py setup.cfg
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -r requirements.txt
+	$(BIN)/python -m pip install --no-deps --no-build-isolation -e .
+	@touch $@
+
+test: venv
+	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/ruff check attitude_predictor test
+	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/mypy --strict attitude_predictor/core attitude_predictor/__init__.py
+	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/python -m pytest -q
+
+test-slow: venv
+	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/python -m pytest -q -m slow
+
+demo: venv
+	$(ROS_ENV) ROS_DOMAIN_ID=$(DEMO_DOMAIN_ID) $(BIN)/attitude-predictor paper
+
+bench: venv
+	$(ROS_ENV) ROS_DOMAIN_ID=$(DEMO_DOMAIN_ID) $(BIN)/attitude-predictor bench
+
+clean:
+	rm -rf $(VENV) build install log .ros_log .mypy_cache .ruff_cache .pytest_cache .hypothesis reports
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +
+	find . -maxdepth 2 -name '*.egg-info' -type d -prune -exec rm -rf {} +

@@ -1,0 +1,174 @@
+"""Hamilton quaternion algebra on ``(x, y, z, w)`` arrays.
+
+Every quaternion here is scalar-last ``(x, y, z, w)``, Hamilton product, and
+rotates body-frame vectors into the inertial frame: ``v_I = q (x) v_B (x) q*``.
+The paper's Euler parameters (alpha, beta, gamma, delta) of eq. (30) are
+``(w, x, y, z)`` of the same rotation.
+
+All functions accept a single quaternion ``(4,)`` or a stack ``(..., 4)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "IDENTITY",
+    "QuaternionError",
+    "angle_between",
+    "as_unit",
+    "conjugate",
+    "from_matrix",
+    "from_rotation_vector",
+    "multiply",
+    "normalize",
+    "rotate",
+    "slerp",
+    "to_matrix",
+]
+
+FloatArray = NDArray[np.float64]
+
+IDENTITY: FloatArray = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+class QuaternionError(ValueError):
+    """A quaternion that cannot stand for a rotation (wrong shape, non-finite, zero norm)."""
+
+
+def as_unit(q: ArrayLike, *, name: str = "quaternion", tolerance: float = 1e-6) -> FloatArray:
+    """Return ``q`` as a float array, checked to be a finite unit quaternion.
+
+    A norm within ``tolerance`` of 1 is renormalised silently; anything else raises
+    :class:`QuaternionError` naming ``name``.
+    """
+    arr = np.asarray(q, dtype=np.float64)
+    if arr.shape[-1:] != (4,):
+        raise QuaternionError(f"{name} must have 4 components (x, y, z, w), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise QuaternionError(f"{name} has a non-finite component: {arr.tolist()}")
+    norm = np.linalg.norm(arr, axis=-1)
+    if np.any(np.abs(norm - 1.0) > tolerance):
+        raise QuaternionError(
+            f"{name} must be a unit quaternion (x, y, z, w); its norm is {np.ravel(norm).tolist()}"
+        )
+    return np.asarray(arr / norm[..., None], dtype=np.float64)
+
+
+def normalize(q: ArrayLike) -> FloatArray:
+    """Scale to unit norm; raises :class:`QuaternionError` on a zero or non-finite norm."""
+    arr = np.asarray(q, dtype=np.float64)
+    norm = np.linalg.norm(arr, axis=-1)
+    if not np.all(np.isfinite(norm)) or np.any(norm == 0.0):
+        raise QuaternionError("cannot normalise a zero or non-finite quaternion")
+    return np.asarray(arr / norm[..., None], dtype=np.float64)
+
+
+def conjugate(q: ArrayLike) -> FloatArray:
+    """The inverse rotation of a unit quaternion."""
+    arr = np.array(q, dtype=np.float64)
+    arr[..., :3] *= -1.0
+    return arr
+
+
+def multiply(p: ArrayLike, q: ArrayLike) -> FloatArray:
+    """Hamilton product ``p (x) q`` (apply ``q`` first, then ``p``)."""
+    a = np.asarray(p, dtype=np.float64)
+    b = np.asarray(q, dtype=np.float64)
+    px, py, pz, pw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    qx, qy, qz, qw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return np.stack(
+        [
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+            pw * qw - px * qx - py * qy - pz * qz,
+        ],
+        axis=-1,
+    )
+
+
+def to_matrix(q: ArrayLike) -> FloatArray:
+    """Rotation matrix ``C`` with ``v_I = C @ v_B`` for a unit quaternion."""
+    a = np.asarray(q, dtype=np.float64)
+    x, y, z, w = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    m = np.empty((*a.shape[:-1], 3, 3))
+    m[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    m[..., 0, 1] = 2 * (x * y - z * w)
+    m[..., 0, 2] = 2 * (x * z + y * w)
+    m[..., 1, 0] = 2 * (x * y + z * w)
+    m[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    m[..., 1, 2] = 2 * (y * z - x * w)
+    m[..., 2, 0] = 2 * (x * z - y * w)
+    m[..., 2, 1] = 2 * (y * z + x * w)
+    m[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return m
+
+
+def from_matrix(m: ArrayLike) -> FloatArray:
+    """Unit quaternion (w >= 0) of a proper rotation matrix (Shepperd's method)."""
+    c = np.asarray(m, dtype=np.float64)
+    if c.shape != (3, 3):
+        raise ValueError(f"rotation matrix must be 3x3, got shape {c.shape}")
+    trace = float(np.trace(c))
+    diag = np.diag(c)
+    i = int(np.argmax([trace, *diag]))
+    if i == 0:
+        w = 0.5 * np.sqrt(1.0 + trace)
+        q = [(c[2, 1] - c[1, 2]) / (4 * w), (c[0, 2] - c[2, 0]) / (4 * w),
+             (c[1, 0] - c[0, 1]) / (4 * w), w]
+    elif i == 1:
+        x = 0.5 * np.sqrt(1.0 + 2 * diag[0] - trace)
+        q = [x, (c[0, 1] + c[1, 0]) / (4 * x), (c[0, 2] + c[2, 0]) / (4 * x),
+             (c[2, 1] - c[1, 2]) / (4 * x)]
+    elif i == 2:
+        y = 0.5 * np.sqrt(1.0 + 2 * diag[1] - trace)
+        q = [(c[0, 1] + c[1, 0]) / (4 * y), y, (c[1, 2] + c[2, 1]) / (4 * y),
+             (c[0, 2] - c[2, 0]) / (4 * y)]
+    else:
+        z = 0.5 * np.sqrt(1.0 + 2 * diag[2] - trace)
+        q = [(c[0, 2] + c[2, 0]) / (4 * z), (c[1, 2] + c[2, 1]) / (4 * z), z,
+             (c[1, 0] - c[0, 1]) / (4 * z)]
+    out = normalize(np.array(q))
+    return out if out[3] >= 0 else np.negative(out)
+
+
+def from_rotation_vector(v: ArrayLike) -> FloatArray:
+    """Quaternion of a rotation by ``|v|`` radians about ``v / |v|``."""
+    vec = np.asarray(v, dtype=np.float64)
+    angle = np.linalg.norm(vec, axis=-1)
+    half = 0.5 * angle
+    # sin(a/2)/a, with its limit 1/2 at a = 0.
+    scale = np.where(angle > 1e-12, np.sin(half) / np.where(angle > 1e-12, angle, 1.0), 0.5)
+    return np.concatenate([vec * scale[..., None], np.cos(half)[..., None]], axis=-1)
+
+
+def rotate(q: ArrayLike, v: ArrayLike) -> FloatArray:
+    """Rotate body-frame vectors ``v`` into the inertial frame with ``q``."""
+    return np.asarray(np.einsum("...ij,...j->...i", to_matrix(q), np.asarray(v, dtype=np.float64)),
+                      dtype=np.float64)
+
+
+def angle_between(q_true: ArrayLike, q_pred: ArrayLike) -> FloatArray:
+    """Rotation angle (rad, in [0, pi]) of ``q_true^-1 (x) q_pred``."""
+    d = multiply(conjugate(q_true), q_pred)
+    vec = np.linalg.norm(d[..., :3], axis=-1)
+    return np.asarray(2.0 * np.arctan2(vec, np.abs(d[..., 3])), dtype=np.float64)
+
+
+def slerp(q0: ArrayLike, q1: ArrayLike, fraction: ArrayLike) -> FloatArray:
+    """Spherical linear interpolation from ``q0`` (fraction 0) to ``q1`` (fraction 1)."""
+    a = np.asarray(q0, dtype=np.float64)
+    b = np.asarray(q1, dtype=np.float64)
+    s = np.asarray(fraction, dtype=np.float64)
+    dot = np.sum(a * b, axis=-1)
+    b = np.where((dot < 0)[..., None], -b, b)
+    dot = np.abs(dot)
+    theta = np.arccos(np.clip(dot, -1.0, 1.0))
+    sin_theta = np.sin(theta)
+    small = sin_theta < 1e-9
+    safe = np.where(small, 1.0, sin_theta)
+    wa = np.where(small, 1.0 - s, np.sin((1.0 - s) * theta) / safe)
+    wb = np.where(small, s, np.sin(s * theta) / safe)
+    return normalize(wa[..., None] * a + wb[..., None] * b)
