@@ -23,6 +23,10 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "SYMBOLS",
@@ -35,6 +39,7 @@ __all__ = [
     "constant",
     "degree_part",
     "derivative",
+    "evaluate",
     "integrate0",
     "mul",
     "poly_combine",
@@ -49,6 +54,7 @@ SYMBOLS = ("R", "Rc", "c", "cc", "zeta", "A", "B")
 _ORDER_ONE = (1, 1, 1, 1, 1, 0, 0)  # perturbation order carried by each symbol
 _CONJ_PERMUTATION = (1, 0, 3, 2, 4)
 
+ComplexArray = NDArray[np.complex128]
 Monomial = tuple[int, ...]
 Poly = dict[Monomial, complex]
 Key = tuple[int, int, int]  # (power of tau, a, b): tau**n * exp(i (a + b w) tau)
@@ -192,6 +198,17 @@ def integrate0(e: ExpPoly, w: float) -> ExpPoly:
             _poly_add_into(out[(n - j, a, b)], p, coeff)
         _poly_add_into(out[(0, 0, 0)], p, -((-1) ** n) * math.factorial(n) * inv ** (n + 1))
     return _clean(dict(out))
+
+
+def evaluate(e: ExpPoly, values: Sequence[complex], tau: ArrayLike, w: float) -> ComplexArray:
+    """Numerical value of ``e`` at ``tau`` for symbol values in :data:`SYMBOLS` order."""
+    t = np.asarray(tau, dtype=np.float64)
+    out = np.zeros(t.shape, dtype=np.complex128)
+    for (n, a, b), p in e.items():
+        coeff = sum(v * np.prod([complex(x) ** k for x, k in zip(values, m, strict=True)])
+                    for m, v in p.items())
+        out += coeff * t**n * np.exp(1j * (a + b * w) * t)
+    return out
 
 
 def solve_forced(forcing: ExpPoly, a: int, b: int, w: float) -> ExpPoly:

@@ -1,0 +1,183 @@
+"""``attitude-predictor``: command-line front end over the core library.
+
+Subcommands: ``propagate`` (one propagation, a table or JSON), ``paper`` (the
+paper's Table 1 for GEOS-1), and the ones other modules register (``demo``,
+``bench``, ``record``, ``replay``). Errors in the input print one line and exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = ["build_parser", "main"]
+
+# Subcommands living in other modules: name -> (module, help). Each module has
+# add_arguments(parser) and run(args) -> int; it is imported only when used.
+_PLUGINS = {
+    "demo": ("attitude_predictor.demo_cli", "closed-loop demo: simulator + predictor (ROS)"),
+    "bench": ("attitude_predictor.bench", "benchmark against numerical integration"),
+    "record": ("attitude_predictor.bag.record_cli", "record a simulated rosbag2 bag"),
+    "replay": ("attitude_predictor.bag.replay_cli", "replay a bag through the predictor"),
+}
+
+
+class _CliError(Exception):
+    """A user input error: printed as one line, exit code 2."""
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.replace(",", " ").split()]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"not a list of numbers: {text!r}") from exc
+
+
+def _add_propagate(sub: Any) -> None:
+    p = sub.add_parser("propagate", help="propagate one initial state",
+                       description="Predict rates and attitude; every argument of "
+                                   "attitude_predictor.propagate has a flag.")
+    p.add_argument("--scenario", help="scenario YAML giving inertia, rates, attitude, torques")
+    p.add_argument("--inertia", type=float, nargs="+", metavar="I",
+                   help="3 principal moments or 9 tensor numbers, kg m^2")
+    p.add_argument("--omega0", type=float, nargs=3, metavar=("WX", "WY", "WZ"),
+                   help="initial body rates, rad/s")
+    p.add_argument("--q0", type=float, nargs=4, metavar=("X", "Y", "Z", "W"),
+                   help="initial attitude quaternion (default identity)")
+    p.add_argument("--torque", type=float, nargs=3, metavar=("TX", "TY", "TZ"),
+                   help="constant body torque, N m")
+    p.add_argument("--torque-step", type=float, nargs=4, action="append",
+                   metavar=("T", "TX", "TY", "TZ"),
+                   help="a torque schedule entry: from T s on, torque (repeat; zero before)")
+    p.add_argument("--times", type=float, nargs="+", metavar="T", help="output times, s")
+    p.add_argument("--horizon", type=float, help="output times 0..horizon s (with --step)")
+    p.add_argument("--step", type=float, default=1.0, help="output step for --horizon, s")
+    p.add_argument("--method", choices=("perturbation", "numerical"), default="perturbation")
+    p.add_argument("--rate-order", type=int, default=2, choices=(0, 1, 2))
+    p.add_argument("--attitude-order", type=int, default=1, choices=(0, 1, 2))
+    p.add_argument("--rectify-interval", type=float, default=None,
+                   help="seconds between restarts (default one nutation period; inf: never)")
+    p.add_argument("--spin-axis", choices=("auto", "x", "y", "z"), default="auto")
+    p.add_argument("--eps-max", type=float, default=0.2)
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=_run_propagate)
+
+
+def _run_propagate(args: argparse.Namespace) -> int:
+    from attitude_predictor import propagate
+    from attitude_predictor.core.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario) if args.scenario else None
+    inertia = args.inertia or (scenario.inertia if scenario else None)
+    omega0 = args.omega0 or (scenario.initial_rates if scenario else None)
+    if inertia is None or omega0 is None:
+        raise _CliError("give --inertia and --omega0, or a --scenario")
+    q0 = args.q0 or (scenario.initial_attitude if scenario else (0.0, 0.0, 0.0, 1.0))
+    torque: Any
+    if args.torque_step:
+        torque = [(s[0], tuple(s[1:])) for s in sorted(args.torque_step, key=lambda s: s[0])]
+    elif args.torque:
+        torque = args.torque
+    elif scenario and scenario.torque_schedule:
+        torque = list(scenario.torque_schedule)
+    else:
+        torque = (0.0, 0.0, 0.0)
+    if args.times:
+        times = np.asarray(args.times)
+    else:
+        horizon = args.horizon if args.horizon is not None else (
+            scenario.duration if scenario else None)
+        if horizon is None:
+            raise _CliError("give --times or --horizon (or a --scenario with a duration)")
+        if not (args.step > 0 and math.isfinite(horizon) and horizon >= 0):
+            raise _CliError("--horizon must be >= 0 and --step > 0")
+        times = np.arange(0.0, horizon + 0.5 * args.step, args.step)
+    result = propagate(
+        inertia, omega0, q0, torque, times, method=args.method, rate_order=args.rate_order,
+        attitude_order=args.attitude_order, rectify_interval=args.rectify_interval,
+        spin_axis=args.spin_axis, eps_max=args.eps_max)
+    if args.json:
+        print(json.dumps({
+            "times": result.times.tolist(), "omega": result.omega.tolist(),
+            "quaternion": result.quaternion.tolist(), "spin_rate": result.spin_rate.tolist(),
+            "spin_angle": result.spin_angle.tolist(), "eps": result.eps, "valid": result.valid,
+            "method_used": result.method_used, "spin_axis": result.spin_axis.tolist(),
+        }))
+        return 0
+    print(f"{'t s':>9} {'wx rad/s':>12} {'wy rad/s':>12} {'wz rad/s':>12} "
+          f"{'qx':>10} {'qy':>10} {'qz':>10} {'qw':>10}")
+    for t, w, q in zip(result.times, result.omega, result.quaternion, strict=True):
+        print(f"{t:9.3f} {w[0]:12.6e} {w[1]:12.6e} {w[2]:12.6e} "
+              f"{q[0]:10.7f} {q[1]:10.7f} {q[2]:10.7f} {q[3]:10.7f}")
+    print(f"method {result.method_used}, eps {result.eps:.4f}, valid {result.valid}, "
+          f"{len(result.segments)} segment(s)")
+    return 0
+
+
+def _add_paper(sub: Any) -> None:
+    p = sub.add_parser("paper", help="reproduce the paper's Table 1 (GEOS-1 spin-down)")
+    p.add_argument("--scenario", default=None,
+                   help="scenario file (default config/scenarios/geos1_manoeuvre.yaml)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=_run_paper)
+
+
+def _run_paper(args: argparse.Namespace) -> int:
+    from dataclasses import asdict
+
+    from attitude_predictor.core.scenario import load_scenario
+    from attitude_predictor.paper import format_table, spin_change_table
+    from attitude_predictor.resources import config_path
+
+    path = args.scenario or config_path("scenarios/geos1_manoeuvre.yaml")
+    rows = spin_change_table(load_scenario(path))
+    if args.json:
+        print(json.dumps([asdict(r) for r in rows], indent=2))
+    else:
+        print(format_table(rows))
+    return 0
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser; a plugin subcommand's flags are loaded only when it is ``command``."""
+    parser = argparse.ArgumentParser(
+        prog="attitude-predictor",
+        description="Attitude prediction with van der Ha's perturbation solution.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_propagate(sub)
+    _add_paper(sub)
+    for name, (module, help_text) in _PLUGINS.items():
+        p = sub.add_parser(name, help=help_text)
+        p.set_defaults(func=_plugin(module), plugin=module)
+        if name == command:
+            importlib.import_module(module).add_arguments(p)
+    return parser
+
+
+def _plugin(module: str) -> Callable[[argparse.Namespace], int]:
+    def run(args: argparse.Namespace) -> int:
+        return int(importlib.import_module(module).run(args))
+    return run
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser(argv[0] if argv else None).parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (_CliError, ValueError, FileNotFoundError) as exc:
+        print(f"attitude-predictor {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
