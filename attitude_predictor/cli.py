@@ -145,6 +145,22 @@ def _run_paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_accuracy(sub: Any) -> None:
+    p = sub.add_parser("accuracy", help="accuracy table against the numerical reference")
+    p.add_argument("--chained-periods", type=int, default=50,
+                   help="nutation periods for the chained-rectification rows")
+    p.set_defaults(func=_run_accuracy)
+
+
+def _run_accuracy(args: argparse.Namespace) -> int:
+    from attitude_predictor.accuracy import accuracy_table, format_accuracy
+
+    if args.chained_periods < 1:
+        raise _CliError("--chained-periods must be >= 1")
+    print(format_accuracy(accuracy_table(chained_periods=args.chained_periods)))
+    return 0
+
+
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The parser; a plugin subcommand's flags are loaded only when it is ``command``."""
     parser = argparse.ArgumentParser(
@@ -153,6 +169,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_propagate(sub)
     _add_paper(sub)
+    _add_accuracy(sub)
     for name, (module, help_text) in _PLUGINS.items():
         p = sub.add_parser(name, help=help_text)
         p.set_defaults(func=_plugin(module), plugin=module)
