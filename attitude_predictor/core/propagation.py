@@ -57,12 +57,19 @@ _MAX_SEGMENTS = 1_000_000
 
 @dataclass(frozen=True)
 class SegmentReport:
-    """One rectification segment: [start, end] s after the epoch, how it was computed."""
+    """One rectification segment: [start, end] s after the epoch, how it was computed.
+
+    ``eps``: largest zeroth-order transverse rate over spin rate on the segment;
+    ``axial_spin_change``: |Tz| (end - start) / (Iz * spin rate), the relative spin
+    change the axial torque makes. Both must be <= eps_max for the perturbation
+    solution to be used (inf where it could not be evaluated).
+    """
 
     start: float
     end: float
     method: Method
     eps: float
+    axial_spin_change: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -75,8 +82,9 @@ class PropagationResult:
     that the initial spin rate is positive); ``spin_rate`` is ``omega . spin_axis`` and
     ``spin_angle`` its integral since the epoch. ``eps`` is the largest zeroth-order
     transverse rate over spin rate of any segment; ``valid`` is false when any segment
-    fell outside validity (``eps > eps_max``, spin not positive, ``K`` too small) and
-    was integrated numerically. ``method_used`` is ``"perturbation"``, ``"numerical"``
+    fell outside validity (``eps > eps_max``, a relative spin change from the axial torque
+    over the segment above ``eps_max``, spin not positive, ``K`` too small) and was
+    integrated numerically. ``method_used`` is ``"perturbation"``, ``"numerical"``
     or ``"mixed"``.
     """
 
@@ -272,7 +280,7 @@ class Propagator:
             piece_end = schedule[piece + 1][0] if piece + 1 < len(schedule) else math.inf
             limit = min(piece_end, t_end)
             segment = None
-            eps = math.inf
+            eps = axial = math.inf
             stop = limit
             if compiled is not None and w[2] > 0.0 and (
                     compiled.constants.big_k >= MIN_NUTATION_RATIO):
@@ -283,7 +291,13 @@ class Propagator:
                 tau_end = compiled.constants.big_k * segment.spin * (stop - start)
                 grid = np.linspace(0.0, min(tau_end, 2.0 * math.pi), _EPS_SAMPLES)
                 eps = float(np.max(segment.zeroth_order_transverse(grid))) / segment.spin
-                if not (eps <= self.eps_max and np.all(np.isfinite(segment.state_coefficients))):
+                # The axial torque's relative spin change over the segment, |Tz| dt/(Iz Omega)
+                # = |zeta| tau_end of eqs. (11), (20): the other small quantity of the
+                # expansion; eps (transverse) does not see it.
+                axial = abs(float(torque[2])) * (stop - start) / (
+                    compiled.constants.iz * segment.spin)
+                if not (eps <= self.eps_max and axial <= self.eps_max
+                        and np.all(np.isfinite(segment.state_coefficients))):
                     segment, stop = None, limit
             final = stop >= t_end
             upper = np.searchsorted(t, stop, side="right" if final else "left")
@@ -301,7 +315,8 @@ class Propagator:
                 method = "numerical"
             w_out[lower:upper], q_out[lower:upper] = w_seg[:-1], q_seg[:-1]
             angle_out[lower:upper] = angle + a_seg[:-1]
-            segments.append(SegmentReport(start=start, end=stop, method=method, eps=eps))
+            segments.append(SegmentReport(start=start, end=stop, method=method, eps=eps,
+                                          axial_spin_change=axial))
             if len(segments) > _MAX_SEGMENTS:
                 raise ValueError(f"propagation needs more than {_MAX_SEGMENTS} segments: "
                                  "horizon too long for the rectify_interval")
