@@ -169,6 +169,16 @@ def _times(times: ArrayLike) -> FloatArray:
     return arr
 
 
+def _positive(value: object, name: str, rule: str, *, allow_inf: bool) -> float:
+    """``value`` as a float > 0 (finite unless ``allow_inf``), else a ValueError naming it."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be {rule}; got {value!r}")
+    number = float(value)
+    if not (number > 0.0 and (allow_inf or math.isfinite(number))):
+        raise ValueError(f"{name} must be {rule}; got {value!r}")
+    return number
+
+
 def _check_orders(rate_order: int, attitude_order: int) -> None:
     for name, value, top in (("rate_order", rate_order, MAX_RATE_ORDER),
                              ("attitude_order", attitude_order, MAX_ATTITUDE_ORDER)):
@@ -197,25 +207,24 @@ class Propagator:
         eps_max: float = 0.2,
         max_steps: int = reference.DEFAULT_MAX_STEPS,
     ) -> None:
-        if method not in METHODS:
+        if not (isinstance(method, str) and method in METHODS):
             raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
         _check_orders(rate_order, attitude_order)
-        if rectify_interval is not None and not (float(rectify_interval) > 0.0):
-            raise ValueError(f"rectify_interval must be > 0 s, None or inf; got {rectify_interval}")
-        if not (math.isfinite(eps_max) and eps_max > 0.0):
-            raise ValueError(f"eps_max must be a finite number > 0, got {eps_max}")
-        if spin_axis not in (None, "auto", "x", "y", "z"):
+        if not (spin_axis is None or (isinstance(spin_axis, str)
+                                      and spin_axis in ("auto", "x", "y", "z"))):
             raise ValueError(f"spin_axis must be None, auto, x, y or z; got {spin_axis!r}")
-        if max_steps < 1:
-            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+            raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
         self.body = RigidBody.from_inertia(inertia)
         self.method: Method = method
         self.rate_order = int(rate_order)
         self.attitude_order = int(attitude_order)
-        self.rectify_interval = None if rectify_interval is None else float(rectify_interval)
+        self.rectify_interval = (None if rectify_interval is None else _positive(
+            rectify_interval, "rectify_interval", "> 0 s, None (one nutation period) or inf",
+            allow_inf=True))
         self.spin_axis = None if spin_axis == "auto" else spin_axis
-        self.eps_max = float(eps_max)
-        self.max_steps = int(max_steps)
+        self.eps_max = _positive(eps_max, "eps_max", "a finite number > 0", allow_inf=False)
+        self.max_steps = max_steps
 
     def frame_for(self, omega0: ArrayLike) -> PaperFrame:
         return self.body.frame_for(_vector(omega0, "omega0"), self.spin_axis)
