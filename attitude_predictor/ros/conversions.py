@@ -1,0 +1,353 @@
+"""Message <-> core-type conversions for the nodes (and the replay).
+
+Inputs are read by attribute only (``msg.header.stamp.sec``, ``msg.angular_velocity.x``,
+...), so the same functions take rclpy messages and the ``rosbags`` deserialised ones.
+They extract plain values; the rules about what is acceptable (finite, unit, frame,
+stamps) live in :class:`attitude_predictor.core.predictor.OnlinePredictor`, in one place.
+
+Outputs are built for speed: :class:`ForecastMessages` keeps one preallocated
+``MultiDOFJointTrajectory`` and ``JointTrajectory`` per point count and only rewrites
+the numbers (a 101-point trajectory built message by message costs ~4 ms of Python,
+the reuse ~0.2 ms; serialisation in ``publish`` is on top of that). Messages it returns
+are overwritten by its next call: publish (or copy) them first.
+
+Odometry (``~/odometry``): the predictor knows attitude and body rates only. Position and
+linear velocity are zero and marked unknown the REP-145 way: their diagonal covariance
+entries are -1 (``pose.covariance[0] == -1``, ``twist.covariance[0] == -1``); the
+orientation and angular-rate entries are 0 ("covariance unknown", the predictor keeps
+no covariance). ``header.frame_id`` is the inertial frame, ``child_frame_id`` the body
+frame, ``twist`` is in the body frame (as nav_msgs/Odometry defines it).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from builtin_interfaces.msg import Duration, Time  # type: ignore[import-untyped, unused-ignore]
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # type: ignore[import-untyped, unused-ignore]
+from geometry_msgs.msg import Quaternion, QuaternionStamped, Transform, Twist, Vector3  # type: ignore[import-untyped, unused-ignore]
+from nav_msgs.msg import Odometry  # type: ignore[import-untyped, unused-ignore]
+from trajectory_msgs.msg import (  # type: ignore[import-untyped, unused-ignore]
+    JointTrajectory,
+    JointTrajectoryPoint,
+    MultiDOFJointTrajectory,
+    MultiDOFJointTrajectoryPoint,
+)
+
+from attitude_predictor.core.predictor import (
+    REASONS,
+    Forecast,
+    OnlinePredictor,
+    Outcome,
+    State,
+)
+
+__all__ = [
+    "PREDICTION_STATUS",
+    "SPIN_JOINT",
+    "SPIN_STATUS",
+    "ForecastMessages",
+    "ImuInput",
+    "TorqueInput",
+    "attitude_msg",
+    "diagnostic_array",
+    "duration_msg",
+    "feed_imu",
+    "feed_torque",
+    "imu_input",
+    "odometry_msg",
+    "prediction_status",
+    "quaternion_msg",
+    "seconds_to_stamp",
+    "spin_rate_status",
+    "stamp_to_seconds",
+    "torque_input",
+    "vector3",
+]
+
+PREDICTION_STATUS = "attitude_predictor: prediction"
+SPIN_STATUS = "attitude_predictor: spin rate"
+SPIN_JOINT = "spin"
+_UNKNOWN = -1.0  # REP-145: "not provided"
+
+
+# --- stamps and small types ------------------------------------------------------------------
+
+
+def stamp_to_seconds(stamp: Any) -> float:
+    """``builtin_interfaces/Time`` (or ``Duration``) -> float seconds."""
+    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+
+
+def seconds_to_stamp(t: float) -> Time:
+    """Float seconds -> ``builtin_interfaces/Time`` (nanosec in [0, 1e9))."""
+    sec, nanosec = _split(t)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def duration_msg(t: float) -> Duration:
+    """Float seconds -> ``builtin_interfaces/Duration``."""
+    sec, nanosec = _split(t)
+    return Duration(sec=sec, nanosec=nanosec)
+
+
+def _split(t: float) -> tuple[int, int]:
+    if not math.isfinite(t):
+        raise ValueError(f"cannot convert non-finite time {t!r} to a stamp")
+    total_ns = round(t * 1e9)
+    sec, nanosec = divmod(total_ns, 1_000_000_000)
+    return int(sec), int(nanosec)
+
+
+def vector3(x: Sequence[float] | Any) -> Vector3:
+    """3-sequence -> ``geometry_msgs/Vector3``."""
+    return Vector3(x=float(x[0]), y=float(x[1]), z=float(x[2]))
+
+
+def quaternion_msg(q: Sequence[float] | Any) -> Quaternion:
+    """(x, y, z, w) -> ``geometry_msgs/Quaternion``."""
+    return Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
+
+
+# --- inputs ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ImuInput:
+    """What the predictor uses of a ``sensor_msgs/Imu``."""
+
+    stamp: float
+    frame_id: str
+    rates: tuple[float, float, float]
+    orientation: tuple[float, float, float, float]
+    orientation_known: bool  # orientation_covariance[0] != -1 (REP-145)
+
+
+@dataclass(frozen=True)
+class TorqueInput:
+    """What the predictor uses of a ``geometry_msgs/WrenchStamped`` (force ignored)."""
+
+    stamp: float
+    frame_id: str
+    torque: tuple[float, float, float]
+
+
+def imu_input(msg: Any) -> ImuInput:
+    """Plain values of an Imu message (no validation: the predictor decides)."""
+    w, q = msg.angular_velocity, msg.orientation
+    return ImuInput(
+        stamp=stamp_to_seconds(msg.header.stamp), frame_id=str(msg.header.frame_id),
+        rates=(float(w.x), float(w.y), float(w.z)),
+        orientation=(float(q.x), float(q.y), float(q.z), float(q.w)),
+        orientation_known=float(msg.orientation_covariance[0]) != -1.0)
+
+
+def torque_input(msg: Any) -> TorqueInput:
+    """Plain values of a WrenchStamped message."""
+    t = msg.wrench.torque
+    return TorqueInput(stamp=stamp_to_seconds(msg.header.stamp),
+                       frame_id=str(msg.header.frame_id),
+                       torque=(float(t.x), float(t.y), float(t.z)))
+
+
+def feed_imu(predictor: OnlinePredictor, msg: Any, *, now: float) -> Outcome:
+    """Give an Imu message to the predictor; "now" is the node clock or the record time."""
+    m = imu_input(msg)
+    return predictor.add_imu(stamp=m.stamp, rates=m.rates, orientation=m.orientation,
+                             orientation_known=m.orientation_known, frame_id=m.frame_id,
+                             now=now)
+
+
+def feed_torque(predictor: OnlinePredictor, msg: Any, *, now: float) -> Outcome:
+    """Give a WrenchStamped torque command to the predictor."""
+    m = torque_input(msg)
+    return predictor.add_torque_command(stamp=m.stamp, torque=m.torque, frame_id=m.frame_id,
+                                        now=now)
+
+
+# --- forecasts -------------------------------------------------------------------------------
+
+
+class ForecastMessages:
+    """Builds ``~/forecast`` and ``~/spin_rate_forecast`` into reused message objects."""
+
+    def __init__(self, *, body_frame_id: str, inertial_frame_id: str) -> None:
+        self.body_frame_id = body_frame_id
+        self.inertial_frame_id = inertial_frame_id
+        self._times: list[float] = []
+        self._multi = MultiDOFJointTrajectory()
+        self._spin = JointTrajectory()
+        self._rotations: list[Any] = []
+        self._rates: list[Any] = []
+        self._accelerations: list[Any] = []
+        self._spin_points: list[Any] = []
+
+    def _allocate(self, times: list[float]) -> None:
+        self._times = times
+        multi = MultiDOFJointTrajectory()
+        multi.header.frame_id = self.inertial_frame_id
+        multi.joint_names = [self.body_frame_id]
+        spin = JointTrajectory()
+        spin.header.frame_id = self.inertial_frame_id
+        spin.joint_names = [SPIN_JOINT]
+        points, spin_points = [], []
+        for t in times:
+            point = MultiDOFJointTrajectoryPoint(
+                transforms=[Transform()], velocities=[Twist()], accelerations=[Twist()],
+                time_from_start=duration_msg(t))
+            points.append(point)
+            spin_points.append(JointTrajectoryPoint(time_from_start=duration_msg(t)))
+        multi.points = points
+        spin.points = spin_points
+        self._multi, self._spin = multi, spin
+        self._rotations = [p.transforms[0].rotation for p in points]
+        self._rates = [p.velocities[0].angular for p in points]
+        self._accelerations = [p.accelerations[0].angular for p in points]
+        self._spin_points = spin_points
+
+    def build(self, forecast: Forecast) -> tuple[MultiDOFJointTrajectory, JointTrajectory]:
+        """Both trajectories for ``forecast`` (header stamp = its epoch)."""
+        times = forecast.times.tolist()
+        if times != self._times:
+            self._allocate(times)
+        stamp = seconds_to_stamp(forecast.epoch)
+        self._multi.header.stamp = stamp
+        self._spin.header.stamp = stamp
+        for r, (x, y, z, w) in zip(self._rotations, forecast.quaternion.tolist(), strict=True):
+            r.x, r.y, r.z, r.w = x, y, z, w
+        for v, (x, y, z) in zip(self._rates, forecast.omega.tolist(), strict=True):
+            v.x, v.y, v.z = x, y, z
+        for v, (x, y, z) in zip(self._accelerations, forecast.angular_acceleration.tolist(),
+                                strict=True):
+            v.x, v.y, v.z = x, y, z
+        for p, angle, rate, acc in zip(self._spin_points, forecast.spin_angle.tolist(),
+                                       forecast.spin_rate.tolist(),
+                                       forecast.spin_acceleration.tolist(), strict=True):
+            p.positions = [angle]
+            p.velocities = [rate]
+            p.accelerations = [acc]
+        return self._multi, self._spin
+
+
+# --- states ----------------------------------------------------------------------------------
+
+
+def attitude_msg(state: State, *, inertial_frame_id: str) -> QuaternionStamped:
+    """``~/attitude``: the predicted attitude at ``state.stamp``."""
+    msg = QuaternionStamped()
+    msg.header.stamp = seconds_to_stamp(state.stamp)
+    msg.header.frame_id = inertial_frame_id
+    msg.quaternion = quaternion_msg(state.quaternion)
+    return msg
+
+
+def odometry_msg(state: State, *, inertial_frame_id: str, body_frame_id: str) -> Odometry:
+    """``~/odometry``: attitude and body rates; position unknown (see the module doc)."""
+    msg = Odometry()
+    msg.header.stamp = seconds_to_stamp(state.stamp)
+    msg.header.frame_id = inertial_frame_id
+    msg.child_frame_id = body_frame_id
+    msg.pose.pose.orientation = quaternion_msg(state.quaternion)
+    msg.twist.twist.angular = vector3(state.omega)
+    pose_cov = [0.0] * 36
+    twist_cov = [0.0] * 36
+    for i in (0, 7, 14):  # x, y, z diagonal entries
+        pose_cov[i] = _UNKNOWN
+        twist_cov[i] = _UNKNOWN
+    msg.pose.covariance = pose_cov
+    msg.twist.covariance = twist_cov
+    return msg
+
+
+# --- diagnostics -----------------------------------------------------------------------------
+
+
+def _number(value: float) -> str:
+    return f"{value:.9g}" if math.isfinite(value) else ("inf" if value > 0 else "-inf")
+
+
+def _status(name: str, level: bytes, message: str, hardware_id: str,
+            values: Iterable[tuple[str, str]]) -> DiagnosticStatus:
+    return DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id,
+                            values=[KeyValue(key=k, value=v) for k, v in values])
+
+
+def prediction_status(predictor: OnlinePredictor, forecast: Forecast | None, *,
+                      now: float, hardware_id: str) -> DiagnosticStatus:
+    """``attitude_predictor: prediction``: quality of the last forecast, inputs, counters.
+
+    Level: ERROR when the last measurement is older than ``stale_error_after``; WARN when
+    older than ``stale_warn_after``, before the first measurement, or when the last
+    forecast fell back to the numerical propagator (``valid`` false); OK otherwise.
+    """
+    cfg = predictor.config
+    counters = predictor.counters()
+    status = predictor.measurement_status(now)
+    age = predictor.last_measurement_age(now)
+    level, message = DiagnosticStatus.OK, "predicting"
+    if status == "none":
+        level, message = DiagnosticStatus.WARN, "no measurement yet"
+    elif status == "lost":
+        level, message = DiagnosticStatus.ERROR, (
+            f"no measurement for {age:.3g} s (> stale_error_after {cfg.stale_error_after:g} s)")
+    elif status == "stale":
+        level, message = DiagnosticStatus.WARN, (
+            f"no measurement for {age:.3g} s (> stale_warn_after {cfg.stale_warn_after:g} s)")
+    elif forecast is not None and not forecast.valid:
+        level, message = DiagnosticStatus.WARN, "outside validity: numerical fallback in use"
+    values: list[tuple[str, str]] = [
+        ("eps", _number(forecast.eps) if forecast else "none"),
+        ("valid", str(forecast.valid).lower() if forecast else "none"),
+        ("method", forecast.method_used if forecast else "none"),
+        ("last_measurement_age_s", _number(age) if age is not None else "none"),
+        ("measurement_status", status),
+        ("accepted", str(counters.accepted)),
+    ]
+    values.extend((f"accepted.{name}", str(c.accepted)) for name, c in counters.inputs.items())
+    rejected = counters.rejected
+    values.extend((f"rejected.{reason}", str(rejected.get(reason, 0))) for reason in REASONS)
+    values.extend([
+        ("resets", str(counters.resets)),
+        ("reinitialisations", str(counters.reinitialisations)),
+        ("propagation_failures", str(counters.propagation_failures)),
+        ("renormalized", str(counters.renormalized)),
+        ("history_truncated", str(counters.history_truncated)),
+        ("forecast_epoch", _number(forecast.epoch) if forecast else "none"),
+    ])
+    return _status(PREDICTION_STATUS, level, message, hardware_id, values)
+
+
+def spin_rate_status(predictor: OnlinePredictor, forecast: Forecast | None, *,
+                     hardware_id: str) -> DiagnosticStatus:
+    """``attitude_predictor: spin rate``: WARN with ``predicted_crossing_s`` (s after the
+    forecast epoch) when the forecast spin rate leaves [spin_rate_min, spin_rate_max]."""
+    cfg = predictor.config
+    values: list[tuple[str, str]] = [("spin_rate_min", _number(cfg.spin_rate_min)),
+                                     ("spin_rate_max", _number(cfg.spin_rate_max))]
+    if forecast is None:
+        return _status(SPIN_STATUS, DiagnosticStatus.OK, "no forecast yet", hardware_id,
+                       [*values, ("predicted_crossing_s", "none")])
+    values.append(("spin_rate", _number(float(forecast.spin_rate[0]))))
+    values.append(("spin_rate_at_horizon", _number(float(forecast.spin_rate[-1]))))
+    crossing = forecast.spin_rate_crossing
+    if crossing is None:
+        return _status(SPIN_STATUS, DiagnosticStatus.OK,
+                       "spin rate stays within limits over the horizon", hardware_id,
+                       [*values, ("predicted_crossing_s", "none")])
+    bound = forecast.crossing_bound or "min"
+    values.extend([("predicted_crossing_s", _number(crossing)), ("crossing_bound", bound),
+                   ("predicted_crossing_stamp", _number(forecast.epoch + crossing))])
+    word = "below spin_rate_min" if bound == "min" else "above spin_rate_max"
+    return _status(SPIN_STATUS, DiagnosticStatus.WARN,
+                   f"spin rate predicted {word} in {crossing:.3g} s", hardware_id, values)
+
+
+def diagnostic_array(now: float, statuses: Sequence[DiagnosticStatus]) -> DiagnosticArray:
+    """``/diagnostics`` message stamped ``now``."""
+    msg = DiagnosticArray()
+    msg.header.stamp = seconds_to_stamp(now)
+    msg.status = list(statuses)
+    return msg

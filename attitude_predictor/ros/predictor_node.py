@@ -1,0 +1,349 @@
+"""``predictor_node`` (node name ``attitude_predictor``): rectify on every measurement, forecast.
+
+A thin adapter over :class:`attitude_predictor.core.predictor.OnlinePredictor` (the
+class the bag replay uses too): it turns messages into plain values, passes the node
+clock's now, and publishes what the predictor returns.
+
+Topics (relative names):
+
+* in ``torque_cmd`` (``geometry_msgs/WrenchStamped``, reliable, depth ``qos_depth``):
+  commanded body torque, N m, in effect from ``header.stamp`` (force ignored).
+* in ``imu`` (``sensor_msgs/Imu``, sensor-data QoS: best effort, depth ``qos_depth``;
+  matches best-effort and reliable publishers): body rates; the orientation is used
+  when ``orientation_covariance[0] != -1`` and ``use_orientation`` is true.
+* out ``~/forecast`` (``trajectory_msgs/MultiDOFJointTrajectory``): stamp = rectification
+  epoch, frame = inertial frame, joint = body frame; per point ``transforms[0].rotation``
+  attitude, ``velocities[0].angular`` body rates, ``accelerations[0].angular`` angular
+  acceleration, at 0, step, ..., horizon. At most ``forecast_rate`` per second of header
+  stamps (0: every accepted measurement).
+* out ``~/spin_rate_forecast`` (``trajectory_msgs/JointTrajectory``, joint ``spin``):
+  spin angle since the epoch, spin rate and its derivative about the principal spin axis.
+* out ``~/attitude`` (``geometry_msgs/QuaternionStamped``) and ``~/odometry``
+  (``nav_msgs/Odometry``): the prediction at the node clock's now, at ``publish_rate`` (a
+  node-clock timer: sim time works). The odometry holds the attitude
+  (``pose.pose.orientation``) and body rates (``twist.twist.angular``), ``child_frame_id``
+  = body frame; position and linear velocity are zero and marked unknown the REP-145 way,
+  their diagonal covariance entries -1 (so ``pose.covariance[0] == -1``); orientation and
+  rate covariances are 0 (not estimated). Nothing is published before the first
+  measurement or more than ``forecast_horizon`` after the last one.
+* out ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) once a second (node clock):
+  ``attitude_predictor: prediction`` and ``attitude_predictor: spin rate``.
+
+No TF is broadcast (there is no tf2 on PyPI); the odometry carries the attitude.
+
+Parameters: :data:`attitude_predictor.core.predictor.PARAMETERS` (defaults and ranges);
+``config/predictor.yaml``. Frame ids and ``qos_depth`` are read-only; any other change is
+validated as a whole configuration and refused with the reason, keeping the old one; a
+physics change (e.g. ``inertia``) re-initialises the predictor. Bad parameters at start:
+one line on stderr naming the parameter and the rule, exit code 2.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray  # type: ignore[import-untyped, unused-ignore]
+from geometry_msgs.msg import QuaternionStamped, WrenchStamped  # type: ignore[import-untyped, unused-ignore]
+from nav_msgs.msg import Odometry  # type: ignore[import-untyped, unused-ignore]
+from rcl_interfaces.msg import (  # type: ignore[import-untyped, unused-ignore]
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import try_shutdown
+from sensor_msgs.msg import Imu  # type: ignore[import-untyped, unused-ignore]
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory  # type: ignore[import-untyped, unused-ignore]
+
+from attitude_predictor.core.predictor import (
+    PARAMETERS,
+    Forecast,
+    OnlinePredictor,
+    Outcome,
+    ParameterSpec,
+    PredictorConfig,
+)
+from attitude_predictor.ros import conversions as conv
+
+__all__ = ["NODE_NAME", "ConfigurationError", "PredictorNode", "main"]
+
+NODE_NAME = "attitude_predictor"
+_NAMES = frozenset(spec.name for spec in PARAMETERS)
+_LOG_EVERY_S = 10.0  # one log line per reason per this many (wall) seconds
+_DIAGNOSTICS_PERIOD_S = 1.0
+
+
+class ConfigurationError(ValueError):
+    """A parameter value the predictor refuses; the message names it and the rule."""
+
+
+def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only,
+                                     dynamic_typing=True)
+    # dynamic typing: an integer where a double is expected (inertia: [100, 150, 185])
+    # reaches the validation, which accepts it or refuses it with the rule.
+    low = -math.inf if spec.minimum is None else spec.minimum
+    high = math.inf if spec.maximum is None else spec.maximum
+    if spec.kind == "float" and (spec.minimum is not None or spec.maximum is not None):
+        descriptor.floating_point_range = [FloatingPointRange(from_value=float(low),
+                                                              to_value=float(high), step=0.0)]
+    elif spec.kind == "int" and spec.minimum is not None and spec.maximum is not None:
+        descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
+                                                 step=1)]
+    return descriptor
+
+
+def _ros_value(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+class PredictorNode(Node):
+    """The ``attitude_predictor`` node. Keyword arguments go to :class:`rclpy.node.Node`.
+
+    Raises :class:`ConfigurationError` when a parameter (override) is invalid.
+    """
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        overrides = {name: p.value for name, p in self._parameter_overrides.items()
+                     if name in _NAMES}
+        try:  # our rule and message first, before the descriptors' range checks
+            config = PredictorConfig.from_mapping(overrides)
+        except ValueError as exc:
+            raise ConfigurationError(str(exc)) from None
+        for spec in PARAMETERS:
+            self.declare_parameter(spec.name, _ros_value(spec.default), _descriptor(spec))
+        unknown = sorted(name for name in self._parameter_overrides
+                         if name not in _NAMES and "." not in name and name != "use_sim_time")
+        for name in unknown:
+            self._log().warning(f"ignoring unknown parameter {name!r}")
+        self._config = config
+        self._predictor = OnlinePredictor(config)
+        self._predictor.warm_up()
+        self._messages = conv.ForecastMessages(body_frame_id=config.body_frame_id,
+                                               inertial_frame_id=config.inertial_frame_id)
+        self._last_forecast: Forecast | None = None
+        self._last_log: dict[str, float] = {}
+        self._last_failures = 0
+
+        depth = config.qos_depth
+        sensor_qos = QoSProfile(  # type: ignore[no-untyped-call, unused-ignore]
+            history=HistoryPolicy.KEEP_LAST, depth=depth,
+            reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+        command_qos = QoSProfile(  # type: ignore[no-untyped-call, unused-ignore]
+            history=HistoryPolicy.KEEP_LAST, depth=depth,
+            reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+        self._forecast_pub = self.create_publisher(MultiDOFJointTrajectory, "~/forecast", 10)
+        self._spin_pub = self.create_publisher(JointTrajectory, "~/spin_rate_forecast", 10)
+        self._attitude_pub = self.create_publisher(QuaternionStamped, "~/attitude", 10)
+        self._odometry_pub = self.create_publisher(Odometry, "~/odometry", 10)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(Imu, "imu", self._on_imu, sensor_qos)
+        self.create_subscription(WrenchStamped, "torque_cmd", self._on_torque, command_qos)
+        self._publish_timer = self.create_timer(1.0 / config.publish_rate, self._on_publish)
+        self.create_timer(_DIAGNOSTICS_PERIOD_S, self._on_diagnostics)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+    # --- access for tests and tools --------------------------------------------------------
+
+    @property
+    def predictor(self) -> OnlinePredictor:
+        return self._predictor
+
+    @property
+    def config(self) -> PredictorConfig:
+        return self._config
+
+    def _log(self) -> Any:
+        return self.get_logger()  # type: ignore[no-untyped-call, unused-ignore]
+
+    def now_seconds(self) -> float:
+        return float(self.get_clock().now().nanoseconds) * 1e-9
+
+    # --- inputs ----------------------------------------------------------------------------
+
+    def _on_imu(self, msg: Imu) -> None:
+        outcome = conv.feed_imu(self._predictor, msg, now=self.now_seconds())
+        self._report("imu", outcome)
+        if outcome.accepted and outcome.forecast_due:
+            forecast = self._predictor.forecast()
+            if forecast is not None:
+                self._last_forecast = forecast
+                multi, spin = self._messages.build(forecast)
+                self._forecast_pub.publish(multi)
+                self._spin_pub.publish(spin)
+        self._report_failures()
+
+    def _on_torque(self, msg: WrenchStamped) -> None:
+        outcome = conv.feed_torque(self._predictor, msg, now=self.now_seconds())
+        self._report("torque_cmd", outcome)
+        self._report_failures()
+
+    def _report(self, source: str, outcome: Outcome) -> None:
+        if outcome.reason is not None:
+            counts = self._predictor.counters().inputs[source].rejected
+            detail = f" ({outcome.detail})" if outcome.detail else ""
+            self._log_throttled(
+                f"{source}.{outcome.reason}",
+                f"rejected {source} message: {outcome.reason}{detail}; "
+                f"{counts.get(outcome.reason, 0)} so far")
+        if outcome.renormalized:
+            self._log_throttled("renormalized", "imu orientation was not a unit quaternion: "
+                                "renormalised (counted in renormalized)")
+        if outcome.reset:
+            self._log_throttled("reset", f"{source} stamp jumped back by more than "
+                                "time_jump_threshold: predictor reset", warn=False)
+
+    def _report_failures(self) -> None:
+        failures = self._predictor.counters().propagation_failures
+        if failures != self._last_failures:
+            self._last_failures = failures
+            self._log_throttled("propagation_failed", "propagation failed, last good state "
+                                f"kept: {self._predictor.last_failure}")
+
+    def _log_throttled(self, key: str, text: str, *, warn: bool = True) -> None:
+        now = time.monotonic()
+        last = self._last_log.get(key)
+        if last is not None and now - last < _LOG_EVERY_S:
+            return
+        self._last_log[key] = now
+        logger = self._log()
+        (logger.warning if warn else logger.info)(text)
+
+    # --- timers ----------------------------------------------------------------------------
+
+    def _on_publish(self) -> None:
+        now = self.now_seconds()
+        state = self._predictor.state_at(now)
+        if state is None:
+            return
+        cfg = self._config
+        self._attitude_pub.publish(
+            conv.attitude_msg(state, inertial_frame_id=cfg.inertial_frame_id))
+        self._odometry_pub.publish(conv.odometry_msg(
+            state, inertial_frame_id=cfg.inertial_frame_id, body_frame_id=cfg.body_frame_id))
+
+    def _on_diagnostics(self) -> None:
+        now = self.now_seconds()
+        hardware_id = self._config.body_frame_id
+        statuses = [
+            conv.prediction_status(self._predictor, self._last_forecast, now=now,
+                                   hardware_id=hardware_id),
+            conv.spin_rate_status(self._predictor, self._last_forecast,
+                                  hardware_id=hardware_id),
+        ]
+        self._diagnostics_pub.publish(conv.diagnostic_array(now, statuses))
+
+    # --- parameters ------------------------------------------------------------------------
+
+    def _changes(self, parameters: Sequence[Parameter]) -> dict[str, Any]:
+        return {p.name: p.value for p in parameters if p.name in _NAMES}
+
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        changes = self._changes(parameters)
+        if changes:
+            try:
+                PredictorConfig.from_mapping(changes, base=self._config)
+            except ValueError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: list[Parameter]) -> None:
+        changes = self._changes(parameters)
+        if not changes:
+            return
+        old = self._config
+        config = PredictorConfig.from_mapping(changes, base=old)  # validated just before
+        self._config = config
+        if self._predictor.reconfigure(config):
+            self._last_forecast = None
+            self._predictor.warm_up()
+            self._log().info(
+                f"parameters {', '.join(sorted(changes))} changed: predictor re-initialised")
+        if config.publish_rate != old.publish_rate:
+            self.destroy_timer(self._publish_timer)
+            self._publish_timer = self.create_timer(1.0 / config.publish_rate, self._on_publish)
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+@contextlib.contextmanager
+def _held_stderr() -> Iterator[list[bool]]:
+    """Hold what C code writes to fd 2; replay it unless the caller sets ``drop[0]``.
+
+    rcl logs its own line when it cannot parse the arguments; the node reports the
+    failure in one line of its own instead.
+    """
+    drop = [False]
+    try:
+        saved = os.dup(2)
+    except OSError:  # no usable fd 2: nothing to hold
+        yield drop
+        return
+    with tempfile.TemporaryFile() as held:
+        sys.stderr.flush()
+        os.dup2(held.fileno(), 2)
+        try:
+            yield drop
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            held.seek(0)
+            text = held.read()
+            if text and not drop[0]:
+                sys.stderr.write(text.decode(errors="replace"))
+                sys.stderr.flush()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node: ``ros2 run attitude_predictor predictor_node [--ros-args ...]``."""
+    with _held_stderr() as drop:
+        try:
+            rclpy.init(args=args)
+        except Exception as exc:  # e.g. an unparsable --params-file
+            drop[0] = True
+            failure = _one_line(str(exc))
+        else:
+            failure = ""
+    if failure:
+        print(f"{NODE_NAME}: cannot start: {failure}", file=sys.stderr)
+        return 2
+    node: PredictorNode | None = None
+    try:
+        try:
+            node = PredictorNode()
+        except ConfigurationError as exc:
+            print(f"{NODE_NAME}: invalid parameter: {_one_line(str(exc))}", file=sys.stderr)
+            return 2
+        except ParameterException as exc:
+            text = exc.args[0] if exc.args else exc
+            print(f"{NODE_NAME}: invalid parameter: {_one_line(str(text))}", file=sys.stderr)
+            return 2
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()  # type: ignore[no-untyped-call, unused-ignore]
+        try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

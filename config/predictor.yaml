@@ -1,0 +1,81 @@
+# predictor_node parameters (node name attitude_predictor).
+# ros2 run attitude_predictor predictor_node --ros-args --params-file config/predictor.yaml
+# Also read by `attitude-predictor replay --params`. Every key is a parameter declared by the
+# node (defaults here = the built-in defaults); read-only ones cannot change at runtime.
+# Doubles must be written with a decimal point inside lists (rcl refuses mixed lists);
+# .inf is a valid double.
+attitude_predictor:
+  ros__parameters:
+    # Inertia in the body frame, kg m^2: 3 principal moments or a row-major 3x3 tensor (9
+    # numbers); positive definite, triangle inequality. Changing it re-initialises the
+    # predictor.
+    inertia: [100.0, 150.0, 185.42]
+    # Principal spin axis: auto (largest rate component) or the body axis x, y or z (the
+    # principal axis closest to it).
+    spin_axis: "auto"
+    # Body frame: frame of torque commands and IMU rates (empty frame_id counts as this),
+    # child_frame_id of the odometry. [read-only]
+    body_frame_id: "base_link"
+    # Inertial frame the attitude rotates body vectors into (REP-105 defines none for space;
+    # this name is ours). [read-only]
+    inertial_frame_id: "inertial"
+    # Frame of a mounted IMU whose messages are rotated by imu_to_body; empty: the IMU publishes
+    # in the body frame. [read-only]
+    imu_frame_id: ""
+    # Attitude (x y z w) the prediction starts from when measurements carry no orientation.
+    initial_attitude: [0.0, 0.0, 0.0, 1.0]
+    # Rotation (x y z w) from imu_frame_id to the body frame (v_body = q v_imu q*); needs
+    # imu_frame_id unless identity.
+    imu_to_body: [0.0, 0.0, 0.0, 1.0]
+    # perturbation (van der Ha, numerical fallback outside validity) or numerical (DOP853
+    # reference).
+    method: "perturbation"
+    # Order of the rate series, 0..2.
+    rate_order: 2
+    # Order of the Euler-parameter series, 0..2.
+    attitude_order: 1
+    # Restart the solution from its own state this often inside a forecast, s; 0 = one nutation
+    # period, .inf = never.
+    rectify_interval: 0.0
+    # Validity limit on transverse/spin rate; beyond it a segment is integrated numerically.
+    eps_max: 0.2
+    # Forecast length, s (> 0).
+    forecast_horizon: 10.0
+    # Forecast point spacing, s (> 0, <= forecast_horizon, at most 100001 points).
+    forecast_step: 0.1
+    # Most forecasts per second of header-stamp time; 0 = one per accepted measurement.
+    forecast_rate: 10.0
+    # Rate of ~/attitude and ~/odometry on the node clock, Hz (> 0).
+    publish_rate: 50.0
+    # Rectify the attitude with the IMU orientation when it is provided
+    # (orientation_covariance[0] != -1).
+    use_orientation: true
+    # Lower end of the allowed spin rate, rad/s: the spin-rate status warns when the forecast
+    # leaves [spin_rate_min, spin_rate_max] (despin warning).
+    spin_rate_min: 0.0
+    # Upper end of the allowed spin rate, rad/s (> spin_rate_min; .inf = no upper limit).
+    spin_rate_max: .inf
+    # A torque command stamped up to this long before now re-propagates from its stamp; older
+    # ones are rejected (stale_command), s.
+    max_command_latency: 0.5
+    # A planned torque command may be stamped up to this far ahead of now, s.
+    max_command_lead: 3600.0
+    # IMU stamps further ahead of now than this are rejected (future_stamp), s.
+    future_tolerance: 0.5
+    # A stamp older than the last by more than this resets the predictor (bag loop, restarted
+    # simulator); less is out_of_order; s, >= max_command_latency + future_tolerance.
+    time_jump_threshold: 1.0
+    # Measured rate components above this are rejected (absurd_magnitude), rad/s.
+    max_abs_rate: 100.0
+    # Torque components above this are rejected (absurd_magnitude), N m.
+    max_abs_torque: 10000.0
+    # Diagnostics WARN when the last measurement is older than this, s.
+    stale_warn_after: 1.0
+    # Diagnostics ERROR when the last measurement is older than this, s (>= stale_warn_after).
+    stale_error_after: 5.0
+    # Most rectifications kept for late commands.
+    history_limit: 1000
+    # Most torque commands kept (planned ones included); more are rejected (queue_full).
+    max_commands: 4096
+    # Depth of the imu subscription (sensor-data QoS) and of torque_cmd. [read-only]
+    qos_depth: 10
