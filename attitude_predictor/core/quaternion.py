@@ -43,7 +43,10 @@ def as_unit(q: ArrayLike, *, name: str = "quaternion", tolerance: float = 1e-6) 
     A norm within ``tolerance`` of 1 is renormalised silently; anything else raises
     :class:`QuaternionError` naming ``name``.
     """
-    arr = np.asarray(q, dtype=np.float64)
+    try:
+        arr = np.asarray(q, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise QuaternionError(f"{name} must be 4 numbers (x, y, z, w), got {q!r}") from exc
     if arr.shape[-1:] != (4,):
         raise QuaternionError(f"{name} must have 4 components (x, y, z, w), got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):

@@ -95,6 +95,7 @@ def test_fuzz_propagate_arguments(inertia: object, omega0: object, q0: object, t
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3600)
 @settings(max_examples=100_000, deadline=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(*_ARGS)

@@ -106,6 +106,7 @@ def test_outside_validity_falls_back(case: dict[str, object]) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3600)
 @settings(max_examples=1500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(cases(eps_high=0.3))
 def test_error_scales_with_eps_many(case: dict[str, object]) -> None:
