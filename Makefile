@@ -31,7 +31,7 @@ $(STAMP): requirements.txt setup.py setup.cfg
 
 test: venv
 	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/ruff check attitude_predictor test
-	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/mypy --strict attitude_predictor/core attitude_predictor/__init__.py
+	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/mypy --strict attitude_predictor
 	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/python -m pytest -q
 
 test-slow: venv
@@ -39,6 +39,7 @@ test-slow: venv
 
 demo: venv
 	$(ROS_ENV) ROS_DOMAIN_ID=$(DEMO_DOMAIN_ID) $(BIN)/attitude-predictor paper
+	$(ROS_ENV) ROS_DOMAIN_ID=$(DEMO_DOMAIN_ID) $(BIN)/attitude-predictor demo
 
 bench: venv
 	$(ROS_ENV) ROS_DOMAIN_ID=$(DEMO_DOMAIN_ID) $(BIN)/attitude-predictor bench

@@ -22,7 +22,7 @@ __all__ = ["build_parser", "main"]
 # Subcommands living in other modules: name -> (module, help). Each module has
 # add_arguments(parser) and run(args) -> int; it is imported only when used.
 _PLUGINS = {
-    "demo": ("attitude_predictor.demo_cli", "closed-loop demo: simulator + predictor (ROS)"),
+    "demo": ("attitude_predictor.demo", "closed-loop demo: simulator + predictor (ROS)"),
     "bench": ("attitude_predictor.bench", "benchmark against numerical integration"),
     "record": ("attitude_predictor.bag.record_cli", "record a simulated rosbag2 bag"),
     "replay": ("attitude_predictor.bag.replay_cli", "replay a bag through the predictor"),

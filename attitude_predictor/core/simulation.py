@@ -330,21 +330,20 @@ class ImuModel:
         noise = self._noise
         bias = np.asarray(noise.gyro_bias)
         rate_cov = _diagonal(noise.angular_velocity_stddev ** 2)
+        rates = np.array([s.omega for s in truth]) + bias + (
+            noise.angular_velocity_stddev * gyro_noise)
+        orientations: list[FloatArray | None] = [None] * n
+        orientation_cov = _NOT_PROVIDED
         if noise.provides_orientation:
             orientation_cov = _diagonal(noise.orientation_stddev ** 2)
             small = quat.from_rotation_vector(noise.orientation_stddev * rotation_noise)
-        else:
-            orientation_cov = _NOT_PROVIDED
-        out = []
-        for i, sample in enumerate(truth):
-            rates = sample.omega + bias + noise.angular_velocity_stddev * gyro_noise[i]
-            orientation = None
-            if noise.provides_orientation:
-                orientation = quat.normalize(quat.multiply(sample.quaternion, small[i]))
-            out.append(ImuSample(time=sample.time, angular_velocity=rates,
-                                 angular_velocity_covariance=rate_cov, orientation=orientation,
-                                 orientation_covariance=orientation_cov))
-        return out
+            measured = quat.normalize(quat.multiply(np.array([s.quaternion for s in truth]),
+                                                    small))
+            orientations = list(measured)
+        return [ImuSample(time=sample.time, angular_velocity=rates[i],
+                          angular_velocity_covariance=rate_cov, orientation=orientations[i],
+                          orientation_covariance=orientation_cov)
+                for i, sample in enumerate(truth)]
 
     def measure_one(self, truth: TruthSample) -> ImuSample:
         return self.measure([truth])[0]

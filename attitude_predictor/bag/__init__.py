@@ -1,0 +1,11 @@
+"""Rosbag2 bags: ``record`` (simulated bags) and ``replay`` (any bag through the predictor).
+
+Modules: :mod:`~attitude_predictor.bag.messages` (types, definitions, hashes, QoS, CDR),
+:mod:`~attitude_predictor.bag.record`, :mod:`~attitude_predictor.bag.replay`,
+:mod:`~attitude_predictor.bag.through_node` (``--through-node``),
+:mod:`~attitude_predictor.bag.scoring` (numpy), :mod:`~attitude_predictor.bag.report`,
+and the command-line front ends ``record_cli`` / ``replay_cli``. Nothing is imported
+here, so ``attitude-predictor`` starts without loading rosbags or matplotlib.
+"""
+
+__all__: list[str] = []

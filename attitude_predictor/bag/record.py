@@ -1,0 +1,225 @@
+"""``attitude-predictor record``: simulate a scenario and write a rosbag2 bag.
+
+Simulator and torque profile run in one process, as fast as the integrator goes, and
+their messages are written with the ``rosbags`` library (metadata version 9, mcap or
+sqlite3 storage):
+
+* ``/torque_cmd`` (``geometry_msgs/msg/WrenchStamped``): the scenario's torque schedule,
+  each command stamped with the time it takes effect (as ``torque_profile_node``);
+  offered reliable, transient local (as that node).
+* ``/imu`` (``sensor_msgs/msg/Imu``): the IMU model of :mod:`attitude_predictor.core.
+  simulation` (as ``simulator_node``); offered with the sensor-data profile.
+* ``/truth`` (``nav_msgs/msg/Odometry``): the true attitude and body rates; reliable.
+
+Bag time (the record timestamp) = header stamp = simulation time, to the nanosecond.
+The bag is written into a temporary folder beside ``OUT`` and moved into place when it
+is complete: a failed or interrupted run leaves no partial bag. An existing ``OUT`` is
+refused unless ``force`` is set (then it is replaced only once the new bag is done).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import tempfile
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from rosbags.interfaces import Connection, Qos
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from attitude_predictor.bag import messages as m
+from attitude_predictor.core.scenario import Scenario
+from attitude_predictor.core.simulation import (
+    ImuModel,
+    ImuNoise,
+    ImuSample,
+    TorqueCommand,
+    TruthSample,
+    scenario_commands,
+    simulate,
+    simulator_from_scenario,
+)
+
+__all__ = [
+    "IMU_TOPIC",
+    "STORAGES",
+    "TORQUE_TOPIC",
+    "TRUTH_TOPIC",
+    "RecordError",
+    "RecordSettings",
+    "RecordSummary",
+    "record_bag",
+]
+
+IMU_TOPIC = "/imu"
+TORQUE_TOPIC = "/torque_cmd"
+TRUTH_TOPIC = "/truth"
+STORAGES: dict[str, StoragePlugin] = {"mcap": StoragePlugin.MCAP,
+                                      "sqlite3": StoragePlugin.SQLITE3}
+Storage = Literal["mcap", "sqlite3"]
+
+# Depths offered by the nodes (rclpy's sensor-data profile keeps 5).
+_SENSOR_DATA_DEPTH = 5
+_TRUTH_DEPTH = 50
+# custom_data key prefix (metadata.yaml): how the bag was made, for the replay and users.
+CUSTOM_PREFIX = "attitude_predictor."
+
+
+class RecordError(ValueError):
+    """Settings or an output path that cannot give a bag."""
+
+
+@dataclass(frozen=True)
+class RecordSettings:
+    """The simulator and IMU settings (defaults = ``config/simulator.yaml``)."""
+
+    imu_rate: float = 50.0
+    truth_rate: float = 50.0
+    noise: ImuNoise = field(default_factory=lambda: ImuNoise(
+        angular_velocity_stddev=0.0005, orientation_stddev=0.001))
+    seed: int = 0
+    start_time: float = 1.0
+    body_frame_id: str = "base_link"
+    inertial_frame_id: str = "inertial"
+
+    def __post_init__(self) -> None:
+        for name in ("imu_rate", "truth_rate"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise RecordError(f"{name.replace('_', '-')} must be a finite number > 0 Hz, "
+                                  f"got {value}")
+        if not (math.isfinite(self.start_time) and self.start_time >= 0.0):
+            raise RecordError(f"start-time must be a finite number >= 0 s, got "
+                              f"{self.start_time}")
+        if not self.body_frame_id or not self.inertial_frame_id:
+            raise RecordError("frame ids must not be empty")
+        if self.body_frame_id == self.inertial_frame_id:
+            raise RecordError(f"body and inertial frame ids must differ, both are "
+                              f"{self.body_frame_id!r}")
+
+
+@dataclass(frozen=True)
+class RecordSummary:
+    """What was written: path, storage, message counts per topic, simulated span."""
+
+    path: Path
+    storage: str
+    counts: dict[str, int]
+    start_time: float
+    end_time: float
+
+
+def _check_output(out: Path, force: bool) -> None:
+    if (out.exists() or out.is_symlink()) and not force:
+        raise RecordError(f"{out} exists; give --force to replace it")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise RecordError(f"folder {parent} does not exist")
+
+
+def _replace(src: Path, out: Path) -> None:
+    if out.is_symlink() or out.is_file():
+        out.unlink()
+    elif out.is_dir():
+        shutil.rmtree(out)
+    src.rename(out)
+
+
+def record_bag(
+    out: str | Path,
+    scenario: Scenario,
+    *,
+    storage: str = "mcap",
+    duration: float | None = None,
+    settings: RecordSettings | None = None,
+    force: bool = False,
+    progress: Callable[[float], None] | None = None,
+) -> RecordSummary:
+    """Simulate ``scenario`` for ``duration`` s (default: the scenario's) into bag ``out``.
+
+    ``progress`` is called with the fraction done. Raises :class:`RecordError` for an
+    unknown storage, a bad duration, or an existing ``out`` without ``force``.
+    """
+    if storage not in STORAGES:
+        raise RecordError(f"unknown storage {storage!r}; choose one of {', '.join(STORAGES)}")
+    cfg = settings if settings is not None else RecordSettings()
+    span = scenario.duration if duration is None else float(duration)
+    if not (math.isfinite(span) and span > 0.0):
+        raise RecordError(f"duration must be a finite number > 0 s, got {span}")
+    out_path = Path(out)
+    _check_output(out_path, force)
+
+    simulator = simulator_from_scenario(scenario, start_time=cfg.start_time)
+    imu = ImuModel(cfg.noise, seed=cfg.seed)
+    commands = [c for c in scenario_commands(scenario, start_time=cfg.start_time)
+                if c.time <= cfg.start_time + span]
+    defs = {t: m.message_definition(t) for t in (m.WRENCH_STAMPED, m.IMU, m.ODOMETRY)}
+
+    parent = out_path.parent if str(out_path.parent) else Path(".")
+    staging = Path(tempfile.mkdtemp(prefix=f".{out_path.name}.", dir=parent))
+    try:
+        target = staging / out_path.name
+        writer = Writer(target, version=9, storage_plugin=STORAGES[storage])
+        custom = {
+            "scenario": scenario.name,
+            "inertia": json.dumps(list(scenario.inertia)),
+            "spin_axis": scenario.spin_axis,
+            "imu_rate": repr(cfg.imu_rate),
+            "truth_rate": repr(cfg.truth_rate),
+            "noise": json.dumps(asdict(cfg.noise)),
+            "seed": str(cfg.seed),
+            "body_frame_id": cfg.body_frame_id,
+            "inertial_frame_id": cfg.inertial_frame_id,
+        }
+        for key, value in custom.items():
+            writer.set_custom_data(CUSTOM_PREFIX + key, value)
+        writer.open()
+        try:
+            def connect(topic: str, msgtype: str, qos: Qos) -> Connection:
+                d = defs[msgtype]
+                return writer.add_connection(topic, msgtype, msgdef=d.text, rihs01=d.rihs01,
+                                             offered_qos_profiles=[qos])
+
+            torque_conn = connect(TORQUE_TOPIC, m.WRENCH_STAMPED, m.offered_qos(
+                reliability="reliable", durability="transient_local",
+                depth=max(1, len(scenario.torque_schedule))))
+            imu_conn = connect(IMU_TOPIC, m.IMU, m.offered_qos(
+                reliability="best_effort", depth=_SENSOR_DATA_DEPTH))
+            truth_conn = connect(TRUTH_TOPIC, m.ODOMETRY, m.offered_qos(
+                reliability="reliable", depth=_TRUTH_DEPTH))
+            counts = {TORQUE_TOPIC: 0, IMU_TOPIC: 0, TRUTH_TOPIC: 0}
+            last = cfg.start_time
+            for event in simulate(simulator, imu, duration=span, imu_rate=cfg.imu_rate,
+                                  truth_rate=cfg.truth_rate, commands=commands):
+                if isinstance(event, TorqueCommand):
+                    msg, msgtype, conn, topic = (
+                        m.torque_message(event, frame_id=cfg.body_frame_id),
+                        m.WRENCH_STAMPED, torque_conn, TORQUE_TOPIC)
+                elif isinstance(event, ImuSample):
+                    msg, msgtype, conn, topic = (
+                        m.imu_message(event, frame_id=cfg.body_frame_id), m.IMU, imu_conn,
+                        IMU_TOPIC)
+                else:
+                    assert isinstance(event, TruthSample)
+                    msg, msgtype, conn, topic = (
+                        m.truth_message(event, frame_id=cfg.inertial_frame_id,
+                                        child_frame_id=cfg.body_frame_id),
+                        m.ODOMETRY, truth_conn, TRUTH_TOPIC)
+                writer.write(conn, m.stamp_ns(msg.header.stamp), m.serialize(msg, msgtype))
+                counts[topic] += 1
+                if progress is not None and event.time > last:
+                    last = event.time
+                    progress((event.time - cfg.start_time) / span)
+        except BaseException:
+            writer.abort()
+            raise
+        writer.close()
+        _replace(target, out_path)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return RecordSummary(path=out_path, storage=storage, counts=counts,
+                         start_time=cfg.start_time, end_time=cfg.start_time + span)

@@ -1,0 +1,599 @@
+# rclpy is partly annotated and the message packages not at all:
+# mypy: disable-error-code="import-untyped,no-untyped-call"
+"""The closed-loop demo: simulator + torque profile + predictor in one process.
+
+``attitude-predictor demo`` (:func:`run_demo`): the three nodes of the package run in
+one rclpy context and one executor, on the simulation time the simulator publishes on
+``/clock`` (faster than real time; DDS confined to this host, domain from
+``ROS_DOMAIN_ID`` unless given). The scenario (GEOS-1's axial thruster burn by default)
+sets the body, the initial state and the torque profile; the predictor gets the
+simulator's noisy IMU and the planned commands. The demo scores every forecast
+against the truth topic at several horizons, compares the predicted spin-down at the
+burn end with the true one, reports the despin warning if ``/diagnostics`` raises it,
+and writes a plot of spin rate (forecasts and truth) against time.
+
+Timeline (simulation time): the simulator starts at ``start_time``; scenario t = 0 is
+``lead_in`` s later (so the predictor has measurements before the burn starts); torque
+commands are published ``command_lead`` s before their stamp (planned manoeuvres).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+from numpy.typing import NDArray
+
+from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core.rigid_body import RigidBody
+from attitude_predictor.core.scenario import Scenario, ScenarioError, load_scenario
+
+__all__ = [
+    "DemoError",
+    "DemoResult",
+    "HorizonScore",
+    "add_arguments",
+    "closed_loop",
+    "print_report",
+    "run",
+    "run_demo",
+]
+
+FloatArray = NDArray[np.float64]
+
+DEFAULT_SCENARIO = "scenarios/geos1_manoeuvre.yaml"
+DEFAULT_HORIZONS = (1.0, 5.0, 10.0)
+_NS = 1_000_000_000
+_WALL_LIMIT = 300.0  # s: give up (a hung executor, a starved machine) after this
+
+
+@dataclass(frozen=True)
+class HorizonScore:
+    """Forecast error against truth at one horizon, over all scored forecasts."""
+
+    horizon_s: float
+    samples: int
+    attitude_error_rms_rad: float
+    attitude_error_max_rad: float
+    rate_error_rms_rad_s: float
+    rate_error_max_rad_s: float
+
+
+@dataclass
+class DemoResult:
+    """What the demo measured (also printed)."""
+
+    scenario: str
+    simulated_s: float
+    wall_s: float
+    forecasts: int
+    truth_samples: int
+    scores: list[HorizonScore] = field(default_factory=list)
+    spin_start: float = math.nan
+    spin_end_true: float = math.nan
+    spin_end_predicted: dict[float, float] = field(default_factory=dict)
+    threshold: float = math.nan
+    setup: str = ""
+    burn_end_s: float | None = None
+    warning_time_s: float | None = None  # scenario time of the first despin WARN
+    warning_crossing_s: float | None = None  # the crossing it predicted, scenario time
+    true_crossing_s: float | None = None
+    plot: Path | None = None
+
+
+class _Recorder:
+    """Keeps what the demo scores: forecasts, spin-rate forecasts, truth, diagnostics."""
+
+    def __init__(self) -> None:
+        self.truth_ns: list[int] = []
+        self.truth_q: list[list[float]] = []
+        self.truth_w: list[list[float]] = []
+        # forecast: epoch ns, offsets s (N,), quaternions (N, 4), rates (N, 3)
+        self.forecasts: list[tuple[int, FloatArray, FloatArray, FloatArray]] = []
+        self.spin: list[tuple[int, FloatArray, FloatArray]] = []  # epoch ns, offsets, rates
+        self.warnings: list[tuple[float, float]] = []  # (stamp, predicted crossing stamp), s
+
+    def on_truth(self, msg: Any) -> None:
+        s = msg.header.stamp
+        o, w = msg.pose.pose.orientation, msg.twist.twist.angular
+        self.truth_ns.append(s.sec * _NS + s.nanosec)
+        self.truth_q.append([o.x, o.y, o.z, o.w])
+        self.truth_w.append([w.x, w.y, w.z])
+
+    def on_forecast(self, msg: Any) -> None:
+        s = msg.header.stamp
+        points = msg.points
+        offsets = np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9
+                            for p in points])
+        q = np.array([[p.transforms[0].rotation.x, p.transforms[0].rotation.y,
+                       p.transforms[0].rotation.z, p.transforms[0].rotation.w] for p in points])
+        w = np.array([[p.velocities[0].angular.x, p.velocities[0].angular.y,
+                       p.velocities[0].angular.z] for p in points])
+        self.forecasts.append((s.sec * _NS + s.nanosec, offsets, q, w))
+
+    def on_spin(self, msg: Any) -> None:
+        s = msg.header.stamp
+        offsets = np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9
+                            for p in msg.points])
+        rates = np.array([p.velocities[0] for p in msg.points])
+        self.spin.append((s.sec * _NS + s.nanosec, offsets, rates))
+
+    def on_diagnostics(self, msg: Any) -> None:
+        for status in msg.status:
+            if status.name != "attitude_predictor: spin rate" or status.level != b"\x01":
+                continue
+            values = {kv.key: kv.value for kv in status.values}
+            try:  # when the spin rate is predicted to cross (s, the clock of the stamps)
+                crossing = float(values.get("predicted_crossing_stamp", "nan"))
+            except ValueError:
+                crossing = math.nan
+            s = msg.header.stamp
+            self.warnings.append((s.sec + s.nanosec * 1e-9, crossing))
+
+
+class _Truth:
+    """Truth as arrays, interpolated at any time inside its span."""
+
+    def __init__(self, rec: _Recorder) -> None:
+        order = np.argsort(rec.truth_ns, kind="stable")
+        self.ns = np.asarray(rec.truth_ns, dtype=np.int64)[order]
+        self.q = np.asarray(rec.truth_q, dtype=np.float64).reshape(-1, 4)[order]
+        self.w = np.asarray(rec.truth_w, dtype=np.float64).reshape(-1, 3)[order]
+
+    def at(self, t_ns: int) -> tuple[FloatArray, FloatArray] | None:
+        """Attitude and rates at ``t_ns`` (exact stamp, else slerp / linear), or None outside."""
+        if self.ns.size == 0 or t_ns < self.ns[0] or t_ns > self.ns[-1]:
+            return None
+        i = int(np.searchsorted(self.ns, t_ns))
+        if self.ns[i] == t_ns:
+            return self.q[i], self.w[i]
+        a = (t_ns - self.ns[i - 1]) / (self.ns[i] - self.ns[i - 1])
+        return (quat.slerp(self.q[i - 1], self.q[i], a),
+                (1.0 - a) * self.w[i - 1] + a * self.w[i])
+
+
+def _rms(values: list[float]) -> float:
+    return float(np.sqrt(np.mean(np.square(values)))) if values else math.nan
+
+
+def _score(rec: _Recorder, truth: _Truth, horizons: Sequence[float]) -> list[HorizonScore]:
+    scores = []
+    for h in horizons:
+        att, rate = [], []
+        for epoch, offsets, q, w in rec.forecasts:
+            k = int(np.argmin(np.abs(offsets - h)))
+            if abs(offsets[k] - h) > 1e-6:
+                continue
+            true = truth.at(epoch + round(h * _NS))
+            if true is None:
+                continue
+            att.append(float(quat.angle_between(true[0], q[k])))
+            rate.append(float(np.linalg.norm(w[k] - true[1])))
+        scores.append(HorizonScore(h, len(att), _rms(att), max(att, default=math.nan), _rms(rate),
+                                   max(rate, default=math.nan)))
+    return scores
+
+
+def _spin_axis(scenario: Scenario) -> FloatArray:
+    body = RigidBody.from_inertia(scenario.inertia)
+    axis = None if scenario.spin_axis == "auto" else scenario.spin_axis
+    return body.frame_for(np.asarray(scenario.initial_rates), axis).spin_axis_body
+
+
+def _predicted_at(rec: _Recorder, target_ns: int, lead: float) -> float | None:
+    """Spin rate at ``target_ns`` from the forecast made closest to ``lead`` s before it."""
+    best: tuple[float, float] | None = None
+    for epoch, offsets, rates in rec.spin:
+        ahead = (target_ns - epoch) / _NS
+        if ahead < 0 or ahead > offsets[-1] + 1e-9:
+            continue
+        value = float(np.interp(ahead, offsets, rates))
+        if best is None or abs(ahead - lead) < abs(best[0] - lead):
+            best = (ahead, value)
+    return None if best is None or abs(best[0] - lead) > 0.5 else best[1]
+
+
+def _plot(path: Path, rec: _Recorder, truth: _Truth, axis: FloatArray, origin_ns: int,
+          scores: list[HorizonScore], threshold: float, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 7), sharex=True,
+                                      gridspec_kw={"height_ratios": [3, 2]})
+    top.plot((truth.ns - origin_ns) / _NS, truth.w @ axis, color="black", lw=3.0,
+             alpha=0.35, label="truth")
+    step = max(1, len(rec.spin) // 60)
+    for i, (epoch, offsets, rates) in enumerate(rec.spin[::step]):
+        top.plot((epoch - origin_ns) / _NS + offsets, rates, color="tab:orange", lw=0.8,
+                 label=f"forecasts (every {step}-th, {offsets[-1]:g} s)" if i == 0 else None)
+    if math.isfinite(threshold):
+        top.axhline(threshold, color="tab:red", ls="--", lw=1, label="spin_rate_min")
+    top.set_ylabel("spin rate, rad/s")
+    top.set_title(title)
+    top.legend(loc="best")
+    top.grid(True, alpha=0.3)
+    for score in scores:
+        t: list[float] = []
+        err: list[float] = []
+        for epoch, offsets, q, _w in rec.forecasts:
+            k = int(np.argmin(np.abs(offsets - score.horizon_s)))
+            true = truth.at(epoch + round(score.horizon_s * _NS))
+            if true is None or abs(offsets[k] - score.horizon_s) > 1e-6:
+                continue
+            t.append((epoch - origin_ns) / _NS + score.horizon_s)
+            err.append(float(quat.angle_between(true[0], q[k])))
+        bottom.semilogy(t, np.maximum(err, 1e-12), lw=1, label=f"{score.horizon_s:g} s ahead")
+    bottom.set_xlabel("scenario time (of the predicted state), s")
+    bottom.set_ylabel("attitude error, rad")
+    bottom.legend(loc="best")
+    bottom.grid(True, alpha=0.3, which="both")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def print_report(result: DemoResult, out: TextIO) -> None:
+    """The demo's report: error table, spin-down, despin warning, plot path."""
+    threshold, burn_end = result.threshold, result.burn_end_s
+    speed = result.simulated_s / result.wall_s if result.wall_s > 0 else math.inf
+    print(f"closed-loop demo: {result.scenario}: {result.simulated_s:.0f} s simulated in "
+          f"{result.wall_s:.1f} s wall (x{speed:.1f}); {result.forecasts} forecasts, "
+          f"{result.truth_samples} truth samples", file=out)
+    if result.setup:
+        print(f"  {result.setup}", file=out)
+    print("\nforecast error against truth:", file=out)
+    print(f"  {'horizon':>8} {'samples':>8} {'att. rms':>11} {'att. max':>11} "
+          f"{'rate rms':>11} {'rate max':>11}", file=out)
+    print(f"  {'s':>8} {'':>8} {'rad':>11} {'rad':>11} {'rad/s':>11} {'rad/s':>11}", file=out)
+    for s in result.scores:
+        print(f"  {s.horizon_s:8g} {s.samples:8d} {s.attitude_error_rms_rad:11.3e} "
+              f"{s.attitude_error_max_rad:11.3e} {s.rate_error_rms_rad_s:11.3e} "
+              f"{s.rate_error_max_rad_s:11.3e}", file=out)
+    print("\nspin-down (spin rate about the principal spin axis):", file=out)
+    print(f"  truth at t = 0:{'':24}{result.spin_start:10.6f} rad/s", file=out)
+    if burn_end is not None and math.isfinite(result.spin_end_true):
+        print(f"  truth at the burn end (t = {burn_end:g} s):{'':3}{result.spin_end_true:10.6f}"
+              f" rad/s  (change {result.spin_end_true - result.spin_start:+.6f})", file=out)
+        for lead, value in sorted(result.spin_end_predicted.items()):
+            print(f"  predicted {lead:4g} s before the burn end: {value:10.6f} rad/s  "
+                  f"(error {value - result.spin_end_true:+.2e})", file=out)
+    if result.warning_time_s is not None:
+        crossing = result.warning_crossing_s
+        at = "" if crossing is None or not math.isfinite(crossing) else (
+            f", predicted crossing at t = {crossing:.1f} s")
+        true = ("" if result.true_crossing_s is None
+                else f"; truth crosses at t = {result.true_crossing_s:.1f} s")
+        print(f"\nDESPIN WARNING (spin_rate_min {threshold:.4f} rad/s): first at t = "
+              f"{result.warning_time_s:.1f} s{at}{true}", file=out)
+    elif math.isfinite(threshold):
+        print(f"\nno despin warning (spin_rate_min {threshold:.4f} rad/s)", file=out)
+    if result.plot is not None:
+        print(f"\nplot: {result.plot}", file=out)
+
+
+def run_demo(
+    *,
+    scenario_path: str | Path | None = None,
+    duration: float | None = None,
+    real_time_factor: float = 20.0,
+    out_dir: str | Path = "out/demo",
+    domain_id: int | None = None,
+    variant: str | None = None,
+    horizons: Sequence[float] = DEFAULT_HORIZONS,
+    despin_threshold: float | None = None,
+    imu_rate: float = 5.0,
+    forecast_rate: float = 1.0,
+    simulator_parameters: Mapping[str, Any] | None = None,
+    predictor_parameters: Mapping[str, Any] | None = None,
+    plot: bool = True,
+    out: TextIO | None = None,
+) -> int:
+    """Run the closed loop; print the report; return 0 (ok), 1 (no forecast scored) or 2.
+
+    ``scenario_path``: a scenario file (default GEOS-1; a path relative to the package
+    config folder works); ``duration``: simulated seconds from scenario t = 0 (default
+    the scenario's); ``real_time_factor``: simulation speed; ``out_dir``: where the plot
+    goes; ``domain_id``: ROS domain (default ``ROS_DOMAIN_ID``); ``despin_threshold``:
+    the predictor's ``spin_rate_min`` (default 0.9 x the initial spin rate);
+    ``imu_rate``: IMU and truth rate, Hz; ``simulator_parameters`` /
+    ``predictor_parameters``: extra node parameters (e.g. noise, method). Bad input: one
+    line on stderr, 2.
+    """
+    try:
+        result = closed_loop(
+            scenario_path=scenario_path, duration=duration, real_time_factor=real_time_factor,
+            out_dir=out_dir, domain_id=domain_id, variant=variant, horizons=horizons,
+            despin_threshold=despin_threshold, imu_rate=imu_rate, forecast_rate=forecast_rate,
+            simulator_parameters=simulator_parameters,
+            predictor_parameters=predictor_parameters, plot=plot)
+    except DemoError as exc:
+        print(f"demo: {exc}", file=sys.stderr)
+        return exc.code
+    print_report(result, out if out is not None else sys.stdout)
+    return 0 if any(s.samples for s in result.scores) else 1
+
+
+class DemoError(RuntimeError):
+    """The demo could not run: bad input (code 2) or a run that did not complete (1)."""
+
+    def __init__(self, message: str, code: int = 2) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+def closed_loop(
+    *,
+    scenario_path: str | Path | None = None,
+    duration: float | None = None,
+    real_time_factor: float = 20.0,
+    out_dir: str | Path = "out/demo",
+    domain_id: int | None = None,
+    variant: str | None = None,
+    horizons: Sequence[float] = DEFAULT_HORIZONS,
+    despin_threshold: float | None = None,
+    imu_rate: float = 5.0,
+    forecast_rate: float = 1.0,
+    simulator_parameters: Mapping[str, Any] | None = None,
+    predictor_parameters: Mapping[str, Any] | None = None,
+    plot: bool = True,
+) -> DemoResult:
+    """:func:`run_demo` without the printing: the measured :class:`DemoResult`.
+
+    Raises :class:`DemoError`.
+    """
+    from attitude_predictor.ros.torque_profile_node import resolve_scenario
+
+    try:
+        path = resolve_scenario(str(scenario_path or DEFAULT_SCENARIO))
+        scenario = load_scenario(path)
+    except (ScenarioError, ValueError) as exc:
+        raise DemoError(str(exc)) from exc
+    if variant:
+        if variant not in scenario.variants:
+            raise DemoError(f"{path}: no variant {variant!r} (known: "
+                            f"{', '.join(sorted(scenario.variants)) or 'none'})")
+        scenario = scenario.variants[variant]
+    span = float(scenario.duration if duration is None else duration)
+    for name, value in (("duration", span), ("real_time_factor", real_time_factor),
+                        ("imu_rate", imu_rate), ("forecast_rate", forecast_rate)):
+        if not (math.isfinite(value) and value > 0):
+            raise DemoError(f"{name} must be > 0, got {value}")
+    if not horizons or any(not (math.isfinite(h) and h > 0) for h in horizons):
+        raise DemoError(f"horizons must be positive seconds, got {list(horizons)}")
+    axis = _spin_axis(scenario)
+    spin0 = float(np.asarray(scenario.initial_rates) @ axis)
+    threshold = 0.9 * spin0 if despin_threshold is None else float(despin_threshold)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    rec, wall, setup = _run_nodes(
+        scenario, path, variant=variant or "", span=span, rtf=real_time_factor,
+        domain_id=domain_id, horizon=max(horizons), threshold=threshold, imu_rate=imu_rate,
+        forecast_rate=forecast_rate, simulator_parameters=dict(simulator_parameters or {}),
+        predictor_parameters=dict(predictor_parameters or {}))
+    origin_ns = round(_ORIGIN * _NS)
+    truth = _Truth(rec)
+    result = DemoResult(scenario=scenario.name, simulated_s=span, wall_s=wall,
+                        forecasts=len(rec.forecasts), truth_samples=int(truth.ns.size),
+                        threshold=threshold, setup=setup)
+    result.scores = _score(rec, truth, sorted(horizons))
+    at0 = truth.at(origin_ns)
+    result.spin_start = float(at0[1] @ axis) if at0 is not None else spin0
+    switches = [t for t, _ in scenario.torque_schedule if 0.0 < t <= span]
+    result.burn_end_s = switches[-1] if switches else None
+    if result.burn_end_s is not None:
+        target = origin_ns + round(result.burn_end_s * _NS)
+        true_end = truth.at(target)
+        if true_end is not None:
+            result.spin_end_true = float(true_end[1] @ axis)
+        for lead in sorted(horizons):
+            predicted = _predicted_at(rec, target, lead)
+            if predicted is not None:
+                result.spin_end_predicted[lead] = predicted
+    if rec.warnings:
+        stamp, crossing = rec.warnings[0]
+        result.warning_time_s = stamp - _ORIGIN
+        result.warning_crossing_s = crossing - _ORIGIN
+    below = np.nonzero(truth.w @ axis < threshold)[0]
+    if below.size:
+        result.true_crossing_s = (int(truth.ns[below[0]]) - origin_ns) / _NS
+    if plot and rec.spin:
+        result.plot = Path(out_dir) / "demo_spin_rate.png"
+        _plot(result.plot, rec, truth, axis, origin_ns, result.scores, threshold,
+              f"{scenario.name}: spin rate, forecasts against truth")
+    return result
+
+
+_START = 1.0  # s: simulation time of the first step
+_ORIGIN = 3.0  # s: scenario t = 0 (a lead-in of measurements before the manoeuvre)
+_MAX_LAG = 0.5  # s of simulation time the simulator may run ahead of the predictor
+
+
+def _run_nodes(scenario: Scenario, path: Path, *, variant: str, span: float, rtf: float,
+               domain_id: int | None, horizon: float, threshold: float, imu_rate: float,
+               forecast_rate: float, simulator_parameters: dict[str, Any],
+               predictor_parameters: dict[str, Any]) -> tuple[_Recorder, float, str]:
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.impl.logging_severity import LoggingSeverity
+    from rclpy.logging import set_logger_level
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.utilities import try_shutdown
+    from rosgraph_msgs.msg import Clock
+    from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+
+    from attitude_predictor.ros.conversions import seconds_to_stamp
+    from attitude_predictor.ros.predictor_node import ConfigurationError, PredictorNode
+    from attitude_predictor.ros.simulator_node import ParameterError, SimulatorNode
+    from attitude_predictor.ros.torque_profile_node import TorqueProfileNode
+
+    end = _ORIGIN + span
+    # Truth at >= 10 Hz on a grid holding the IMU's (forecast epochs) and the 0.1 s
+    # forecast points: scoring matches stamps, no interpolation.
+    truth_rate = imu_rate * math.ceil(10.0 / imu_rate - 1e-9)
+    # Every forecast knows the manoeuvre plan: commands go out a horizon ahead of their stamp.
+    command_lead = horizon + (_ORIGIN - _START)
+
+    def params(values: dict[str, Any]) -> list[Parameter]:
+        return [Parameter(k, value=v) for k, v in values.items()]
+
+    ctx = Context()
+    try:
+        rclpy.init(context=ctx, domain_id=domain_id)
+    except Exception as exc:  # rcl's errors have no Python type of their own
+        raise DemoError(f"cannot start ROS: {exc}") from exc
+    # The report says what happened and how fast: node logs only from WARN (the simulator
+    # from ERROR: it is held back on purpose and would say it cannot keep up).
+    for name, level in (("attitude_simulator", LoggingSeverity.ERROR),
+                        ("torque_profile", LoggingSeverity.WARN),
+                        ("attitude_predictor", LoggingSeverity.WARN)):
+        set_logger_level(name, level)
+    nodes: list[Node] = []
+    executor = SingleThreadedExecutor(context=ctx)
+    recorder_executor = SingleThreadedExecutor(context=ctx)
+    sim_executor = SingleThreadedExecutor(context=ctx)
+    stop = threading.Event()
+    thread: threading.Thread | None = None
+    try:
+        try:
+            sim = SimulatorNode(context=ctx, parameter_overrides=params(dict(
+                inertia=list(scenario.inertia), initial_rates=list(scenario.initial_rates),
+                initial_attitude=list(scenario.initial_attitude), publish_clock=True,
+                real_time_factor=rtf, start_time=_START, imu_rate=imu_rate,
+                truth_rate=truth_rate, clock_rate=truth_rate) | simulator_parameters))
+            nodes.append(sim)
+            nodes.append(TorqueProfileNode(context=ctx, parameter_overrides=params(dict(
+                scenario=str(path.resolve()), variant=variant, start_time=_ORIGIN,
+                lead_time=command_lead, use_sim_time=True))))
+            predictor = PredictorNode(context=ctx, parameter_overrides=params(dict(
+                inertia=list(scenario.inertia), spin_axis=scenario.spin_axis,
+                initial_attitude=list(scenario.initial_attitude), use_sim_time=True,
+                forecast_horizon=horizon, forecast_step=0.1, forecast_rate=forecast_rate,
+                spin_rate_min=threshold, publish_rate=1.0, qos_depth=200)
+                | predictor_parameters))
+            nodes.append(predictor)
+        except (ParameterError, ConfigurationError, ValueError) as exc:
+            raise DemoError(str(exc)) from exc
+        rec = _Recorder()
+        listener = Node("demo_recorder", context=ctx)
+        nodes.append(listener)
+        listener.create_subscription(Odometry, "truth", rec.on_truth, 1000)
+        listener.create_subscription(MultiDOFJointTrajectory, "/attitude_predictor/forecast",
+                                     rec.on_forecast, 1000)
+        listener.create_subscription(JointTrajectory, "/attitude_predictor/spin_rate_forecast",
+                                     rec.on_spin, 1000)
+        listener.create_subscription(DiagnosticArray, "/diagnostics", rec.on_diagnostics, 100)
+        # The recorder spins in its own executor and thread: an executor takes one message
+        # per subscription per wake-up, and the nodes' executor is busy.
+        recorder_executor.add_node(listener)
+
+        def spin_recorder() -> None:
+            while not stop.is_set() and ctx.ok():
+                recorder_executor.spin_once(timeout_sec=0.02)
+
+        thread = threading.Thread(target=spin_recorder, name="demo_recorder", daemon=True)
+        thread.start()
+        for node in nodes[1:-1]:
+            executor.add_node(node)
+        # Upload the manoeuvre plan before the run: a /clock just before the start lets the
+        # torque profile publish what is due and the predictor queue it before the first
+        # measurement (the simulator is not spinning yet), so every forecast knows the plan.
+        clock_pub = listener.create_publisher(Clock, "/clock", 10)
+        before = _START - 0.5
+        due = sum(1 for t, _ in scenario.torque_schedule
+                  if _ORIGIN + t - command_lead <= before)
+        wall0 = time.monotonic()
+        while predictor.predictor.command_count < due:
+            if time.monotonic() - wall0 > _WALL_LIMIT:
+                raise DemoError("the predictor never received the torque plan", code=1)
+            clock_pub.publish(Clock(clock=seconds_to_stamp(before)))
+            executor.spin_once(timeout_sec=0.01)
+        listener.destroy_publisher(clock_pub)
+        # The simulator has its own executor so that it can be held back: it runs at
+        # real_time_factor, but never more than _MAX_LAG s of simulation time ahead of the
+        # predictor's last measurement (a slow machine lowers the speed, loses nothing).
+        sim_executor.add_node(sim)
+        wall0 = time.monotonic()
+        while sim.sim_time < end:
+            if time.monotonic() - wall0 > _WALL_LIMIT:
+                raise DemoError(f"gave up after {_WALL_LIMIT:g} s of wall time at simulation "
+                                f"time {sim.sim_time - _ORIGIN:.1f} s", code=1)
+            epoch = predictor.predictor.epoch
+            if sim.sim_time - (_START if epoch is None else epoch) <= _MAX_LAG:
+                sim_executor.spin_once(timeout_sec=0.0)
+            executor.spin_once(timeout_sec=0.002)
+        wall = time.monotonic() - wall0
+        cfg, noise = predictor.config, sim.settings
+        setup = (f"predictor {cfg.method} (rate_order {cfg.rate_order}, attitude_order "
+                 f"{cfg.attitude_order}); IMU {noise.imu_rate:g} Hz, gyro noise "
+                 f"{noise.angular_velocity_stddev:g} rad/s, orientation noise "
+                 + (f"{noise.orientation_stddev:g} rad" if noise.orientation_stddev >= 0
+                    else "none (rates only)"))
+        sim_executor.remove_node(sim)  # stop the simulation; deliver what is in flight
+        last_truth = round((sim.sim_time - 1.0 / truth_rate) * _NS)
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline and not (rec.truth_ns and rec.truth_ns[-1] >= (
+                last_truth)):
+            executor.spin_once(timeout_sec=0.01)
+        for _ in range(20):
+            executor.spin_once(timeout_sec=0.01)
+    finally:
+        stop.set()
+        if thread is not None:
+            thread.join()
+        executor.shutdown()
+        sim_executor.shutdown()
+        recorder_executor.shutdown()
+        for node in nodes:
+            node.destroy_node()
+        try_shutdown(context=ctx)
+    return rec, wall, setup
+
+
+# --- command line (``attitude-predictor demo``) ------------------------------------------
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default=DEFAULT_SCENARIO,
+                        help="scenario YAML (default: the packaged GEOS-1 manoeuvre)")
+    parser.add_argument("--variant", default=None, help="a variant of the scenario")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="simulated seconds from scenario t = 0 (default: the scenario's)")
+    parser.add_argument("--real-time-factor", type=float, default=20.0,
+                        help="simulation seconds per wall second, at most (default 20)")
+    parser.add_argument("--out-dir", default="out/demo", help="where the plot goes")
+    parser.add_argument("--domain-id", type=int, default=None,
+                        help="ROS domain id (default: ROS_DOMAIN_ID)")
+    parser.add_argument("--horizons", default="1,5,10",
+                        help="comma-separated forecast horizons to score, s")
+    parser.add_argument("--despin-threshold", type=float, default=None,
+                        help="spin_rate_min for the despin warning, rad/s "
+                             "(default 0.9 x initial spin rate)")
+    parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        horizons = [float(h) for h in str(args.horizons).split(",") if h.strip()]
+    except ValueError:
+        print(f"demo: --horizons must be comma-separated numbers, got {args.horizons!r}",
+              file=sys.stderr)
+        return 2
+    return run_demo(scenario_path=args.scenario, duration=args.duration,
+                    real_time_factor=args.real_time_factor, out_dir=args.out_dir,
+                    domain_id=args.domain_id, variant=args.variant, horizons=horizons,
+                    despin_threshold=args.despin_threshold, plot=not args.no_plot)
