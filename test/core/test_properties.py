@@ -40,9 +40,10 @@ def bodies(draw: st.DrawFn) -> tuple[float, float, float]:
     if kind == "near_thin_disc":
         b = draw(st.floats(a, 2.0 * a))
         return (a, b, (a + b) * (1.0 - draw(st.floats(0.0, 1e-3))))
-    b = draw(st.floats(a, 2.0 * a))
     if kind == "major":
+        b = draw(st.floats(a, 2.0 * a))
         return (a, b, draw(st.floats(1.05 * b, a + b)))
+    b = draw(st.floats(a, 1.9 * a))  # minor axis: Iy - Ix <= Iz < Ix / 1.05 must be non-empty
     return (a, b, draw(st.floats(max(b - a, 0.05 * a), a / 1.05)))
 
 
