@@ -20,21 +20,27 @@ eqs. (17), (20), (22)-(27) and (37), (41)-(43) are what it gives for the major a
 (checked in the tests).
 
 Work is split in two: :func:`compile_solution` derives the series once per body
-and order and turns it into matrices; :meth:`CompiledSolution.rectify` turns one
-state into coefficients (one matrix product), and :meth:`Segment.evaluate` evaluates
-them on a time grid (time inversion by Newton iteration, then one matrix product).
+and order and turns it into matrices over a basis ``tau**n exp(i (a + b w) tau)``;
+:meth:`CompiledSolution.rectify` turns one state into coefficients (monomials, then
+one matrix product), and :meth:`Segment.evaluate` evaluates them on a time grid
+(time inversion by Newton iteration from eq. 29, then the basis from two complex
+exponentials per point, combined with the coefficients). The run-time loops are
+compiled (:mod:`attitude_predictor.core.kernels`); :meth:`CompiledSolution.
+rectify_batch` and :class:`SegmentBatch` run them over many states at once, and a
+single state is a batch of one.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from attitude_predictor.core import exppoly as ep
+from attitude_predictor.core import kernels
 from attitude_predictor.core.rigid_body import IntermediateAxisSpinError
 
 __all__ = [
@@ -43,6 +49,7 @@ __all__ = [
     "BodyConstants",
     "CompiledSolution",
     "Segment",
+    "SegmentBatch",
     "body_constants",
     "compile_solution",
     "derive_series",
@@ -176,16 +183,25 @@ def derive_series(bc: BodyConstants, rate_order: int, attitude_order: int) -> di
 
 @dataclass(frozen=True)
 class _Group:
-    """Outputs sharing one basis tau**n exp(i f tau): coefficients = matrix @ monomials."""
+    """Outputs sharing one basis tau**n exp(i f tau): coefficients = matrix @ monomials.
+
+    ``f = a + b w``; ``table`` holds the integer rows ``n``, ``a``, ``b``, from which the
+    compiled loops build the basis with two complex exponentials per point.
+    """
 
     powers: NDArray[np.int64]  # (n_basis,)
     frequencies: FloatArray  # (n_basis,)
     matrix: ComplexArray  # (n_out * n_basis, n_mono)
     n_out: int
+    table: NDArray[np.int64]  # (3, n_basis): n, a, b
+    w: float
 
     def basis(self, tau: FloatArray) -> ComplexArray:
-        t = tau[:, None]
-        return np.asarray(t ** self.powers * np.exp(1j * t * self.frequencies), dtype=np.complex128)
+        """``(N, n_basis)``: every basis function at every tau."""
+        grid = np.ascontiguousarray(tau, dtype=np.float64).reshape(-1)
+        out = np.empty((len(grid), self.table.shape[1]), dtype=np.complex128)
+        kernels.basis(grid, self.w, self.table, out)
+        return out
 
 
 def _group(series: list[ep.ExpPoly], monomials: dict[ep.Monomial, int], w: float) -> _Group:
@@ -201,7 +217,20 @@ def _group(series: list[ep.ExpPoly], monomials: dict[ep.Monomial, int], w: float
         frequencies=np.array([k[1] + k[2] * w for k in keys], dtype=np.float64),
         matrix=matrix.reshape(len(series) * len(keys), len(monomials)),
         n_out=len(series),
+        table=np.array(keys, dtype=np.int64).reshape(len(keys), 3).T.copy(),
+        w=w,
     )
+
+
+def _rows(values: ArrayLike, width: int, count: int, name: str) -> FloatArray:
+    """``values`` as a C-contiguous ``(count, width)`` float array (a ``(width,)`` is shared)."""
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.shape == (width,):
+        arr = np.broadcast_to(arr, (count, width))
+    if arr.shape != (count, width):
+        raise ValueError(f"{name} must have shape ({count}, {width}) or ({width},), "
+                         f"got {arr.shape}")
+    return np.ascontiguousarray(arr)
 
 
 @dataclass(frozen=True)
@@ -214,34 +243,54 @@ class CompiledSolution:
     exponents: NDArray[np.int64]  # (n_mono, n_symbols)
     state_group: _Group  # u, z, rho, sigma
     time_group: _Group  # T, dT
+    plan: kernels.Plan  # all of the above, packed for the compiled loops
 
     def rectify(self, omega: FloatArray, quaternion: FloatArray, torque: FloatArray) -> Segment:
         """Coefficients for a state in the paper frame (``omega[2] > 0``; q as x, y, z, w)."""
-        bc = self.constants
-        spin = float(omega[2])
+        w = np.asarray(omega, dtype=np.float64)
+        spin = float(w[2])
         if not spin > 0.0:
             raise ValueError(f"spin rate in the paper frame must be positive, got {spin}")
-        sqrt_k = math.sqrt(bc.k)
-        scale = bc.big_k * spin * spin
-        u0 = omega[0] / (spin * sqrt_k) + 1j * omega[1] * sqrt_k / spin  # eq. (5)
-        c = torque[0] / (scale * bc.ix * sqrt_k) + 1j * torque[1] * sqrt_k / (scale * bc.iy)  # (10)
-        zeta = torque[2] / (scale * bc.iz)  # eqs. (10)-(12)
-        r = u0 - bc.sign * 1j * c
-        values = np.array([
-            r, r.conjugate(), c, c.conjugate(), zeta,
-            quaternion[3] + 1j * quaternion[0], quaternion[1] + 1j * quaternion[2],
-        ], dtype=np.complex128)
-        monomials = np.prod(values[None, :] ** self.exponents, axis=1)
-        return Segment(
-            solution=self,
-            spin=spin,
-            radius=complex(r),
-            centre=complex(bc.sign * 1j * c),
-            state_coefficients=(self.state_group.matrix @ monomials).reshape(
-                self.state_group.n_out, -1),
-            time_coefficients=(self.time_group.matrix @ monomials).reshape(
-                self.time_group.n_out, -1),
-        )
+        rows, finite = self._rectify(w.reshape(1, 3),
+                                     np.asarray(quaternion, dtype=np.float64).reshape(1, 4),
+                                     np.asarray(torque, dtype=np.float64).reshape(1, 3))
+        return Segment._from_row(self, rows, bool(finite[0]))
+
+    def rectify_batch(self, omega: ArrayLike, quaternion: ArrayLike,
+                      torque: ArrayLike) -> SegmentBatch:
+        """Coefficients for ``M`` states at once (paper frame, as :meth:`rectify`).
+
+        ``omega`` ``(M, 3)`` with ``omega[:, 2] > 0``, ``quaternion`` ``(M, 4)`` (x, y, z,
+        w), ``torque`` ``(M, 3)`` or one ``(3,)`` for all.
+        """
+        w = np.asarray(omega, dtype=np.float64)
+        if w.ndim != 2 or w.shape[1] != 3:
+            raise ValueError(f"omega must have shape (M, 3), got {w.shape}")
+        if not np.all(w[:, 2] > 0.0):
+            raise ValueError("spin rates in the paper frame must be positive, got minimum "
+                             f"{np.min(w[:, 2])}")
+        count = len(w)
+        rows, finite = self._rectify(np.ascontiguousarray(w),
+                                     _rows(quaternion, 4, count, "quaternion"),
+                                     _rows(torque, 3, count, "torque"))
+        return SegmentBatch(solution=self, rows=rows, finite=finite)
+
+    def _rectify(self, omega: FloatArray, quaternion: FloatArray,
+                 torque: FloatArray) -> tuple[ComplexArray, NDArray[np.bool_]]:
+        plan = self.plan
+        rows = np.empty((len(omega), plan.row_length), dtype=np.complex128)
+        finite = np.empty(len(omega), dtype=np.bool_)
+        kernels.rectify(omega, quaternion, torque, plan.ints, plan.floats, plan.values, rows,
+                        finite)
+        return rows, finite
+
+
+def _state_views(plan: kernels.Plan, rows: ComplexArray) -> tuple[ComplexArray, ComplexArray]:
+    """Views of rows ``(M, L)`` as state ``(M, 4, n_state)`` and time ``(M, 2, n_time)``
+    coefficients."""
+    split = kernels.ROW_STATE + 4 * plan.n_state
+    return (rows[:, kernels.ROW_STATE: split].reshape(-1, 4, plan.n_state),
+            rows[:, split:].reshape(-1, 2, plan.n_time))
 
 
 @dataclass(frozen=True)
@@ -254,6 +303,26 @@ class Segment:
     centre: complex  # s i c
     state_coefficients: ComplexArray  # (4, n_basis): u, z, rho, sigma
     time_coefficients: ComplexArray  # (2, n_basis): T, dT
+    finite: bool = True  # every state coefficient is finite (as computed by rectify)
+    row: ComplexArray | None = field(default=None, repr=False, compare=False)  # (1, L)
+
+    @classmethod
+    def _from_row(cls, solution: CompiledSolution, rows: ComplexArray, finite: bool) -> Segment:
+        """The segment of ``rows`` ``(1, L)`` (its coefficients are views of it)."""
+        plan = solution.plan
+        split = kernels.ROW_STATE + 4 * plan.n_state
+        spin, radius, centre = rows[0, : kernels.ROW_STATE].tolist()
+        return cls(solution=solution, spin=spin.real, radius=radius, centre=centre,
+                   state_coefficients=rows[0, kernels.ROW_STATE: split].reshape(4, plan.n_state),
+                   time_coefficients=rows[0, split:].reshape(2, plan.n_time), finite=finite,
+                   row=rows)
+
+    def _row(self) -> ComplexArray:
+        if self.row is not None:
+            return self.row
+        return np.concatenate([[self.spin, self.radius, self.centre],
+                               self.state_coefficients.ravel(),
+                               self.time_coefficients.ravel()]).astype(np.complex128)[None]
 
     @property
     def nutation_period(self) -> float:
@@ -262,52 +331,130 @@ class Segment:
 
     def tau(self, t: FloatArray) -> FloatArray:
         """Invert t(tau) by Newton iteration on the truncated series, eqs. (28)-(29)."""
-        bc = self.solution.constants
-        target = bc.big_k * self.spin * np.asarray(t, dtype=np.float64)  # tau0 = K Omega t
-        group, coeff = self.solution.time_group, self.time_coefficients
-        if np.all(coeff[0] == 0):
-            return target
-        values = (group.basis(target) @ coeff.T).real
-        excess, slope = values[:, 0] - target, values[:, 1] - 1.0
-        tau = target - excess + slope * excess  # eq. (29): second order in tau(t)
-        for _ in range(_NEWTON_ITERATIONS):
-            values = (group.basis(tau) @ coeff.T).real
-            step = (values[:, 0] - target) / values[:, 1]
-            tau = tau - step
-            if np.max(np.abs(step), initial=0.0) <= 1e-15 * max(1.0, float(np.max(np.abs(tau)))):
-                break
-        return np.asarray(tau, dtype=np.float64)
+        return self.evaluate(t)[2]
 
     def evaluate(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Rates (N, 3), unit quaternions (N, 4; x y z w) and tau (N,) at times t after epoch."""
-        bc = self.solution.constants
-        tau = self.tau(t)
-        values = self.solution.state_group.basis(tau) @ self.state_coefficients.T
-        u, z, rho, sigma = values[:, 0], values[:, 1].real, values[:, 2], values[:, 3]
-        sqrt_k = math.sqrt(bc.k)
-        omega = np.column_stack([self.spin * sqrt_k * u.real, self.spin * u.imag / sqrt_k,
-                                 self.spin * z])
-        q = np.column_stack([rho.imag, sigma.real, sigma.imag, rho.real])
-        q /= np.linalg.norm(q, axis=1)[:, None]
-        return omega, q, tau
+        """Rates (N, 3), unit quaternions (N, 4; x y z w) and tau (N,) at times t after epoch.
+
+        The three are views of one ``(N, 8)`` array (:meth:`evaluate_into`).
+        """
+        times = np.ascontiguousarray(t, dtype=np.float64).reshape(-1)
+        out = np.empty((len(times), 8))
+        self.evaluate_into(times, out)
+        return out[:, :3], out[:, 3:7], out[:, 7]
+
+    def evaluate_into(self, times: FloatArray, out: FloatArray, *, time_offset: float = 0.0,
+                      spin_angle_offset: float | None = None) -> None:
+        """The state at ``times - time_offset`` into ``out`` ``(N, 8)``: rates (3), unit
+        quaternion (4; x, y, z, w) and tau, or, given ``spin_angle_offset``, that plus the
+        spin angle ``tau / K`` (``int w_z dt``, eq. 8). ``times`` and ``out`` must be
+        C-contiguous float64."""
+        if spin_angle_offset is None:
+            angle_offset, divisor = 0.0, 1.0
+        else:
+            angle_offset, divisor = spin_angle_offset, self.solution.constants.big_k
+        plan = self.solution.plan
+        kernels.evaluate(times[None], time_offset, angle_offset, divisor, self._row(),
+                         plan.ints, plan.floats, out[None])
 
     def zeroth_order_transverse(self, tau: FloatArray) -> FloatArray:
         """Magnitude of the zeroth-order transverse rate (rad/s) at tau, eq. (17)."""
-        bc = self.solution.constants
-        u0 = self.radius * np.exp(1j * bc.sign * tau) + self.centre
-        sqrt_k = math.sqrt(bc.k)
-        return np.asarray(self.spin * np.hypot(sqrt_k * u0.real, u0.imag / sqrt_k),
+        grid = np.ascontiguousarray(tau, dtype=np.float64)
+        out = np.empty(grid.shape)
+        kernels.zeroth_order_transverse(grid.reshape(1, -1), self._row(),
+                                        self.solution.plan.floats, out.reshape(1, -1))
+        return out
+
+    def max_zeroth_order_transverse(self, tau_max: float, samples: int) -> float:
+        """The largest :meth:`zeroth_order_transverse` on ``linspace(0, tau_max, samples)``."""
+        out = np.empty(1)
+        kernels.max_zeroth_order_transverse(tau_max, samples, self._row(),
+                                            self.solution.plan.floats, out)
+        return float(out[0])
+
+
+@dataclass(frozen=True)
+class SegmentBatch:
+    """Coefficients of ``M`` states of one body (:meth:`CompiledSolution.rectify_batch`)."""
+
+    solution: CompiledSolution
+    rows: ComplexArray  # (M, L): packed as in attitude_predictor.core.kernels
+    finite: NDArray[np.bool_]  # (M,): every state coefficient is finite
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    @property
+    def spin(self) -> FloatArray:
+        """Omega = w_z(0) of each state, rad/s ``(M,)``."""
+        return np.asarray(self.rows[:, kernels.ROW_SPIN].real, dtype=np.float64)
+
+    @property
+    def state_coefficients(self) -> ComplexArray:
+        """``(M, 4, n_basis)``: u, z, rho, sigma (a view of :attr:`rows`)."""
+        return _state_views(self.solution.plan, self.rows)[0]
+
+    @property
+    def time_coefficients(self) -> ComplexArray:
+        """``(M, 2, n_basis)``: T, dT (a view of :attr:`rows`)."""
+        return _state_views(self.solution.plan, self.rows)[1]
+
+    @property
+    def nutation_period(self) -> FloatArray:
+        """``(M,)`` s."""
+        return np.asarray(2.0 * math.pi / (self.solution.constants.big_k * self.spin),
                           dtype=np.float64)
+
+    def max_zeroth_order_transverse(self, tau_max: float, samples: int) -> FloatArray:
+        """``(M,)``: :meth:`Segment.max_zeroth_order_transverse` of every state."""
+        out = np.empty(len(self))
+        kernels.max_zeroth_order_transverse(tau_max, samples, self.rows,
+                                            self.solution.plan.floats, out)
+        return out
+
+    def segment(self, index: int) -> Segment:
+        """State ``index`` as a :class:`Segment`."""
+        return Segment._from_row(self.solution, self.rows[index: index + 1],
+                                 bool(self.finite[index]))
+
+    def evaluate(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Rates ``(M, N, 3)``, unit quaternions ``(M, N, 4)`` and tau ``(M, N)``, views of
+        one ``(M, N, 8)`` array. ``t`` (s after each epoch) is ``(N,)`` for all states or
+        ``(M, N)``, one row each."""
+        times = self._times(t)
+        out = np.empty((len(self), times.shape[1], 8))
+        self.evaluate_into(times, out)
+        return out[..., :3], out[..., 3:7], out[..., 7]
+
+    def evaluate_into(self, t: ArrayLike, out: FloatArray) -> None:
+        """:meth:`evaluate` into a C-contiguous ``(M, N, 8)`` array: rates (3), quaternion
+        (4; x, y, z, w), tau."""
+        times = self._times(t)
+        if out.shape != (len(self), times.shape[1], 8) or not out.flags.c_contiguous:
+            raise ValueError(f"out must be a C-contiguous ({len(self)}, {times.shape[1]}, 8) "
+                             f"array, got {out.shape}")
+        plan = self.solution.plan
+        kernels.evaluate(times, 0.0, 0.0, 1.0, self.rows, plan.ints, plan.floats, out)
+
+    def _times(self, t: ArrayLike) -> FloatArray:
+        times = np.asarray(t, dtype=np.float64)
+        times = np.ascontiguousarray(times.reshape(1, -1) if times.ndim <= 1 else times)
+        if times.ndim != 2 or times.shape[0] not in (1, len(self)):
+            raise ValueError(f"times must have shape (N,) or ({len(self)}, N), "
+                             f"got {times.shape}")
+        return times
 
 
 @lru_cache(maxsize=64)
 def compile_solution(ix: float, iy: float, iz: float, rate_order: int,
                      attitude_order: int) -> CompiledSolution:
     """Derive and compile the series for a body (paper-frame moments) and orders (cached)."""
-    if rate_order not in range(MAX_RATE_ORDER + 1):
-        raise ValueError(f"rate_order must be 0..{MAX_RATE_ORDER}, got {rate_order}")
-    if attitude_order not in range(MAX_ATTITUDE_ORDER + 1):
-        raise ValueError(f"attitude_order must be 0..{MAX_ATTITUDE_ORDER}, got {attitude_order}")
+    # One order above the public ones is compiled for the truncation-error estimate.
+    if rate_order not in range(MAX_RATE_ORDER + 2):
+        raise ValueError(f"rate_order must be 0..{MAX_RATE_ORDER + 1}, got {rate_order}")
+    if attitude_order not in range(MAX_ATTITUDE_ORDER + 2):
+        raise ValueError(
+            f"attitude_order must be 0..{MAX_ATTITUDE_ORDER + 1}, got {attitude_order}")
     bc = body_constants(ix, iy, iz)
     series = derive_series(bc, rate_order, attitude_order)
     monomials: dict[ep.Monomial, int] = {}
@@ -316,11 +463,18 @@ def compile_solution(ix: float, iy: float, iz: float, rate_order: int,
             for m in poly:
                 monomials.setdefault(m, len(monomials))
     exponents = np.array(list(monomials), dtype=np.int64).reshape(len(monomials), len(ep.SYMBOLS))
+    state = _group([series[k] for k in ("u", "z", "rho", "sigma")], monomials, bc.w)
+    time = _group([series["T"], series["dT"]], monomials, bc.w)
     return CompiledSolution(
         constants=bc,
         rate_order=rate_order,
         attitude_order=attitude_order,
         exponents=exponents,
-        state_group=_group([series[k] for k in ("u", "z", "rho", "sigma")], monomials, bc.w),
-        time_group=_group([series["T"], series["dT"]], monomials, bc.w),
+        state_group=state,
+        time_group=time,
+        plan=kernels.pack_plan(
+            time_table=time.table, state_table=state.table, time_matrix=time.matrix,
+            state_matrix=state.matrix, exponents=exponents,
+            constants=np.array([bc.big_k, bc.k, bc.w, bc.sign, bc.ix, bc.iy, bc.iz]),
+            newton_iterations=_NEWTON_ITERATIONS),
     )

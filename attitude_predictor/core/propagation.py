@@ -6,20 +6,27 @@ A propagation splits the horizon at every torque switch and, inside each
 constant-torque piece, restarts ("rectifies", Sec. 2.2) the perturbation solution
 from its own predicted state every ``rectify_interval`` seconds. Each segment is
 checked for validity; an invalid one is integrated numerically instead.
+
+The chain works in the paper frame on one ``(N, 8)`` array (rates, quaternion, spin
+angle) that each perturbation segment fills in place; one compiled loop maps it to
+the body frame at the end. The paper frame of each spin axis and sign is built once
+per :class:`Propagator`, so a call costs little more than its compiled loops.
 """
 
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from attitude_predictor.core import kernels, reference
 from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core import reference
 from attitude_predictor.core.perturbation import (
     MAX_ATTITUDE_ORDER,
     MAX_RATE_ORDER,
@@ -86,6 +93,13 @@ class PropagationResult:
     over the segment above ``eps_max``, spin not positive, ``K`` too small) and was
     integrated numerically. ``method_used`` is ``"perturbation"``, ``"numerical"``
     or ``"mixed"``.
+
+    ``rate_error_estimate`` (rad/s) and ``attitude_error_estimate`` (rad), per point:
+    the size of the first neglected order, i.e. the difference to the solution one
+    order higher (rates and attitude) rectified from the same states, accumulated over
+    the segments before (a restart inherits the error of the state it starts from);
+    zero on numerical segments. ``None`` when the propagator was built with
+    ``error_estimate=False``.
     """
 
     times: FloatArray
@@ -99,6 +113,8 @@ class PropagationResult:
     spin_angle: FloatArray
     angular_acceleration: FloatArray
     segments: tuple[SegmentReport, ...]
+    rate_error_estimate: FloatArray | None = None
+    attitude_error_estimate: FloatArray | None = None
 
 
 def _vector(value: ArrayLike, name: str) -> FloatArray:
@@ -108,9 +124,24 @@ def _vector(value: ArrayLike, name: str) -> FloatArray:
         raise ValueError(f"{name} must be 3 numbers, got {value!r}") from exc
     if arr.shape != (3,):
         raise ValueError(f"{name} must be 3 numbers, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    x, y, z = arr.tolist()
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         raise ValueError(f"{name} must be finite, got {arr.tolist()}")
     return arr
+
+
+def _unit_quaternion(q: ArrayLike, name: str) -> FloatArray:
+    """:func:`quaternion.as_unit`, with the common case (4 numbers near unit norm) fast."""
+    try:
+        arr = np.asarray(q, dtype=np.float64)
+    except (TypeError, ValueError):
+        arr = None  # as_unit raises
+    if arr is not None and arr.shape == (4,):
+        x, y, z, w = arr.tolist()
+        norm = math.sqrt(x * x + y * y + z * z + w * w)
+        if abs(norm - 1.0) <= _UNIT_TOLERANCE:  # False for a non-finite component
+            return np.array((x / norm, y / norm, z / norm, w / norm))
+    return quat.as_unit(q, name=name, tolerance=_UNIT_TOLERANCE)
 
 
 def normalize_schedule(torque: ArrayLike | Sequence[tuple[float, ArrayLike]]) -> TorqueSchedule:
@@ -155,16 +186,18 @@ def normalize_schedule(torque: ArrayLike | Sequence[tuple[float, ArrayLike]]) ->
 
 def _times(times: ArrayLike) -> FloatArray:
     try:
-        arr = np.atleast_1d(np.asarray(times, dtype=np.float64))
+        arr = np.asarray(times, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"times must be numbers, got {times!r}") from exc
+    arr = np.ascontiguousarray(arr if arr.ndim == 1 else np.atleast_1d(arr))
     if arr.ndim != 1 or arr.size == 0:
         raise ValueError(f"times must be a non-empty 1-D sequence, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    problem = kernels.check_times(arr)
+    if problem == 1:
         raise ValueError("times must be finite")
-    if arr[0] < 0.0:
+    if problem == 2:
         raise ValueError(f"times are seconds after the epoch and must be >= 0, got {arr[0]}")
-    if np.any(np.diff(arr) < 0.0):
+    if problem == 3:
         raise ValueError("times must be non-decreasing")
     return arr
 
@@ -187,6 +220,30 @@ def _check_orders(rate_order: int, attitude_order: int) -> None:
             raise ValueError(f"{name} must be an integer 0..{top}, got {value!r}")
 
 
+_UNIT_TOLERANCE = 1e-6  # as quaternion.as_unit
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """A paper frame with what a propagation needs of it, built once per spin axis/sign."""
+
+    frame: PaperFrame
+    compiled: CompiledSolution | None  # None: K = 0, intermediate axis or numerical method
+    to_paper: FloatArray  # (4, 4): q_paper = to_paper @ q_body = q_body (x) frame quaternion
+    packed: FloatArray  # (16,): the frame as kernels.body_frame takes it
+    spin_axis_body: FloatArray  # (3,)
+
+    @classmethod
+    def build(cls, frame: PaperFrame, compiled: CompiledSolution | None) -> _Frame:
+        fx, fy, fz, fw = frame.quaternion.tolist()
+        to_paper = np.array([[fw, fz, -fy, fx], [-fz, fw, fx, fy], [fy, -fx, fw, fz],
+                             [-fx, -fy, -fz, fw]])
+        return cls(frame=frame, compiled=compiled, to_paper=to_paper,
+                   packed=kernels.pack_frame(frame.matrix, np.array([fx, fy, fz, fw]),
+                                             frame.moments),
+                   spin_axis_body=frame.spin_axis_body)
+
+
 class Propagator:
     """A validated body and settings; :meth:`propagate` runs one propagation.
 
@@ -206,6 +263,7 @@ class Propagator:
         spin_axis: str | None = None,
         eps_max: float = 0.2,
         max_steps: int = reference.DEFAULT_MAX_STEPS,
+        error_estimate: bool = True,
     ) -> None:
         if not (isinstance(method, str) and method in METHODS):
             raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
@@ -225,6 +283,11 @@ class Propagator:
         self.spin_axis = None if spin_axis == "auto" else spin_axis
         self.eps_max = _positive(eps_max, "eps_max", "a finite number > 0", allow_inf=False)
         self.max_steps = max_steps
+        self.error_estimate = bool(error_estimate)
+        self._frames: dict[tuple[int, bool, str, int, int], _Frame] = {}
+        # the principal spin axis when spin_axis names one (as RigidBody.spin_index)
+        self._fixed_spin_index = (None if self.spin_axis is None
+                                  else self.body.spin_index(np.zeros(3), self.spin_axis))
 
     def frame_for(self, omega0: ArrayLike) -> PaperFrame:
         return self.body.frame_for(_vector(omega0, "omega0"), self.spin_axis)
@@ -251,20 +314,41 @@ class Propagator:
     ) -> PropagationResult:
         """Propagate the state ``(omega0, q0)`` at the epoch to ``times`` s after it."""
         w0 = _vector(omega0, "omega0")
-        q_start = quat.as_unit(q0, name="q0")
+        q_start = _unit_quaternion(q0, "q0")
         schedule = normalize_schedule(torque)
         t = _times(times)
-        frame = self.body.frame_for(w0, self.spin_axis)
+        entry = self._frame(w0)
+        frame = entry.frame
+        starts = [s for s, _ in schedule]
+        torques_p = np.array([v for _, v in schedule]) @ frame.matrix  # (pieces, 3)
+        schedule_p = list(zip(starts, torques_p, strict=True))
         if self.method == "numerical":
-            return self._numerical(frame, w0, q_start, schedule, t)
-        compiled = self.compiled(frame)
-        w_p = frame.vector_to_paper(w0)
-        q_p = frame.quaternion_to_paper(q_start)
-        schedule_p = [(s, frame.vector_to_paper(v)) for s, v in schedule]
-        w_out, q_out, angle, segments = self._chain(frame, compiled, w_p, q_p, schedule_p, t)
-        return self._result(frame, t, w_out, q_out, angle, schedule, segments)
+            return self._numerical(entry, w0, q_start, schedule_p, t, torques_p)
+        # self.compiled raises the error of a spin about the intermediate axis
+        compiled = self.compiled(frame) if frame.spin_kind == "intermediate" else entry.compiled
+        paper, segments, estimate = self._chain(frame, compiled, w0 @ frame.matrix,
+                                                entry.to_paper @ q_start, schedule_p, t)
+        return self._result(entry, t, paper, np.array(starts), torques_p, segments,
+                            estimate=estimate)
 
     # --- internals -------------------------------------------------------------------------
+
+    def _frame(self, w0: FloatArray) -> _Frame:
+        """The paper frame for a state (as :meth:`RigidBody.frame_for`), cached."""
+        principal = (w0 @ self.body.axes).tolist()  # as RigidBody.spin_index, frame_for
+        index = self._fixed_spin_index
+        if index is None:
+            magnitudes = [abs(v) for v in principal]
+            index = magnitudes.index(max(magnitudes))
+        positive = principal[index] >= 0.0
+        key = (index, positive, self.method, self.rate_order, self.attitude_order)
+        entry = self._frames.get(key)
+        if entry is None:
+            frame = self.body.paper_frame(index, 1.0 if positive else -1.0)
+            compiled = (None if self.method == "numerical" or frame.spin_kind == "intermediate"
+                        else self.compiled(frame))
+            entry = self._frames[key] = _Frame.build(frame, compiled)
+        return entry
 
     def _chain(
         self,
@@ -274,14 +358,18 @@ class Propagator:
         q: FloatArray,
         schedule: TorqueSchedule,
         t: FloatArray,
-    ) -> tuple[FloatArray, FloatArray, FloatArray, list[SegmentReport]]:
+    ) -> tuple[FloatArray, list[SegmentReport], FloatArray | None]:
+        """Paper-frame states ``(N, 8)``: rates, quaternion, spin angle; the segments; and
+        the error estimate ``(N, 2)`` (rates rad/s, attitude rad) or None."""
         n = len(t)
-        w_out, q_out, angle_out = np.empty((n, 3)), np.empty((n, 4)), np.empty(n)
+        paper = np.empty((n, 8))
+        higher = self._higher(compiled) if self.error_estimate else None
+        estimate = np.zeros((n, 2)) if self.error_estimate else None
+        inherited = np.zeros(2)  # estimate at the start of the segment
         t_end = float(t[-1])
-        tensor = np.diag(frame.moments)
         segments: list[SegmentReport] = []
         budget = self.max_steps
-        start, angle, piece = 0.0, 0.0, 0
+        start, angle, piece, lower = 0.0, 0.0, 0, 0
         while True:
             while piece + 1 < len(schedule) and schedule[piece + 1][0] <= start:
                 piece += 1
@@ -298,74 +386,117 @@ class Propagator:
                             else self.rectify_interval)
                 stop = min(start + interval, limit)
                 tau_end = compiled.constants.big_k * segment.spin * (stop - start)
-                grid = np.linspace(0.0, min(tau_end, 2.0 * math.pi), _EPS_SAMPLES)
-                eps = float(np.max(segment.zeroth_order_transverse(grid))) / segment.spin
+                eps = segment.max_zeroth_order_transverse(
+                    min(tau_end, 2.0 * math.pi), _EPS_SAMPLES) / segment.spin
                 # The axial torque's relative spin change over the segment, |Tz| dt/(Iz Omega)
                 # = |zeta| tau_end of eqs. (11), (20): the other small quantity of the
                 # expansion; eps (transverse) does not see it.
                 axial = abs(float(torque[2])) * (stop - start) / (
                     compiled.constants.iz * segment.spin)
-                if not (eps <= self.eps_max and axial <= self.eps_max
-                        and np.all(np.isfinite(segment.state_coefficients))):
+                if not (eps <= self.eps_max and axial <= self.eps_max and segment.finite):
                     segment, stop = None, limit
             final = stop >= t_end
-            upper = np.searchsorted(t, stop, side="right" if final else "left")
-            lower = np.searchsorted(t, start, side="left")
-            local = np.append(t[lower:upper] - start, stop - start)
+            # rows [lower, upper) lie in [start, stop) (the last segment: [start, stop])
+            upper = n if final else int(np.searchsorted(t, stop, side="left"))
+            rows = paper[lower:upper]
             if segment is not None:
-                w_seg, q_seg, tau = segment.evaluate(local)
-                a_seg = tau / compiled.constants.big_k if compiled else tau  # int w_z dt, eq. (8)
+                start_w, start_q = w, q
+                segment.evaluate_into(t[lower:upper], rows, time_offset=start,
+                                      spin_angle_offset=angle)
+                end = np.empty((1, 8))
+                if not final or estimate is not None:
+                    segment.evaluate_into(np.array([stop]), end, time_offset=start,
+                                          spin_angle_offset=angle)
+                if estimate is not None and higher is not None:
+                    inherited = self._estimate(higher, start_w, start_q, torque, start,
+                                               t[lower:upper], rows, stop, end,
+                                               estimate[lower:upper], inherited)
+                if not final:
+                    w, q, angle = end[0, :3], end[0, 3:7], float(end[0, 7])
                 method: Method = "perturbation"
             else:
-                sol = reference.integrate_segment(tensor, w, q, torque, stop - start, local,
-                                                  max_steps=budget)
+                local = np.append(t[lower:upper] - start, stop - start)
+                sol = reference.integrate_segment(np.diag(frame.moments), w, q, torque,
+                                                  stop - start, local, max_steps=budget)
                 budget -= sol.steps
-                w_seg, q_seg, a_seg = sol.omega, sol.quaternion, sol.rate_integral[:, 2]
+                rows[:, :3], rows[:, 3:7] = sol.omega[:-1], sol.quaternion[:-1]
+                rows[:, 7] = angle + sol.rate_integral[:-1, 2]
+                w, q = sol.omega[-1], sol.quaternion[-1]
+                angle += float(sol.rate_integral[-1, 2])
+                if estimate is not None:
+                    estimate[lower:upper] = inherited  # the reference adds ~rtol only
                 method = "numerical"
-            w_out[lower:upper], q_out[lower:upper] = w_seg[:-1], q_seg[:-1]
-            angle_out[lower:upper] = angle + a_seg[:-1]
             segments.append(SegmentReport(start=start, end=stop, method=method, eps=eps,
                                           axial_spin_change=axial))
             if len(segments) > _MAX_SEGMENTS:
                 raise ValueError(f"propagation needs more than {_MAX_SEGMENTS} segments: "
                                  "horizon too long for the rectify_interval")
-            w, q, angle, start = w_seg[-1], q_seg[-1], angle + float(a_seg[-1]), stop
+            start, lower = stop, upper
             if final:
-                return w_out, q_out, angle_out, segments
+                return paper, segments, estimate
 
-    def _numerical(self, frame: PaperFrame, w0: FloatArray, q0: FloatArray,
-                   schedule: TorqueSchedule, t: FloatArray) -> PropagationResult:
-        sol = reference.integrate(
-            np.diag(frame.moments), frame.vector_to_paper(w0), frame.quaternion_to_paper(q0),
-            [(s, frame.vector_to_paper(v)) for s, v in schedule], t, max_steps=self.max_steps)
+    def _higher(self, compiled: CompiledSolution | None) -> CompiledSolution | None:
+        """The solution one order higher in rates and attitude (the estimate's reference)."""
+        if compiled is None:
+            return None
+        bc = compiled.constants
+        return compile_solution(bc.ix, bc.iy, bc.iz, compiled.rate_order + 1,
+                                compiled.attitude_order + 1)
+
+    @staticmethod
+    def _estimate(higher: CompiledSolution, w: FloatArray, q: FloatArray, torque: FloatArray,
+                  start: float, times: FloatArray, rows: FloatArray, stop: float,
+                  end: FloatArray, out: FloatArray, inherited: FloatArray) -> FloatArray:
+        """Fill ``out`` (rows, 2) with the estimate on one segment; return it at the end."""
+        segment = higher.rectify(w, q, torque)
+        both = np.empty((len(times) + 1, 8))
+        segment.evaluate_into(np.ascontiguousarray(np.append(times, stop)), both,
+                              time_offset=start)
+        lower_order = np.vstack([rows[:, :7], end[:, :7]])
+        local = np.column_stack([
+            np.linalg.norm(both[:, :3] - lower_order[:, :3], axis=1),
+            quat.angle_between(both[:, 3:7], lower_order[:, 3:7]),
+        ])
+        out[:] = inherited + local[:-1]
+        return np.asarray(inherited + local[-1], dtype=np.float64)
+
+    def _numerical(self, entry: _Frame, w0: FloatArray, q0: FloatArray,
+                   schedule: TorqueSchedule, t: FloatArray,
+                   torques: FloatArray) -> PropagationResult:
+        frame = entry.frame
+        sol = reference.integrate(np.diag(frame.moments), w0 @ frame.matrix,
+                                  entry.to_paper @ q0, schedule, t, max_steps=self.max_steps)
         spin = sol.omega[:, 2]
         transverse = np.hypot(sol.omega[:, 0], sol.omega[:, 1])
         positive = spin > 0.0
         ratio = np.full(len(t), math.inf)
         ratio[positive] = transverse[positive] / spin[positive]
         eps = float(np.max(ratio))
-        return self._result(frame, t, sol.omega, sol.quaternion, sol.rate_integral[:, 2],
-                            schedule, [SegmentReport(0.0, float(t[-1]), "numerical", eps)],
-                            valid=True)
+        paper = np.column_stack([sol.omega, sol.quaternion, sol.rate_integral[:, 2]])
+        return self._result(entry, t, paper, np.array([s for s, _ in schedule]), torques,
+                            [SegmentReport(0.0, float(t[-1]), "numerical", eps)], valid=True,
+                            estimate=np.zeros((len(t), 2)) if self.error_estimate else None)
 
     def _result(
         self,
-        frame: PaperFrame,
+        entry: _Frame,
         t: FloatArray,
-        w_p: FloatArray,
-        q_p: FloatArray,
-        angle: FloatArray,
-        schedule: TorqueSchedule,
+        paper: FloatArray,
+        starts: FloatArray,
+        torques: FloatArray,
         segments: list[SegmentReport],
         *,
         eps: float | None = None,
         valid: bool | None = None,
+        estimate: FloatArray | None = None,
     ) -> PropagationResult:
-        omega = frame.vector_from_paper(w_p)
-        q_body = quat.normalize(frame.quaternion_from_paper(q_p))
-        starts = np.array([s for s, _ in schedule])
-        index = np.searchsorted(starts, t, side="right") - 1
-        torques = np.array([v for _, v in schedule])[index]
+        """The result from paper-frame states ``(N, 8)`` and the paper-frame schedule
+        (``starts`` ``(P,)``, ``torques`` ``(P, 3)``)."""
+        n = len(t)
+        omega, q_body, acceleration = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3))
+        if not kernels.body_frame(paper, t, starts, torques, entry.packed, omega, q_body,
+                                  acceleration):
+            raise quat.QuaternionError("cannot normalise a zero or non-finite quaternion")
         methods = {s.method for s in segments}
         return PropagationResult(
             times=t,
@@ -374,13 +505,14 @@ class Propagator:
             eps=max(s.eps for s in segments) if eps is None else eps,
             valid=(methods == {"perturbation"}) if valid is None else valid,
             method_used=methods.pop() if len(methods) == 1 else "mixed",
-            spin_axis=frame.spin_axis_body,
-            spin_rate=np.asarray(w_p[:, 2], dtype=np.float64),
-            spin_angle=angle,
-            angular_acceleration=self.body.angular_acceleration(omega, torques),
+            spin_axis=entry.spin_axis_body,
+            spin_rate=paper[:, 2],
+            spin_angle=paper[:, 7],
+            angular_acceleration=acceleration,
             segments=tuple(segments),
+            rate_error_estimate=None if estimate is None else estimate[:, 0],
+            attitude_error_estimate=None if estimate is None else estimate[:, 1],
         )
-
 
 def propagate(
     inertia: ArrayLike,
@@ -412,7 +544,37 @@ def propagate(
     ``IntermediateAxisSpinError``) for bad input, ``StepBudgetExceeded`` if the
     numerical propagator runs away.
     """
-    return Propagator(
-        inertia, method=method, rate_order=rate_order, attitude_order=attitude_order,
-        rectify_interval=rectify_interval, spin_axis=spin_axis, eps_max=eps_max,
-    ).propagate(omega0, q0, torque, times)
+    settings = {"method": method, "rate_order": rate_order, "attitude_order": attitude_order,
+                "rectify_interval": rectify_interval, "spin_axis": spin_axis,
+                "eps_max": eps_max}
+    return _propagator(inertia, settings).propagate(omega0, q0, torque, times)
+
+
+_PROPAGATORS: OrderedDict[tuple[object, ...], Propagator] = OrderedDict()
+_PROPAGATORS_KEPT = 32
+_PROPAGATORS_LOCK = threading.Lock()
+
+
+def _propagator(inertia: ArrayLike, settings: dict[str, Any]) -> Propagator:
+    """A :class:`Propagator` for these arguments: the last few are kept (building one,
+    and its frames, costs more than a propagation). Keyed by value and type, so that
+    anything the constructor would refuse is refused again."""
+    try:
+        tensor = np.asarray(inertia, dtype=np.float64)
+        key: tuple[object, ...] | None = (tensor.shape, tensor.tobytes(), *(
+            (name, type(value), value) for name, value in settings.items()))
+        hash(key)
+    except (TypeError, ValueError):
+        key = None  # the constructor says what is wrong
+    if key is not None:
+        with _PROPAGATORS_LOCK:
+            if key in _PROPAGATORS:
+                _PROPAGATORS.move_to_end(key)
+                return _PROPAGATORS[key]
+    propagator = Propagator(inertia, **settings)
+    if key is not None:
+        with _PROPAGATORS_LOCK:
+            _PROPAGATORS[key] = propagator
+            while len(_PROPAGATORS) > _PROPAGATORS_KEPT:
+                _PROPAGATORS.popitem(last=False)
+    return propagator

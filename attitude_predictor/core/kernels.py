@@ -1,0 +1,584 @@
+"""Compiled loops of the run-time path (numba, machine code cached on disk).
+
+The perturbation series of one body is a set of coefficients over a small basis
+``tau**n exp(i (a + b w) tau)`` (:mod:`attitude_predictor.core.perturbation`). At run
+time only numbers flow, through these loops; each takes many states at once (one
+state is a batch of one, so there is one path):
+
+- :func:`rectify`: states -> monomials of the symbols (R, Rc, c, cc, zeta, A, B; eqs.
+  5, 10-12, 17, 37) -> coefficients, one sparse matrix product;
+- :func:`evaluate`: times -> tau by Newton iteration from eq. (29) (stopped when the
+  next step, from the curvature of t(tau), would be below the tolerance: usually one
+  step), then the basis at tau (two complex exponentials per point, every other term by
+  multiplication), the coefficients combined over each output's own terms, and the paper
+  variables turned into rates and a unit quaternion (eqs. 5, 30). The points go in
+  blocks, every step a loop over a block's points that the compiler vectorises (cos and
+  sin included: :func:`_sincos`);
+- :func:`zeroth_order_transverse`: the validity measure of eq. (17);
+- :func:`body_frame`: paper-frame states to the user's body frame, with Euler's
+  equations for the angular acceleration.
+
+Everything a compiled solution holds for the loops is packed by :func:`pack_plan` into
+one :class:`Plan` (three arrays), and every segment's numbers into one complex row
+(:data:`ROW_SPIN`, ...), so that a call passes few arguments: the dispatcher's cost
+grows with their number and is a large part of a 100-point forecast.
+
+Plan layout. ``ints``: a header of :data:`_HEADER` entries ``(n_time, n_state, n_mono,
+n_symbols, nnz, newton_iterations, 0, 0)``, then the time basis table ``(3, n_time)``
+and the state basis table ``(3, n_state)`` (rows ``n, a, b``), the number of terms of
+each of the 4 state outputs ``(4,)`` and their basis indices ``(4, n_state)``, the
+monomial exponents ``(n_mono, n_symbols)``, and the CSR index arrays (``n_rows + 1``,
+``nnz``) of the matrix from monomials to a row's coefficients. ``floats``: ``(K, k, w,
+sign, Ix, Iy, Iz)``. ``values``: the CSR values.
+
+Row layout (complex, one per segment): ``spin`` (real part), ``R``, ``s i c``, then the
+state coefficients ``(4, n_state)`` (u, z, rho, sigma) and the time coefficients
+``(2, n_time)`` (``K Omega t(tau)`` and its derivative).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, TypeVar, cast
+
+import numba
+import numpy as np
+from numba.extending import register_jitable
+from numpy.typing import NDArray
+
+__all__ = [
+    "NEWTON_TOLERANCE",
+    "ROW_CENTRE",
+    "ROW_RADIUS",
+    "ROW_SPIN",
+    "ROW_STATE",
+    "Plan",
+    "basis",
+    "body_frame",
+    "check_times",
+    "evaluate",
+    "max_zeroth_order_transverse",
+    "pack_frame",
+    "pack_plan",
+    "rectify",
+    "zeroth_order_transverse",
+]
+
+FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+ROW_SPIN, ROW_RADIUS, ROW_CENTRE, ROW_STATE = 0, 1, 2, 3
+_HEADER = 8
+_K, _ASYMMETRY, _W, _SIGN, _IX, _IY, _IZ = range(7)
+# The Newton iteration stops when every step is below this fraction of max(1, |tau|).
+NEWTON_TOLERANCE = 1e-15
+# Points per block of the evaluation loops (their scratch rows stay in the L1 cache).
+_BLOCK = 128
+# Above this a Newton update's exp(i d) is computed directly, below by its Taylor series.
+_TAYLOR_LIMIT = 2.0**-10
+
+
+def _jit(function: _F) -> _F:
+    """A compiled loop, its machine code cached next to this file."""
+    return cast(_F, numba.njit(cache=True, nogil=True, error_model="numpy")(function))
+
+
+def _inline(function: _F) -> _F:
+    """A helper of the loops, inlined into them (numba only: not callable from Python)."""
+    inlined: _F = register_jitable(inline="always")(function)
+    return inlined
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A compiled solution's constant arrays for the loops (layout: module docstring)."""
+
+    ints: IntArray
+    floats: FloatArray
+    values: ComplexArray
+    n_time: int
+    n_state: int
+
+    @property
+    def row_length(self) -> int:
+        return ROW_STATE + 4 * self.n_state + 2 * self.n_time
+
+
+def pack_plan(*, time_table: IntArray, state_table: IntArray, time_matrix: ComplexArray,
+              state_matrix: ComplexArray, exponents: IntArray, constants: FloatArray,
+              newton_iterations: int) -> Plan:
+    """Pack the basis tables, the monomial-to-coefficient matrices (state rows first, as
+    in a row) and ``constants`` ``(K, k, w, sign, Ix, Iy, Iz)`` into a :class:`Plan`."""
+    n_time, n_state = time_table.shape[1], state_table.shape[1]
+    n_mono, n_symbols = exponents.shape
+    outputs = state_matrix.reshape(4, n_state, n_mono)
+    support = np.zeros((4, n_state), dtype=np.int64)
+    counts = np.zeros(4, dtype=np.int64)
+    for o in range(4):
+        used = np.flatnonzero(np.any(outputs[o] != 0.0, axis=1))
+        counts[o] = len(used)
+        support[o, : len(used)] = used
+    matrix = np.vstack([state_matrix, time_matrix])
+    rows, columns = np.nonzero(matrix)
+    indptr = np.searchsorted(rows, np.arange(matrix.shape[0] + 1))
+    header = [n_time, n_state, n_mono, n_symbols, len(columns), newton_iterations, 0, 0]
+    ints = np.concatenate([np.array(header), time_table.ravel(), state_table.ravel(), counts,
+                           support.ravel(), exponents.ravel(), indptr, columns])
+    return Plan(ints=np.ascontiguousarray(ints, dtype=np.int64),
+                floats=np.ascontiguousarray(constants, dtype=np.float64),
+                values=np.ascontiguousarray(matrix[rows, columns], dtype=np.complex128),
+                n_time=n_time, n_state=n_state)
+
+
+@_inline
+def _unpack(ints: IntArray) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray, IntArray,
+                                     IntArray]:
+    """Views of the plan's int arrays (layout: module docstring)."""
+    n_time, n_state, n_mono, n_symbols, nnz = ints[0], ints[1], ints[2], ints[3], ints[4]
+    i = _HEADER
+    time_table = ints[i: i + 3 * n_time].reshape(3, n_time)
+    i += 3 * n_time
+    state_table = ints[i: i + 3 * n_state].reshape(3, n_state)
+    i += 3 * n_state
+    counts = ints[i: i + 4]
+    i += 4
+    support = ints[i: i + 4 * n_state].reshape(4, n_state)
+    i += 4 * n_state
+    exponents = ints[i: i + n_mono * n_symbols].reshape(n_mono, n_symbols)
+    i += n_mono * n_symbols
+    n_rows = 4 * n_state + 2 * n_time
+    indptr = ints[i: i + n_rows + 1]
+    i += n_rows + 1
+    columns = ints[i: i + nnz]
+    return time_table, state_table, counts, support, exponents, indptr, columns
+
+
+@_inline
+def _fill(out: ComplexArray, low: int, base: complex) -> None:
+    """``out[j] = base**(low + j)`` for ``low <= 0`` (``|base| = 1``: inverse = conjugate)."""
+    out[-low] = 1.0
+    for j in range(-low + 1, out.shape[0]):
+        out[j] = out[j - 1] * base
+    inverse = base.conjugate()
+    for j in range(-low - 1, -1, -1):
+        out[j] = out[j + 1] * inverse
+
+
+# cos and sin by Cody-Waite reduction modulo pi/4 and the Cephes polynomials (about 1 ulp
+# for |x| < _SINCOS_LIMIT; libm beyond): a loop of them vectorises, unlike libm calls.
+_PI4_1, _PI4_2, _PI4_3 = 7.85398125648498535156e-1, 3.77489470793079817668e-8, \
+    2.69515142907905952645e-15
+_SINCOS_LIMIT = 2.0**28
+
+
+@_inline
+def _sincos(x: float) -> tuple[float, float]:
+    """``(cos x, sin x)`` for |x| < _SINCOS_LIMIT, without branches (so loops vectorise)."""
+    ax = abs(x)
+    y = math.floor(ax * (4.0 / math.pi))
+    j = int(y)
+    odd = j & 1  # to the even octant above: reduce to [-pi/4, pi/4]
+    j += odd
+    y += odd
+    z = ((ax - y * _PI4_1) - y * _PI4_2) - y * _PI4_3
+    zz = z * z
+    s = z + z * zz * (((((1.58962301576546568060e-10 * zz - 2.50507477628578072866e-8) * zz
+                         + 2.75573136213857245213e-6) * zz - 1.98412698295895385996e-4) * zz
+                       + 8.33333333332211858878e-3) * zz - 1.66666666666666307295e-1)
+    c = 1.0 - 0.5 * zz + zz * zz * (((((-1.13585365213876817300e-11 * zz
+                                        + 2.08757008419747316778e-9) * zz
+                                       - 2.75573141792967388112e-7) * zz
+                                      + 2.48015872888517045348e-5) * zz
+                                     - 1.38888888888730564116e-3) * zz
+                                    + 4.16666666666665929218e-2)
+    # octant 0: (c, s); 2: (-s, c); 4: (-c, -s); 6: (s, -c)
+    swap = float((j >> 1) & 1)
+    sign = 1.0 - 2.0 * float((j >> 2) & 1)
+    return sign * (c - swap * (c + s)), sign * math.copysign(1.0, x) * (s + swap * (c - s))
+
+
+@_jit
+def _sincos_block(x: FloatArray, scale: float, cos_out: FloatArray, sin_out: FloatArray,
+                  count: int) -> None:
+    """``cos(scale x[i])``, ``sin(scale x[i])`` for ``i < count`` (vectorised)."""
+    far = 0
+    for i in range(count):
+        cos_out[i], sin_out[i] = _sincos(scale * x[i])
+        far += abs(scale * x[i]) >= _SINCOS_LIMIT
+    if far:
+        for i in range(count):
+            if abs(scale * x[i]) >= _SINCOS_LIMIT:
+                cos_out[i], sin_out[i] = math.cos(scale * x[i]), math.sin(scale * x[i])
+
+
+@_inline
+def _span(row: IntArray) -> tuple[int, int]:
+    """``(low, high)`` of an exponent row, widened to include 0."""
+    return min(0, row.min()), max(0, row.max())
+
+
+@_jit
+def basis(tau: FloatArray, w: float, table: IntArray, out: ComplexArray) -> None:
+    """``out[i, k] = tau[i]**n_k exp(i (a_k + b_k w) tau[i])`` for a table ``(3, n)``."""
+    a_low, a_high = _span(table[1])
+    b_low, b_high = _span(table[2])
+    e1 = np.empty(a_high - a_low + 1, dtype=np.complex128)  # exp(i tau)**a
+    e2 = np.empty(b_high - b_low + 1, dtype=np.complex128)  # exp(i w tau)**b
+    for i in range(tau.shape[0]):
+        x = tau[i]
+        _fill(e1, a_low, complex(math.cos(x), math.sin(x)))
+        _fill(e2, b_low, complex(math.cos(w * x), math.sin(w * x)))
+        for k in range(table.shape[1]):
+            out[i, k] = x ** table[0, k] * e1[table[1, k] - a_low] * e2[table[2, k] - b_low]
+
+
+@_jit
+def rectify(omega: FloatArray, quaternion: FloatArray, torque: FloatArray, ints: IntArray,
+            floats: FloatArray, values: ComplexArray, rows: ComplexArray,
+            finite: BoolArray) -> None:
+    """Rows of ``M`` states: ``omega (M, 3)`` (``omega[:, 2] > 0``), ``quaternion (M, 4)``
+    (x, y, z, w) and ``torque (M, 3)``, paper frame. ``finite[m]``: every state
+    coefficient of row ``m`` is finite."""
+    _, state_table, _, _, exponents, indptr, columns = _unpack(ints)
+    n_state_rows = 4 * state_table.shape[1]
+    n_mono, n_symbols = exponents.shape
+    big_k, sqrt_k, sign = floats[_K], math.sqrt(floats[_ASYMMETRY]), floats[_SIGN]
+    ix, iy, iz = floats[_IX], floats[_IY], floats[_IZ]
+    symbols = np.empty(n_symbols, dtype=np.complex128)
+    monomials = np.empty(n_mono, dtype=np.complex128)
+    for m in range(omega.shape[0]):
+        spin = omega[m, 2]
+        scale = big_k * spin * spin
+        u0 = complex(omega[m, 0] / (spin * sqrt_k), omega[m, 1] * sqrt_k / spin)  # eq. (5)
+        c = complex(torque[m, 0] / (scale * ix * sqrt_k),
+                    torque[m, 1] * sqrt_k / (scale * iy))  # eq. (10)
+        centre = sign * 1j * c
+        radius = u0 - centre  # eq. (17)
+        rows[m, ROW_SPIN] = spin
+        rows[m, ROW_RADIUS] = radius
+        rows[m, ROW_CENTRE] = centre
+        symbols[0] = radius
+        symbols[1] = radius.conjugate()
+        symbols[2] = c
+        symbols[3] = c.conjugate()
+        symbols[4] = torque[m, 2] / (scale * iz)  # zeta, eqs. (10)-(12)
+        symbols[5] = complex(quaternion[m, 3], quaternion[m, 0])  # A = alpha + i beta
+        symbols[6] = complex(quaternion[m, 1], quaternion[m, 2])  # B = gamma + i delta
+        for j in range(n_mono):
+            value = 1.0 + 0.0j
+            for s in range(n_symbols):
+                for _ in range(exponents[j, s]):
+                    value = value * symbols[s]
+            monomials[j] = value
+        ok = True
+        for r in range(indptr.shape[0] - 1):
+            total = 0.0j
+            for p in range(indptr[r], indptr[r + 1]):
+                total += values[p] * monomials[columns[p]]
+            rows[m, ROW_STATE + r] = total
+            if r < n_state_rows:
+                ok = ok and math.isfinite(total.real) and math.isfinite(total.imag)
+        finite[m] = ok
+
+
+@_inline
+def _block_powers(low: int, er: FloatArray, ei: FloatArray, out_re: FloatArray,
+                  out_im: FloatArray, count: int) -> None:
+    """Rows ``j`` of ``out``: ``(er + i ei)**(low + j)`` over ``count`` points (``|e| = 1``)."""
+    zero = -low
+    for i in range(count):
+        out_re[zero, i] = 1.0
+        out_im[zero, i] = 0.0
+    for j in range(zero + 1, out_re.shape[0]):
+        for i in range(count):
+            pr, pi = out_re[j - 1, i], out_im[j - 1, i]
+            out_re[j, i] = pr * er[i] - pi * ei[i]
+            out_im[j, i] = pr * ei[i] + pi * er[i]
+    for j in range(zero - 1, -1, -1):
+        for i in range(count):
+            pr, pi = out_re[j + 1, i], out_im[j + 1, i]
+            out_re[j, i] = pr * er[i] + pi * ei[i]
+            out_im[j, i] = pi * er[i] - pr * ei[i]
+
+
+@_inline
+def _tau_powers(x: FloatArray, out: FloatArray, count: int) -> None:
+    for i in range(count):
+        out[0, i] = 1.0
+    for n in range(1, out.shape[0]):
+        for i in range(count):
+            out[n, i] = out[n - 1, i] * x[i]
+
+
+@_jit
+def evaluate(times: FloatArray, time_offset: float, angle_offset: float, angle_divisor: float,
+             rows: ComplexArray, ints: IntArray, floats: FloatArray, out: FloatArray) -> None:
+    """States of ``M`` segments (``rows``) at ``times - time_offset`` into ``out (M, N, 8)``.
+
+    ``times`` is ``(1, N)`` (shared) or ``(M, N)``. Columns of ``out``: rates (3), unit
+    quaternion (4; x, y, z, w), and ``angle_offset + tau / angle_divisor``. Points go in
+    blocks of :data:`_BLOCK`, each step a loop over the block's points (vectorised).
+    """
+    time_table, state_table, counts, support, _, _, _ = _unpack(ints)
+    n_time, n_state, newton_iterations = ints[0], ints[1], ints[5]
+    big_k, sqrt_k, w = floats[_K], math.sqrt(floats[_ASYMMETRY]), floats[_W]
+    t_low, t_high = _span(time_table[1])
+    a_low, a_high = _span(state_table[1])
+    b_low, b_high = _span(state_table[2])
+    n_powers = max(time_table[0].max(), state_table[0].max()) + 1
+    block = _BLOCK
+    n_e = max(t_high - t_low, a_high - a_low) + 1
+    n_f = b_high - b_low + 1
+    work = np.empty((16 + n_powers + 2 * n_e + 2 * n_f + 2 * n_state, block))  # one allocation
+    target, x, big_t, slope, curvature = work[0], work[1], work[2], work[3], work[4]
+    er, ei = work[5], work[6]  # exp(i x)
+    fr, fi = work[7], work[8]  # exp(i w x)
+    sums = work[9:16]  # u (re, im), z, rho (re, im), sigma (re, im)
+    curvature[:] = 0.0  # (read, unused, in iteration 0)
+    row = 16
+    powers = work[row: row + n_powers]
+    row += n_powers
+    e_re, e_im = work[row: row + n_e], work[row + n_e: row + 2 * n_e]
+    row += 2 * n_e
+    f_re, f_im = work[row: row + n_f], work[row + n_f: row + 2 * n_f]
+    row += 2 * n_f
+    basis_re, basis_im = work[row: row + n_state], work[row + n_state: row + 2 * n_state]
+    time_start = ROW_STATE + 4 * n_state
+    shared = times.shape[0] == 1
+    for m in range(rows.shape[0]):
+        spin = rows[m, ROW_SPIN].real
+        rate = big_k * spin
+        invert = False
+        for k in range(n_time):
+            invert = invert or rows[m, time_start + k] != 0.0
+        source = 0 if shared else m
+        for first in range(0, times.shape[1], block):
+            count = min(block, times.shape[1] - first)
+            largest = 1.0
+            for i in range(count):
+                target[i] = rate * (times[source, first + i] - time_offset)  # tau0 = K Omega t
+                x[i] = target[i]
+                largest = max(largest, abs(target[i]))
+            # converged: every step below NEWTON_TOLERANCE of the block's largest tau (~tau0)
+            tolerance = NEWTON_TOLERANCE * largest
+            _sincos_block(x, 1.0, er, ei, count)
+            # eq. (29) from tau0 (iteration 0), then Newton on the truncated t(tau), eq. (28)
+            for iteration in range(newton_iterations + 1 if invert else 0):
+                _block_powers(t_low, er, ei, e_re, e_im, count)
+                _tau_powers(x, powers, count)
+                for i in range(count):
+                    big_t[i] = 0.0
+                    slope[i] = 0.0
+                for k in range(n_time):
+                    n, a = time_table[0, k], time_table[1, k] - t_low
+                    c0 = rows[m, time_start + k]
+                    c1 = rows[m, time_start + n_time + k]
+                    for i in range(count):
+                        vr = powers[n, i] * e_re[a, i]
+                        vi = powers[n, i] * e_im[a, i]
+                        big_t[i] += c0.real * vr - c0.imag * vi
+                        slope[i] += c1.real * vr - c1.imag * vi
+                if iteration > 0:  # d slope / d tau, for the size of the next step
+                    for i in range(count):
+                        curvature[i] = 0.0
+                    for k in range(n_time):
+                        n, f = time_table[0, k], time_table[1, k]
+                        lower, a = max(n - 1, 0), f - t_low
+                        c1 = rows[m, time_start + n_time + k]
+                        for i in range(count):
+                            # d/dtau tau**n e^(i f tau) = (n tau**(n-1) + i f tau**n) e^(i f tau)
+                            gr = n * powers[lower, i] * e_re[a, i] - f * powers[n, i] * e_im[a, i]
+                            gi = n * powers[lower, i] * e_im[a, i] + f * powers[n, i] * e_re[a, i]
+                            curvature[i] += c1.real * gr - c1.imag * gi
+                unconverged = 0
+                far = 0
+                for i in range(count):  # (no branches, no float reductions: vectorised)
+                    excess = big_t[i] - target[i]
+                    if iteration == 0:
+                        step = excess - (slope[i] - 1.0) * excess
+                    else:
+                        step = excess / slope[i]
+                    previous = x[i]
+                    x[i] = previous - step
+                    d = x[i] - previous
+                    # exp(i d) by its Taylor series (error below 1e-28 where |d| <= 2**-10)
+                    d2 = d * d
+                    rr = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0)))
+                    ri = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 / 5040.0)))
+                    cos_x = er[i]
+                    er[i] = cos_x * rr - ei[i] * ri
+                    ei[i] = cos_x * ri + ei[i] * rr
+                    big_t[i] = d  # kept for the large steps below
+                    # Newton's next step would be (T''/2T') step**2: converged when that (or
+                    # this one) is below the tolerance; NaN is not converged
+                    following = 0.5 * curvature[i] / slope[i] * step * step
+                    unconverged += not (abs(step) <= tolerance or abs(following) <= tolerance)
+                    far += abs(d) > _TAYLOR_LIMIT
+                if far:  # eq. (29) can move tau by more: exp(i x) afresh there
+                    for i in range(count):
+                        if abs(big_t[i]) > _TAYLOR_LIMIT:
+                            er[i], ei[i] = math.cos(x[i]), math.sin(x[i])
+                if iteration > 0 and unconverged == 0:
+                    break
+            _sincos_block(x, w, fr, fi, count)
+            _block_powers(a_low, er, ei, e_re, e_im, count)
+            _block_powers(b_low, fr, fi, f_re, f_im, count)
+            _tau_powers(x, powers, count)
+            for k in range(n_state):
+                n, a, b = state_table[0, k], state_table[1, k] - a_low, state_table[2, k] - b_low
+                for i in range(count):
+                    pr = powers[n, i] * e_re[a, i]
+                    pi = powers[n, i] * e_im[a, i]
+                    basis_re[k, i] = pr * f_re[b, i] - pi * f_im[b, i]
+                    basis_im[k, i] = pr * f_im[b, i] + pi * f_re[b, i]
+            for j in range(7):
+                for i in range(count):
+                    sums[j, i] = 0.0
+            for o in range(4):  # u, z, rho, sigma over their own terms
+                column = 2 * o - (1 if o > 1 else 0)  # 0, 2, 3, 5
+                for j in range(counts[o]):
+                    k = support[o, j]
+                    c = rows[m, ROW_STATE + o * n_state + k]
+                    for i in range(count):
+                        sums[column, i] += c.real * basis_re[k, i] - c.imag * basis_im[k, i]
+                    if o != 1:
+                        for i in range(count):
+                            sums[column + 1, i] += (c.real * basis_im[k, i]
+                                                    + c.imag * basis_re[k, i])
+            for i in range(count):
+                point = first + i
+                u_re, u_im, z = sums[0, i], sums[1, i], sums[2, i]
+                alpha, beta, gamma, delta = sums[3, i], sums[4, i], sums[5, i], sums[6, i]
+                out[m, point, 0] = spin * sqrt_k * u_re  # eq. (5)
+                out[m, point, 1] = spin * u_im / sqrt_k
+                out[m, point, 2] = spin * z
+                # (x, y, z, w) = (beta, gamma, delta, alpha): rho = alpha + i beta,
+                # sigma = gamma + i delta
+                scale = 1.0 / math.sqrt(beta**2 + gamma**2 + delta**2 + alpha**2)
+                out[m, point, 3] = beta * scale
+                out[m, point, 4] = gamma * scale
+                out[m, point, 5] = delta * scale
+                out[m, point, 6] = alpha * scale
+                out[m, point, 7] = angle_offset + x[i] / angle_divisor
+
+
+@_jit
+def zeroth_order_transverse(tau: FloatArray, rows: ComplexArray, floats: FloatArray,
+                            out: FloatArray) -> None:
+    """``|w_transverse|`` (rad/s) of the zeroth-order circle, eq. (17), of ``M`` segments.
+
+    ``tau`` is ``(1, N)`` (shared) or ``(M, N)``; writes ``out (M, N)``.
+    """
+    sign = floats[_SIGN]
+    shared = tau.shape[0] == 1
+    er, ei = np.empty(tau.shape[1]), np.empty(tau.shape[1])
+    for m in range(rows.shape[0]):
+        _sincos_block(tau[0 if shared else m], sign, er, ei, tau.shape[1])
+        _transverse(rows, m, floats, er, ei, out[m], tau.shape[1])
+
+
+@_jit
+def max_zeroth_order_transverse(tau_max: float, samples: int, rows: ComplexArray,
+                                floats: FloatArray, out: FloatArray) -> None:
+    """``out[m]``: the largest :func:`zeroth_order_transverse` of segment ``m`` on the grid
+    ``numpy.linspace(0, tau_max, samples)`` (the same numbers: ``j * (tau_max / (samples -
+    1))``, the last ``tau_max``); NaN if any is."""
+    step = tau_max / (samples - 1) if samples > 1 else 0.0
+    grid = np.empty(samples)
+    for j in range(samples):
+        grid[j] = j * step
+    grid[samples - 1] = tau_max
+    er, ei, values = np.empty(samples), np.empty(samples), np.empty(samples)
+    _sincos_block(grid, floats[_SIGN], er, ei, samples)
+    for m in range(rows.shape[0]):
+        _transverse(rows, m, floats, er, ei, values, samples)
+        largest = -math.inf
+        for j in range(samples):
+            largest = max(largest, values[j])
+        for j in range(samples):
+            if math.isnan(values[j]):  # as numpy.max
+                largest = values[j]
+        out[m] = largest
+
+
+@_jit
+def _transverse(rows: ComplexArray, m: int, floats: FloatArray, er: FloatArray,
+                ei: FloatArray, out: FloatArray, count: int) -> None:
+    """``Omega |R exp(i s tau) + s i c|`` in rates (eqs. 5, 17), ``exp(i s tau)`` given."""
+    sqrt_k = math.sqrt(floats[_ASYMMETRY])
+    spin = rows[m, ROW_SPIN].real
+    r, c = rows[m, ROW_RADIUS], rows[m, ROW_CENTRE]
+    for j in range(count):
+        re = r.real * er[j] - r.imag * ei[j] + c.real
+        im = r.real * ei[j] + r.imag * er[j] + c.imag
+        out[j] = spin * math.sqrt((sqrt_k * re) ** 2 + (im / sqrt_k) ** 2)
+
+
+@_jit
+def check_times(times: FloatArray) -> int:
+    """0 if ``times`` are finite, >= 0 and non-decreasing; else the first failure: 1 (not
+    finite), 2 (negative start) or 3 (decreasing)."""
+    for i in range(times.shape[0]):
+        if not math.isfinite(times[i]):
+            return 1
+    if times.shape[0] and times[0] < 0.0:
+        return 2
+    for i in range(1, times.shape[0]):
+        if times[i] < times[i - 1]:
+            return 3
+    return 0
+
+
+def pack_frame(matrix: FloatArray, quaternion: FloatArray, moments: FloatArray) -> FloatArray:
+    """The ``frame`` argument of :func:`body_frame`: the paper axes in the body frame
+    (columns of ``matrix``), the paper-to-body quaternion (x, y, z, w), the paper moments."""
+    return np.ascontiguousarray(np.concatenate([np.ravel(matrix), quaternion, moments]),
+                                dtype=np.float64)
+
+
+@_jit
+def body_frame(paper: FloatArray, times: FloatArray, starts: FloatArray, torques: FloatArray,
+               frame: FloatArray, omega: FloatArray, quaternion: FloatArray,
+               acceleration: FloatArray) -> bool:
+    """Paper-frame states ``paper (N, >= 7)`` (rates, quaternion) to the body frame.
+
+    ``times`` (sorted) and the schedule ``starts (P,)``, ``torques (P, 3)`` (paper frame,
+    ``starts[0] <= times[0]``) give the torque in effect. ``frame`` is ``(16,)``: the
+    paper axes in the body frame as the columns of a row-major 3x3 matrix, the
+    paper-to-body quaternion (x, y, z, w) and the paper moments. Euler's equations
+    (eq. 2) are evaluated in the paper frame, where the inertia is diagonal, and
+    rotated. Writes ``omega``, ``quaternion`` (unit) and ``acceleration``; returns False
+    if a quaternion had a zero or non-finite norm.
+    """
+    ix, iy, iz = frame[13], frame[14], frame[15]
+    cx, cy, cz, cw = -frame[9], -frame[10], -frame[11], frame[12]  # conj(frame quaternion)
+    ok = True
+    piece = 0
+    for i in range(paper.shape[0]):
+        while piece + 1 < starts.shape[0] and starts[piece + 1] <= times[i]:
+            piece += 1
+        wx, wy, wz = paper[i, 0], paper[i, 1], paper[i, 2]
+        ax = (torques[piece, 0] - (iz - iy) * wy * wz) / ix
+        ay = (torques[piece, 1] - (ix - iz) * wz * wx) / iy
+        az = (torques[piece, 2] - (iy - ix) * wx * wy) / iz
+        for r in range(3):
+            omega[i, r] = frame[3 * r] * wx + frame[3 * r + 1] * wy + frame[3 * r + 2] * wz
+            acceleration[i, r] = frame[3 * r] * ax + frame[3 * r + 1] * ay + frame[3 * r + 2] * az
+        px, py, pz, pw = paper[i, 3], paper[i, 4], paper[i, 5], paper[i, 6]
+        qx = pw * cx + px * cw + py * cz - pz * cy  # q_body = q_paper (x) conj(frame)
+        qy = pw * cy - px * cz + py * cw + pz * cx
+        qz = pw * cz + px * cy - py * cx + pz * cw
+        qw = pw * cw - px * cx - py * cy - pz * cz
+        norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+        ok = ok and norm > 0.0 and math.isfinite(norm)
+        quaternion[i, 0] = qx / norm
+        quaternion[i, 1] = qy / norm
+        quaternion[i, 2] = qz / norm
+        quaternion[i, 3] = qw / norm
+    return ok
