@@ -61,7 +61,7 @@ def _add_propagate(sub: Any) -> None:
     p.add_argument("--step", type=float, default=1.0, help="output step for --horizon, s")
     p.add_argument("--method", choices=("perturbation", "numerical"), default="perturbation")
     p.add_argument("--rate-order", type=int, default=2, choices=(0, 1, 2))
-    p.add_argument("--attitude-order", type=int, default=1, choices=(0, 1, 2))
+    p.add_argument("--attitude-order", type=int, default=2, choices=(0, 1, 2))
     p.add_argument("--rectify-interval", type=float, default=None,
                    help="seconds between restarts (default one nutation period; inf: never)")
     p.add_argument("--spin-axis", choices=("auto", "x", "y", "z"), default="auto")

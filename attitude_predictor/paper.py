@@ -55,7 +55,7 @@ def _mean_spin_change(propagator: Propagator, scenario: Scenario, period: float
     return float(mean - result.spin_rate[0]), result.eps, result.method_used
 
 
-def spin_change(scenario: Scenario, *, attitude_order: int = 1) -> SpinChange:
+def spin_change(scenario: Scenario, *, attitude_order: int = 2) -> SpinChange:
     """Spin change of one burn (the scenario's duration, its first torque)."""
     perturbation = Propagator(scenario.inertia, spin_axis=scenario.spin_axis,
                               attitude_order=attitude_order)
