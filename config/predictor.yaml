@@ -33,7 +33,7 @@ attitude_predictor:
     # Order of the rate series, 0..2.
     rate_order: 2
     # Order of the Euler-parameter series, 0..2.
-    attitude_order: 1
+    attitude_order: 2
     # Restart the solution from its own state this often inside a forecast, s; 0 = one nutation
     # period, .inf = never.
     rectify_interval: 0.0
@@ -79,3 +79,21 @@ attitude_predictor:
     max_commands: 4096
     # Depth of the imu subscription (sensor-data QoS) and of torque_cmd. [read-only]
     qos_depth: 10
+    # Measurement update: reset (restart from the measurement, the paper's rectification) or
+    # weighted (per-component Kalman blend of the prediction and the measurement).
+    rectification: reset
+    # weighted: random-walk density of the rates the model misses (unmodelled torque),
+    # rad/s/sqrt(s), >= 0.
+    rate_process_noise: 1.0e-05
+    # weighted: gyro noise stddev used when angular_velocity_covariance is not provided
+    # (covariance[0] == -1 or all zero), rad/s, > 0.
+    rate_measurement_stddev: 0.001
+    # weighted: random-walk density of the attitude the model misses, rad/sqrt(s), >= 0.
+    attitude_process_noise: 1.0e-05
+    # weighted: orientation noise stddev used when orientation_covariance is all zero, rad, > 0.
+    attitude_measurement_stddev: 0.01
+    # Automatic order choice: largest estimated attitude error of a forecast, rad; 0 = off
+    # (use rate_order, attitude_order, rectify_interval).
+    attitude_tolerance_rad: 0.0
+    # Automatic order choice: largest estimated rate error of a forecast, rad/s; 0 = off.
+    rate_tolerance_rad_s: 0.0

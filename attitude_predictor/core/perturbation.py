@@ -449,9 +449,10 @@ class SegmentBatch:
 def compile_solution(ix: float, iy: float, iz: float, rate_order: int,
                      attitude_order: int) -> CompiledSolution:
     """Derive and compile the series for a body (paper-frame moments) and orders (cached)."""
-    # One order above the public ones is compiled for the truncation-error estimate.
-    if rate_order not in range(MAX_RATE_ORDER + 2):
-        raise ValueError(f"rate_order must be 0..{MAX_RATE_ORDER + 1}, got {rate_order}")
+    # Orders above the public ones are compiled for the truncation-error estimate (rates
+    # two above: without axial torque every odd order of the rates vanishes).
+    if rate_order not in range(MAX_RATE_ORDER + 3):
+        raise ValueError(f"rate_order must be 0..{MAX_RATE_ORDER + 2}, got {rate_order}")
     if attitude_order not in range(MAX_ATTITUDE_ORDER + 2):
         raise ValueError(
             f"attitude_order must be 0..{MAX_ATTITUDE_ORDER + 1}, got {attitude_order}")

@@ -29,14 +29,32 @@ Semantics (issue 3, issue 6):
   first. A command older than ``now - max_command_latency`` is ``stale_command``; a
   not-stale command older than the last measurement by more than
   ``time_jump_threshold`` also resets (the clock went back).
-* **Bad values**: non-finite numbers in any field used (``non_finite``), rates above
+* **Bad values**: non-finite numbers in any field used, or values that are not numbers
+  at all (a string, a wrong length: ``non_finite``), rates above
   ``max_abs_rate`` rad/s or torques above ``max_abs_torque`` N m in any component
   (``absurd_magnitude``), an orientation with norm below :data:`ZERO_QUATERNION_NORM`
   (``zero_quaternion``; a non-unit, non-zero one is renormalised and flagged), a frame
-  other than the body frame (``wrong_frame``; empty counts as the body frame; an IMU
-  in ``imu_frame_id`` is rotated by ``imu_to_body``), too many kept commands
+  other than the body frame, or not a string (``wrong_frame``; empty counts as the
+  body frame; an IMU in ``imu_frame_id`` is rotated by ``imu_to_body``), too many kept
+  commands
   (``queue_full``), a propagation that raised or returned non-finite numbers
   (``propagation_failed``: the last good state is kept).
+* **Losses**: messages that never arrived, counted three ways that overlap (each sees
+  the same missing messages its own way), so ``lost`` is the largest of them:
+
+  - ``lost_gaps`` (IMU, here): the running median of the spacing of IMU stamps (the
+    last :data:`PERIOD_WINDOW` intervals between successive in-order stamps in the
+    body or IMU frame, accepted or rejected for their values: those arrived). Once
+    :data:`PERIOD_MIN_INTERVALS` intervals are known, an interval longer than
+    :data:`GAP_FACTOR` times the median counts ``round(interval / median) - 1`` (at
+    least 1) messages lost, unless it is longer than ``stale_warn_after``: that is a
+    dropout (``dropouts``, one per pause, reported by the staleness status), not a
+    loss. A time jump (reset) forgets the spacing (a restarted sender may run at
+    another rate). The median is the spacing of what arrives: a receiver so far
+    behind that it never takes two consecutive messages undercounts;
+  - ``lost_sequence``: jumps in the publisher's sequence numbers (the node's message
+    info; exact while one publisher sends), given with :meth:`OnlinePredictor.note_lost`;
+  - ``lost_qos``: the middleware's message-lost events, given the same way.
 * **Memory** is bounded: the history keeps what a late command can reach
   (``max_command_latency + future_tolerance`` behind the last stamp, at most
   ``history_limit`` rectifications), the schedule at most ``max_commands`` commands.
@@ -50,6 +68,8 @@ from __future__ import annotations
 import bisect
 import dataclasses
 import math
+import statistics
+from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -69,17 +89,25 @@ from attitude_predictor.core.rigid_body import (
 
 __all__ = [
     "ABSURD_MAGNITUDE",
+    "ATTITUDE_PROCESS_NOISE",
+    "AUTO_HALVINGS",
+    "AUTO_ORDERS",
     "DUPLICATE_STAMP",
     "FUTURE_STAMP",
+    "GAP_FACTOR",
     "IMU",
     "INPUTS",
     "MAX_FORECAST_POINTS",
     "NON_FINITE",
     "OUT_OF_ORDER",
     "PARAMETERS",
+    "PERIOD_MIN_INTERVALS",
+    "PERIOD_WINDOW",
     "PROPAGATION_FAILED",
     "QUEUE_FULL",
+    "RATE_PROCESS_NOISE",
     "REASONS",
+    "RECTIFICATIONS",
     "STALE_COMMAND",
     "TORQUE",
     "WRONG_FRAME",
@@ -125,8 +153,33 @@ _UNIT_TOLERANCE = 1e-6
 # initial_attitude / imu_to_body typed by hand (0.7071...) are accepted within this.
 _PARAMETER_UNIT_TOLERANCE = 1e-3
 MAX_FORECAST_POINTS = 100_001
+# Stamp-gap loss counting: an IMU interval above GAP_FACTOR x the running median of the
+# last PERIOD_WINDOW intervals is a gap (once PERIOD_MIN_INTERVALS are known). 1.5 sits
+# halfway between one period (nothing lost) and two (one lost): jitter up to +-50 % of a
+# period is not a loss.
+GAP_FACTOR = 1.5
+PERIOD_WINDOW = 32
+PERIOD_MIN_INTERVALS = 8
 # Relative slack when comparing a stamp spacing with the forecast period.
 _THROTTLE_SLACK = 1e-9
+
+# Measurement update (``rectification``): reset = the paper's restart from the
+# measurement; weighted = a scalar Kalman update per rate component (and of the attitude's
+# small-angle error), see the module doc.
+RECTIFICATIONS = ("reset", "weighted")
+# Default process noise of the weighted update: the random walk of what the model does
+# not know (unmodelled torque, a slowly drifting gyro bias). 1e-5 rad/s/sqrt(s) lets the
+# rates drift 1e-4 rad/s in 100 s; a 10 Hz gyro with 5e-4 rad/s noise is then averaged
+# down to ~4e-5 rad/s (steady state P ~ sqrt(q^2 dt R)). A commanded torque is modelled
+# (the schedule): it needs no process noise.
+RATE_PROCESS_NOISE = 1.0e-5
+ATTITUDE_PROCESS_NOISE = 1.0e-5
+# Automatic order choice: (rate_order, attitude_order) tried lowest first; when none meets
+# the tolerances, the highest is rectified every nutation period / 2, / 4, ... down to
+# nutation period / 2**AUTO_HALVINGS (the floor).
+AUTO_ORDERS = ((1, 1), (2, 1), (2, 2))
+AUTO_HALVINGS = 4
+_AUTO_CACHE = 64  # propagators kept for the automatic choice
 
 MeasurementStatus = Literal["none", "ok", "stale", "lost"]
 ParameterKind = Literal["float", "int", "bool", "str", "float_array"]
@@ -200,7 +253,7 @@ class PredictorConfig:
     rate_order: int = field(default=2, metadata=_meta(
         "int", f"Order of the rate series, 0..{MAX_RATE_ORDER}.", minimum=0,
         maximum=MAX_RATE_ORDER, physics=True))
-    attitude_order: int = field(default=1, metadata=_meta(
+    attitude_order: int = field(default=2, metadata=_meta(
         "int", f"Order of the Euler-parameter series, 0..{MAX_ATTITUDE_ORDER}.", minimum=0,
         maximum=MAX_ATTITUDE_ORDER, physics=True))
     rectify_interval: float = field(default=0.0, metadata=_meta(
@@ -266,6 +319,30 @@ class PredictorConfig:
     qos_depth: int = field(default=10, metadata=_meta(
         "int", "Depth of the imu subscription (sensor-data QoS) and of torque_cmd.",
         minimum=1, maximum=100_000, read_only=True))
+    rectification: str = field(default="reset", metadata=_meta(
+        "str", "Measurement update: reset (restart from the measurement, the paper's "
+        "rectification) or weighted (per-component Kalman blend of the prediction and "
+        "the measurement, see the module doc)."))
+    rate_process_noise: float = field(default=RATE_PROCESS_NOISE, metadata=_meta(
+        "float", "weighted: random-walk density of the rates the model misses "
+        "(unmodelled torque), rad/s/sqrt(s), >= 0.", minimum=0.0, maximum=math.inf))
+    rate_measurement_stddev: float = field(default=1.0e-3, metadata=_meta(
+        "float", "weighted: gyro noise stddev used when angular_velocity_covariance is "
+        "not provided (covariance[0] == -1 or all zero), rad/s, > 0.", minimum=0.0,
+        maximum=math.inf))
+    attitude_process_noise: float = field(default=ATTITUDE_PROCESS_NOISE, metadata=_meta(
+        "float", "weighted: random-walk density of the attitude the model misses, "
+        "rad/sqrt(s), >= 0.", minimum=0.0, maximum=math.inf))
+    attitude_measurement_stddev: float = field(default=1.0e-2, metadata=_meta(
+        "float", "weighted: orientation noise stddev used when orientation_covariance is "
+        "all zero, rad, > 0.", minimum=0.0, maximum=math.inf))
+    attitude_tolerance_rad: float = field(default=0.0, metadata=_meta(
+        "float", "Automatic order choice: largest estimated attitude error of a forecast, "
+        "rad; 0 = off (use rate_order, attitude_order, rectify_interval).", minimum=0.0,
+        maximum=math.inf))
+    rate_tolerance_rad_s: float = field(default=0.0, metadata=_meta(
+        "float", "Automatic order choice: largest estimated rate error of a forecast, "
+        "rad/s; 0 = off.", minimum=0.0, maximum=math.inf))
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -399,6 +476,16 @@ class PredictorConfig:
             if not spec["minimum"] <= value <= spec["maximum"]:
                 raise ValueError(f"{name}: must be an integer {spec['minimum']}.."
                                  f"{spec['maximum']}, got {value}")
+        if self.rectification not in RECTIFICATIONS:
+            raise ValueError(f"rectification: must be reset or weighted, got "
+                             f"{self.rectification!r}")
+        _non_negative("rate_process_noise", self.rate_process_noise, " rad/s/sqrt(s)")
+        _positive("rate_measurement_stddev", self.rate_measurement_stddev, " rad/s")
+        _non_negative("attitude_process_noise", self.attitude_process_noise, " rad/sqrt(s)")
+        _positive("attitude_measurement_stddev", self.attitude_measurement_stddev, " rad")
+        _non_negative("attitude_tolerance_rad", self.attitude_tolerance_rad,
+                      " rad (0 = off)")
+        _non_negative("rate_tolerance_rad_s", self.rate_tolerance_rad_s, " rad/s (0 = off)")
         try:
             self.make_propagator()
         except ValueError as exc:  # anything the Propagator refuses that we did not name
@@ -512,12 +599,18 @@ class Outcome:
 
 @dataclass(frozen=True)
 class State:
-    """The prediction at ``stamp``: attitude (x y z w), body rates and their derivative."""
+    """The prediction at ``stamp``: attitude (x y z w), body rates and their derivative.
+
+    ``rate_error_estimate`` (rad/s) and ``attitude_error_estimate`` (rad): the estimated
+    truncation error there (see :class:`Forecast`), 0 at the rectification itself.
+    """
 
     stamp: float
     quaternion: FloatArray
     omega: FloatArray
     angular_acceleration: FloatArray
+    rate_error_estimate: float = 0.0
+    attitude_error_estimate: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -528,7 +621,15 @@ class Forecast:
     ``spin_acceleration`` is the derivative of ``spin_rate``. ``spin_rate_crossing`` is
     the first time (s after the epoch, linearly interpolated between points) the spin
     rate leaves [spin_rate_min, spin_rate_max], ``None`` if it stays inside;
-    ``crossing_bound`` says which bound ("min" or "max").
+    ``crossing_bound`` says which bound ("min" or "max"). ``eps`` is never NaN: a
+    validity the propagator could not measure (a vanishing spin rate) is ``inf``.
+
+    ``rate_error_estimate`` (rad/s) and ``attitude_error_estimate`` (rad), per point: the
+    propagation's truncation-error estimate (the difference to the solution one order
+    higher, accumulated over rectification segments; 0 on numerical segments). Zeros
+    when the propagation gives none. ``rate_order``, ``attitude_order`` and
+    ``rectify_interval`` (s; ``inf`` never, the nutation period for the default) are
+    what the forecast was computed with (the automatic choice when tolerances are set).
     """
 
     epoch: float
@@ -545,18 +646,39 @@ class Forecast:
     method_used: str
     spin_rate_crossing: float | None
     crossing_bound: str | None
+    rate_error_estimate: FloatArray | None = None
+    attitude_error_estimate: FloatArray | None = None
+    rate_order: int = 0
+    attitude_order: int = 0
+    rectify_interval: float = 0.0
 
 
 @dataclass(frozen=True)
 class InputCounters:
-    """Messages of one input: accepted, and rejected by reason (only reasons seen)."""
+    """Messages of one input: accepted, rejected by reason (only reasons seen), and lost.
+
+    ``count`` is what arrived (accepted + rejected). Losses never arrived: ``lost_gaps``
+    inferred from gaps in the stamps (IMU only), ``lost_sequence`` from jumps in the
+    publisher's sequence numbers, ``lost_qos`` reported by the middleware (message-lost
+    events); ``dropouts`` are pauses longer than ``stale_warn_after`` (not counted as
+    losses). See the module doc.
+    """
 
     accepted: int
     rejected: Mapping[str, int]
+    lost_gaps: int = 0
+    lost_qos: int = 0
+    dropouts: int = 0
+    lost_sequence: int = 0
 
     @property
     def count(self) -> int:
         return self.accepted + sum(self.rejected.values())
+
+    @property
+    def lost(self) -> int:
+        """Best estimate of the messages lost: the counts overlap, the largest one."""
+        return max(self.lost_gaps, self.lost_qos, self.lost_sequence)
 
 
 @dataclass(frozen=True)
@@ -576,6 +698,27 @@ class Counters:
         return sum(c.accepted for c in self.inputs.values())
 
     @property
+    def lost(self) -> int:
+        """Messages lost (best estimate, see :attr:`InputCounters.lost`), all inputs."""
+        return sum(c.lost for c in self.inputs.values())
+
+    @property
+    def lost_gaps(self) -> int:
+        return sum(c.lost_gaps for c in self.inputs.values())
+
+    @property
+    def lost_qos(self) -> int:
+        return sum(c.lost_qos for c in self.inputs.values())
+
+    @property
+    def lost_sequence(self) -> int:
+        return sum(c.lost_sequence for c in self.inputs.values())
+
+    @property
+    def dropouts(self) -> int:
+        return sum(c.dropouts for c in self.inputs.values())
+
+    @property
     def rejected(self) -> dict[str, int]:
         """Rejections by reason, summed over inputs, every reason present (0 if none)."""
         out = dict.fromkeys(REASONS, 0)
@@ -585,12 +728,31 @@ class Counters:
         return out
 
 
+@dataclass(frozen=True)
+class _Choice:
+    """A forecast's propagation and the settings it used (automatic order choice)."""
+
+    stamp: float
+    propagator: Propagator
+    rate_order: int
+    attitude_order: int
+    rectify_interval: float  # s actually used (nutation period for the default)
+    result: PropagationResult
+
+
 @dataclass
 class _Rectification:
     stamp: float
     omega: FloatArray  # body rates (body frame), the measurement
     measured_q: FloatArray | None  # body attitude from the measurement, if used
     q: FloatArray  # body attitude of the state
+    # weighted rectification: the measured rates (omega is then the blended state),
+    # the measurement variances and the state's variances after the update
+    measured_omega: FloatArray | None = None
+    rate_noise: FloatArray | None = None  # (3,) rad^2/s^2
+    attitude_noise: float = 0.0  # rad^2
+    rate_variance: FloatArray | None = None  # (3,) rad^2/s^2
+    attitude_variance: float = 0.0  # rad^2
 
 
 # --- the predictor ---------------------------------------------------------------------------
@@ -614,6 +776,13 @@ class OnlinePredictor:
         self._reinitialisations = 0
         self._failures = 0
         self._renormalized = 0
+        self._lost_gaps = dict.fromkeys(INPUTS, 0)
+        self._lost_qos = dict.fromkeys(INPUTS, 0)
+        self._lost_sequence = dict.fromkeys(INPUTS, 0)
+        self._dropouts = dict.fromkeys(INPUTS, 0)
+        self._intervals: deque[float] = deque(maxlen=PERIOD_WINDOW)
+        self._period: float | None = None
+        self._seen_stamp: float | None = None
         self._truncated = 0
         self._forecasts = 0
         self.last_failure: str | None = None
@@ -624,6 +793,7 @@ class OnlinePredictor:
         self._last_forecast_stamp: float | None = None
         self._forecast_cache: Forecast | None = None
         self._state_cache: State | None = None
+        self._choice: _Choice | None = None
 
     # --- configuration ---------------------------------------------------------------------
 
@@ -648,11 +818,13 @@ class OnlinePredictor:
             self._clear(keep_commands=True)
         self._forecast_cache = None
         self._state_cache = None
+        self._choice = None
         return physics_changed
 
     def reset(self) -> None:
-        """Forget every measurement and command (counters are kept)."""
+        """Forget every measurement and command and the IMU spacing (counters are kept)."""
         self._clear()
+        self._forget_spacing()
 
     def warm_up(self) -> None:
         """Compile the solution for every principal axis now, not at the first measurement.
@@ -675,6 +847,8 @@ class OnlinePredictor:
         self._fallback = (config.make_propagator("numerical")
                           if config.method == "perturbation" else None)
         self._times = forecast_times(config)
+        self._auto: dict[tuple[int, int, float], Propagator] = {}
+        self._choice = None
 
     def _clear(self, *, keep_commands: bool = False) -> None:
         self._history = []
@@ -685,6 +859,7 @@ class OnlinePredictor:
         self._last_forecast_stamp = None
         self._forecast_cache = None
         self._state_cache = None
+        self._choice = None
 
     # --- inputs ----------------------------------------------------------------------------
 
@@ -697,26 +872,40 @@ class OnlinePredictor:
         orientation_known: bool = True,
         frame_id: str = "",
         now: float,
+        angular_velocity_covariance: Sequence[float] | FloatArray | None = None,
+        orientation_covariance: Sequence[float] | FloatArray | None = None,
     ) -> Outcome:
         """One IMU measurement (body rates, optional orientation) stamped ``stamp``.
 
         ``orientation`` is used when it is given, ``orientation_known`` (the message's
-        ``orientation_covariance[0] != -1``) and ``use_orientation`` are true.
+        ``orientation_covariance[0] != -1``) and ``use_orientation`` are true. The
+        covariances (row-major 3x3, the message's) are used by the ``weighted``
+        rectification only; missing, not provided (``[0] == -1``), all zero or not
+        finite: ``rate_measurement_stddev`` / ``attitude_measurement_stddev``.
         """
         _check_now(now)
         cfg = self._config
+        stamp = _stamp(stamp)
+        frame = _frame(frame_id)
+        rotate = bool(cfg.imu_frame_id) and frame == cfg.imu_frame_id
+        frame_ok = frame in ("", cfg.body_frame_id) or rotate
+        if frame_ok:  # another frame may be another sensor: not part of this stream
+            self._track_spacing(stamp, now)
         w = _floats(rates, 3)
         use_q = orientation is not None and orientation_known and cfg.use_orientation
         q_in = _floats(orientation, 4) if use_q and orientation is not None else None
         if (w is None or (use_q and q_in is None) or not math.isfinite(stamp)):
             return self._reject(IMU, NON_FINITE)
-        rotate = bool(cfg.imu_frame_id) and frame_id == cfg.imu_frame_id
-        if frame_id not in ("", cfg.body_frame_id) and not rotate:
-            return self._reject(IMU, WRONG_FRAME, f"frame_id {frame_id!r}")
+        if not frame_ok:
+            return self._reject(IMU, WRONG_FRAME, f"frame_id {frame_id!r:.80}")
         if np.max(np.abs(w)) > cfg.max_abs_rate:
             return self._reject(IMU, ABSURD_MAGNITUDE, f"rate {np.max(np.abs(w)):g} rad/s")
         renormalized = False
         if q_in is not None:
+            scale = float(np.max(np.abs(q_in)))
+            if scale > 1e150:  # scaled, or the sum of squares overflows to inf
+                q_in = q_in / scale
+                renormalized = True
             norm = float(np.linalg.norm(q_in))
             if norm < ZERO_QUATERNION_NORM:
                 return self._reject(IMU, ZERO_QUATERNION)
@@ -732,14 +921,21 @@ class OnlinePredictor:
                 return self._reject(IMU, DUPLICATE_STAMP)
             if stamp < last - cfg.time_jump_threshold:
                 self._time_jump()
+                self._seen_stamp = stamp  # the new stream starts here
                 reset = True
             elif stamp < last:
                 return self._reject(IMU, OUT_OF_ORDER, f"{last - stamp:g} s before the last")
+        rate_noise = _variances(angular_velocity_covariance, cfg.rate_measurement_stddev)
+        attitude_noise = float(np.mean(_variances(orientation_covariance,
+                                                  cfg.attitude_measurement_stddev)))
         if rotate:
             w = quat.rotate(cfg.imu_to_body, w)
+            m = quat.to_matrix(cfg.imu_to_body)
+            rate_noise = np.einsum("ij,j,ij->i", m, rate_noise, m)  # diag(M R M^T)
             if q_in is not None:
                 q_in = quat.multiply(q_in, quat.conjugate(cfg.imu_to_body))
-        entry = self._rectify(stamp, w, q_in, self._history[-1] if self._history else None)
+        entry = self._rectify(stamp, w, q_in, self._history[-1] if self._history else None,
+                              rate_noise=rate_noise, attitude_noise=attitude_noise)
         if entry is None:
             return self._reject(IMU, PROPAGATION_FAILED, self.last_failure or "")
         self._history.append(entry)
@@ -765,11 +961,12 @@ class OnlinePredictor:
         """A commanded body torque (N m) holding from ``stamp`` until the next command."""
         _check_now(now)
         cfg = self._config
+        stamp = _stamp(stamp)
         t = _floats(torque, 3)
         if t is None or not math.isfinite(stamp):
             return self._reject(TORQUE, NON_FINITE)
-        if frame_id not in ("", cfg.body_frame_id):
-            return self._reject(TORQUE, WRONG_FRAME, f"frame_id {frame_id!r}")
+        if _frame(frame_id) not in ("", cfg.body_frame_id):
+            return self._reject(TORQUE, WRONG_FRAME, f"frame_id {frame_id!r:.80}")
         if np.max(np.abs(t)) > cfg.max_abs_torque:
             return self._reject(TORQUE, ABSURD_MAGNITUDE, f"torque {np.max(np.abs(t)):g} N m")
         if stamp > now + cfg.max_command_lead:
@@ -829,9 +1026,11 @@ class OnlinePredictor:
             return self._forecast_cache
         entry = self._history[-1]
         cfg = self._config
-        result = self._propagate(entry.omega, entry.q, entry.stamp, self._times)
-        if result is None:
+        choice = self._choose(entry)
+        if choice is None:
             return None
+        result = choice.result
+        zeros = np.zeros(len(result.times))
         spin_acc = np.asarray(result.angular_acceleration @ result.spin_axis, dtype=np.float64)
         crossing, bound = _crossing(result.times, result.spin_rate, cfg.spin_rate_min,
                                     cfg.spin_rate_max)
@@ -840,10 +1039,24 @@ class OnlinePredictor:
             epoch=entry.stamp, times=result.times, quaternion=result.quaternion,
             omega=result.omega, angular_acceleration=result.angular_acceleration,
             spin_axis=result.spin_axis, spin_angle=result.spin_angle,
-            spin_rate=result.spin_rate, spin_acceleration=spin_acc, eps=result.eps,
+            spin_rate=result.spin_rate, spin_acceleration=spin_acc,
+            eps=math.inf if math.isnan(result.eps) else result.eps,  # NaN: validity unknown
             valid=result.valid, method_used=result.method_used,
-            spin_rate_crossing=crossing, crossing_bound=bound)
+            spin_rate_crossing=crossing, crossing_bound=bound,
+            rate_error_estimate=(zeros if result.rate_error_estimate is None
+                                 else result.rate_error_estimate),
+            attitude_error_estimate=(zeros if result.attitude_error_estimate is None
+                                     else result.attitude_error_estimate),
+            rate_order=choice.rate_order, attitude_order=choice.attitude_order,
+            rectify_interval=choice.rectify_interval)
         return self._forecast_cache
+
+    @property
+    def automatic_orders(self) -> bool:
+        """Whether forecasts choose their orders (a tolerance is set, method perturbation)."""
+        cfg = self._config
+        return cfg.method == "perturbation" and (cfg.attitude_tolerance_rad > 0.0
+                                                 or cfg.rate_tolerance_rad_s > 0.0)
 
     def state_at(self, t: float) -> State | None:
         """The prediction at absolute time ``t`` (e.g. the node clock's now).
@@ -869,12 +1082,23 @@ class OnlinePredictor:
             state = State(stamp=t, quaternion=entry.q.copy(), omega=entry.omega.copy(),
                           angular_acceleration=np.asarray(acc, dtype=np.float64))
         else:
-            result = self._propagate(entry.omega, entry.q, entry.stamp, np.array([dt]))
+            propagator = None
+            if self.automatic_orders:
+                choice = self._choose(entry)
+                if choice is None:
+                    return None
+                propagator = choice.propagator
+            result = self._propagate(entry.omega, entry.q, entry.stamp, np.array([dt]),
+                                     propagator=propagator)
             if result is None:
                 return None
+            rate_est, att_est = result.rate_error_estimate, result.attitude_error_estimate
             state = State(stamp=t, quaternion=result.quaternion[-1],
                           omega=result.omega[-1],
-                          angular_acceleration=result.angular_acceleration[-1])
+                          angular_acceleration=result.angular_acceleration[-1],
+                          rate_error_estimate=0.0 if rate_est is None else float(rate_est[-1]),
+                          attitude_error_estimate=(0.0 if att_est is None
+                                                   else float(att_est[-1])))
         if not _finite_state(state):
             self._fail("non-finite state")
             return None
@@ -896,10 +1120,34 @@ class OnlinePredictor:
             return "stale"
         return "ok"
 
+    @property
+    def imu_period(self) -> float | None:
+        """Running median spacing of IMU stamps, s (None until enough are known)."""
+        return self._period
+
+    def note_lost(self, count: int, *, source: str = IMU,
+                  kind: Literal["qos", "sequence"] = "qos") -> None:
+        """Add ``count`` messages of input ``source`` that never arrived.
+
+        ``kind`` "qos": the middleware's message-lost events (``total_count_change``);
+        "sequence": a jump in the publisher's sequence numbers. A count that is not a
+        positive integer, an unknown input or kind, is ignored.
+        """
+        counts = {"qos": self._lost_qos, "sequence": self._lost_sequence}.get(kind)
+        if (counts is None or source not in counts or isinstance(count, bool)
+                or not isinstance(count, (int, np.integer))):
+            return
+        if count > 0:
+            counts[source] += int(count)
+
     def counters(self) -> Counters:
         """A snapshot of the counters."""
         return Counters(
-            inputs={name: InputCounters(self._accepted[name], dict(self._rejected[name]))
+            inputs={name: InputCounters(self._accepted[name], dict(self._rejected[name]),
+                                        lost_gaps=self._lost_gaps[name],
+                                        lost_qos=self._lost_qos[name],
+                                        dropouts=self._dropouts[name],
+                                        lost_sequence=self._lost_sequence[name])
                     for name in INPUTS},
             resets=self._resets, reinitialisations=self._reinitialisations,
             propagation_failures=self._failures, renormalized=self._renormalized,
@@ -927,10 +1175,38 @@ class OnlinePredictor:
     def _time_jump(self) -> None:
         self._resets += 1
         self._clear()
+        self._forget_spacing()
+
+    def _forget_spacing(self) -> None:
+        self._intervals.clear()
+        self._period = None
+        self._seen_stamp = None
+
+    def _track_spacing(self, stamp: float, now: float) -> None:
+        """Stamp-gap loss counting on one IMU message (see the module doc)."""
+        if not math.isfinite(stamp) or stamp > now + self._config.future_tolerance:
+            return  # no stamp, or one the predictor refuses: not part of the stream
+        last = self._seen_stamp
+        if last is not None and stamp <= last:
+            return  # duplicate, out of order, or from before a time jump
+        self._seen_stamp = stamp
+        if last is None:
+            return
+        interval = stamp - last
+        period = self._period
+        if period is not None and interval > GAP_FACTOR * period:
+            if interval > self._config.stale_warn_after:
+                self._dropouts[IMU] += 1
+                return  # a pause is not the sender's period
+            self._lost_gaps[IMU] += max(1, round(interval / period) - 1)
+        self._intervals.append(interval)
+        if len(self._intervals) >= PERIOD_MIN_INTERVALS:
+            self._period = statistics.median(self._intervals)
 
     def _invalidate(self) -> None:
         self._forecast_cache = None
         self._state_cache = None
+        self._choice = None
 
     def _fail(self, message: str) -> None:
         self._failures += 1
@@ -949,12 +1225,100 @@ class OnlinePredictor:
                         for k in range(start, stop))
         return schedule
 
+    def _choose(self, entry: _Rectification) -> _Choice | None:
+        """The forecast from ``entry`` and what it was computed with (cached per epoch).
+
+        Without tolerances: the configured orders and interval. With them: the first of
+        :data:`AUTO_ORDERS` whose largest estimated errors meet both tolerances, else
+        the highest orders rectified every nutation period / 2, / 4, ... (down to
+        / 2**AUTO_HALVINGS) until they do; when none does, the one tried with the
+        smallest estimate relative to the tolerances (the estimate sums the errors of
+        every segment, so more restarts do not always lower it).
+        """
+        cached = self._choice
+        if cached is not None and cached.stamp == entry.stamp:
+            return cached
+        cfg = self._config
+        nutation = self._nutation_period(entry.omega)
+        configured = nutation if cfg.rectify_interval == 0.0 else cfg.rectify_interval
+        if not self.automatic_orders:
+            result = self._propagate(entry.omega, entry.q, entry.stamp, self._times)
+            if result is None:
+                return None
+            self._choice = _Choice(entry.stamp, self._propagator, cfg.rate_order,
+                                   cfg.attitude_order, configured, result)
+            return self._choice
+        candidates: list[tuple[int, int, float]] = [
+            (r, a, cfg.rectify_interval) for r, a in AUTO_ORDERS]
+        start = min(configured, nutation)
+        if math.isfinite(start) and start > 0.0:
+            top_r, top_a = AUTO_ORDERS[-1]
+            candidates.extend((top_r, top_a, start / 2.0 ** k)
+                              for k in range(1, AUTO_HALVINGS + 1))
+        best: _Choice | None = None
+        best_score = math.inf
+        for rate_order, attitude_order, interval in candidates:
+            propagator = self._auto_propagator(rate_order, attitude_order, interval)
+            result = self._propagate(entry.omega, entry.q, entry.stamp, self._times,
+                                     propagator=propagator)
+            if result is None:
+                continue
+            choice = _Choice(entry.stamp, propagator, rate_order, attitude_order,
+                             configured if interval == 0.0 else interval, result)
+            score = self._tolerance_score(result)
+            if score <= 1.0:
+                best = choice
+                break
+            if best is None or score < best_score:
+                best, best_score = choice, score
+        self._choice = best
+        return best
+
+    def _tolerance_score(self, result: PropagationResult) -> float:
+        """The largest estimate over its tolerance (<= 1: both tolerances met)."""
+        cfg = self._config
+        score = 0.0
+        for tolerance, estimate in ((cfg.rate_tolerance_rad_s, result.rate_error_estimate),
+                                    (cfg.attitude_tolerance_rad,
+                                     result.attitude_error_estimate)):
+            if tolerance > 0.0 and estimate is not None and len(estimate):
+                score = max(score, float(np.max(estimate)) / tolerance)
+        return score
+
+    def _auto_propagator(self, rate_order: int, attitude_order: int,
+                         interval: float) -> Propagator:
+        key = (rate_order, attitude_order, interval)
+        propagator = self._auto.get(key)
+        if propagator is None:
+            if len(self._auto) >= _AUTO_CACHE:
+                self._auto.clear()  # halved nutation periods change with the spin rate
+            cfg = self._config.replace(rate_order=rate_order, attitude_order=attitude_order,
+                                       rectify_interval=interval)
+            propagator = self._auto[key] = cfg.make_propagator()
+        return propagator
+
+    def _nutation_period(self, omega: FloatArray) -> float:
+        """2 pi / (K spin rate) of the state (inf when it has none: K = 0, no spin)."""
+        body = self._propagator.body
+        try:
+            frame = body.paper_frame(body.spin_index(omega, self._config.spin_axis),
+                                     1.0)
+        except Exception:  # degenerate body: no nutation period
+            return math.inf
+        ix, iy, iz = (float(m) for m in frame.moments)
+        product = (iz - ix) * (iz - iy) / (ix * iy)
+        spin = abs(float(np.dot(omega, frame.spin_axis_body)))
+        if not (product > 0.0 and spin > 0.0):
+            return math.inf
+        return 2.0 * math.pi / (math.sqrt(product) * spin)
+
     def _propagate(self, omega: FloatArray, q: FloatArray, epoch: float,
-                   times: FloatArray) -> PropagationResult | None:
+                   times: FloatArray, *,
+                   propagator: Propagator | None = None) -> PropagationResult | None:
         schedule = self._schedule(epoch, float(times[-1]))
         try:
             try:
-                result = self._propagator.propagate(omega, q, schedule, times)
+                result = (propagator or self._propagator).propagate(omega, q, schedule, times)
             except IntermediateAxisSpinError:
                 if self._fallback is None:
                     raise
@@ -971,7 +1335,12 @@ class OnlinePredictor:
         return result
 
     def _rectify(self, stamp: float, omega: FloatArray, measured_q: FloatArray | None,
-                 previous: _Rectification | None) -> _Rectification | None:
+                 previous: _Rectification | None, *, rate_noise: FloatArray | None = None,
+                 attitude_noise: float = 0.0) -> _Rectification | None:
+        omega = np.asarray(omega, dtype=np.float64)
+        if self._config.rectification == "weighted":
+            return self._weighted(stamp, omega, measured_q, previous,
+                                  rate_noise=rate_noise, attitude_noise=attitude_noise)
         if measured_q is not None:
             q = measured_q
         elif previous is None:
@@ -982,8 +1351,54 @@ class OnlinePredictor:
             if result is None:
                 return None
             q = result.quaternion[-1]
-        return _Rectification(stamp=stamp, omega=np.asarray(omega, dtype=np.float64),
-                              measured_q=measured_q, q=np.asarray(q, dtype=np.float64))
+        return _Rectification(stamp=stamp, omega=omega, measured_q=measured_q,
+                              q=np.asarray(q, dtype=np.float64), measured_omega=omega,
+                              rate_noise=rate_noise, attitude_noise=attitude_noise)
+
+    def _weighted(self, stamp: float, z: FloatArray, measured_q: FloatArray | None,
+                  previous: _Rectification | None, *, rate_noise: FloatArray | None,
+                  attitude_noise: float) -> _Rectification | None:
+        """The weighted update (module doc): scalar Kalman per rate component, attitude."""
+        cfg = self._config
+        r = (np.full(3, cfg.rate_measurement_stddev ** 2) if rate_noise is None
+             else np.asarray(rate_noise, dtype=np.float64))
+        ra = attitude_noise if attitude_noise > 0.0 else cfg.attitude_measurement_stddev ** 2
+        if previous is None or previous.rate_variance is None:  # the first: take it as is
+            q0 = (measured_q if measured_q is not None
+                  else np.array(cfg.initial_attitude, dtype=np.float64))
+            return _Rectification(stamp=stamp, omega=z.copy(), measured_q=measured_q,
+                                  q=np.asarray(q0, dtype=np.float64), measured_omega=z,
+                                  rate_noise=r, attitude_noise=ra, rate_variance=r.copy(),
+                                  attitude_variance=ra if measured_q is not None else 0.0)
+        dt = stamp - previous.stamp
+        result = self._propagate(previous.omega, previous.q, previous.stamp, np.array([dt]))
+        if result is None:
+            return None
+        w_pred, q_pred = result.omega[-1], result.quaternion[-1]
+        rate_est = (0.0 if result.rate_error_estimate is None
+                    else float(result.rate_error_estimate[-1]))
+        att_est = (0.0 if result.attitude_error_estimate is None
+                   else float(result.attitude_error_estimate[-1]))
+        p_rate = previous.rate_variance + rate_est ** 2 + cfg.rate_process_noise ** 2 * dt
+        gain = p_rate / (p_rate + r)
+        w = w_pred + gain * (z - w_pred)
+        p_att = (previous.attitude_variance + att_est ** 2
+                 + cfg.attitude_process_noise ** 2 * dt)
+        q = q_pred
+        if measured_q is not None:
+            k_att = p_att / (p_att + ra)
+            error = _rotation_vector(quat.multiply(quat.conjugate(q_pred), measured_q))
+            q = quat.normalize(quat.multiply(q_pred, quat.from_rotation_vector(k_att * error)))
+            p_att = (1.0 - k_att) * p_att
+        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(q))):
+            self._fail("weighted update gave non-finite numbers")
+            return None
+        return _Rectification(stamp=stamp, omega=np.asarray(w, dtype=np.float64),
+                              measured_q=measured_q, q=np.asarray(q, dtype=np.float64),
+                              measured_omega=z, rate_noise=r, attitude_noise=ra,
+                              rate_variance=np.asarray((1.0 - gain) * p_rate,
+                                                       dtype=np.float64),
+                              attitude_variance=float(p_att))
 
     def _repropagate_after(self, stamp: float) -> int:
         """Recompute the rectifications after ``stamp`` whose attitude was predicted."""
@@ -996,11 +1411,16 @@ class OnlinePredictor:
                 self._truncated += 1
             j = 1
         count = 0
+        weighted = self._config.rectification == "weighted"
         for k in range(j, len(history)):
             entry = history[k]
-            if entry.measured_q is not None:
+            if entry.measured_q is not None and not weighted:
                 continue
-            redone = self._rectify(entry.stamp, entry.omega, None, history[k - 1])
+            # weighted: every state blends the prediction from the one before
+            measured = entry.measured_omega if entry.measured_omega is not None else entry.omega
+            redone = self._rectify(entry.stamp, measured, entry.measured_q, history[k - 1],
+                                   rate_noise=entry.rate_noise,
+                                   attitude_noise=entry.attitude_noise)
             if redone is None:  # keep the old attitude; counted in propagation_failures
                 continue
             history[k] = redone
@@ -1028,21 +1448,67 @@ class OnlinePredictor:
 
 
 def _check_now(now: float) -> None:
-    if not math.isfinite(now):
-        raise ValueError(f"now must be a finite time in seconds, got {now!r}")
+    if not (_is_real(now) and math.isfinite(_stamp(now))):
+        raise ValueError(f"now must be a finite time in seconds, got {now!r:.80}")
+
+
+def _is_real(value: Any) -> bool:
+    return (isinstance(value, (int, float, np.integer, np.floating))
+            and not isinstance(value, (bool, np.bool_)))
+
+
+def _stamp(stamp: Any) -> float:
+    """A stamp as float seconds; NaN (a non_finite rejection) if it is not a real number."""
+    if not _is_real(stamp):
+        return math.nan
+    try:
+        return float(stamp)
+    except OverflowError:  # an int beyond float range
+        return math.nan
+
+
+def _frame(frame_id: Any) -> str | None:
+    """``frame_id`` if it is a string, else None (a wrong_frame rejection)."""
+    return frame_id if isinstance(frame_id, str) else None
 
 
 def _floats(values: Sequence[float] | FloatArray | None, n: int) -> FloatArray | None:
-    """``values`` as n finite floats, or None if it is not that."""
-    if values is None:
+    """``values`` as n finite floats, or None if it is not that (numbers only: no
+    strings, booleans or objects, whatever numpy could make of them)."""
+    if values is None or isinstance(values, (str, bytes)):
         return None
     try:
-        arr = np.asarray(values, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
+        raw = np.asarray(values)
+    except (TypeError, ValueError, OverflowError):  # ragged, or not array-like
         return None
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+    if raw.dtype.kind not in "iuf" or raw.size != n:
+        return None
+    arr = raw.astype(np.float64).reshape(-1)
+    if not np.all(np.isfinite(arr)):
         return None
     return arr
+
+
+def _variances(covariance: Sequence[float] | FloatArray | None, stddev: float) -> FloatArray:
+    """The diagonal of a row-major 3x3 covariance; ``stddev**2`` where it is not
+    provided (REP-145: ``[0] == -1``), all zero, not 9 finite numbers, or not positive."""
+    fallback = np.full(3, stddev * stddev)
+    values = _floats(covariance, 9)
+    if values is None or values[0] == -1.0 or not np.any(values):
+        return fallback
+    diagonal = values[[0, 4, 8]]
+    return np.where(diagonal > 0.0, diagonal, fallback)
+
+
+def _rotation_vector(q: FloatArray) -> FloatArray:
+    """The rotation vector (axis times angle, rad, angle <= pi) of a unit quaternion."""
+    v, w = np.asarray(q[:3], dtype=np.float64), float(q[3])
+    if w < 0.0:
+        v, w = -v, -w
+    s = float(np.linalg.norm(v))
+    if s < 1e-12:
+        return np.asarray(2.0 * v, dtype=np.float64)
+    return np.asarray(v * (2.0 * math.atan2(s, w) / s), dtype=np.float64)
 
 
 def _finite_state(state: State) -> bool:

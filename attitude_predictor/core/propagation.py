@@ -95,8 +95,8 @@ class PropagationResult:
     or ``"mixed"``.
 
     ``rate_error_estimate`` (rad/s) and ``attitude_error_estimate`` (rad), per point:
-    the size of the first neglected order, i.e. the difference to the solution one
-    order higher (rates and attitude) rectified from the same states, accumulated over
+    the size of the first neglected order, i.e. the difference to the solution of higher
+    order (rates two orders up, attitude one) rectified from the same states, accumulated over
     the segments before (a restart inherits the error of the state it starts from);
     zero on numerical segments. ``None`` when the propagator was built with
     ``error_estimate=False``.
@@ -436,11 +436,13 @@ class Propagator:
                 return paper, segments, estimate
 
     def _higher(self, compiled: CompiledSolution | None) -> CompiledSolution | None:
-        """The solution one order higher in rates and attitude (the estimate's reference)."""
+        """The estimate's reference: two orders higher in rates (with no axial torque the
+        odd orders of the rates vanish, eqs. (19)-(21), so one order up can be exactly the
+        same), one order higher in attitude."""
         if compiled is None:
             return None
         bc = compiled.constants
-        return compile_solution(bc.ix, bc.iy, bc.iz, compiled.rate_order + 1,
+        return compile_solution(bc.ix, bc.iy, bc.iz, compiled.rate_order + 2,
                                 compiled.attitude_order + 1)
 
     @staticmethod

@@ -13,9 +13,13 @@ are overwritten by its next call: publish (or copy) them first.
 
 Odometry (``~/odometry``): the predictor knows attitude and body rates only. Position and
 linear velocity are zero and marked unknown the REP-145 way: their diagonal covariance
-entries are -1 (``pose.covariance[0] == -1``, ``twist.covariance[0] == -1``); the
-orientation and angular-rate entries are 0 ("covariance unknown", the predictor keeps
-no covariance). ``header.frame_id`` is the inertial frame, ``child_frame_id`` the body
+entries are -1 (``pose.covariance[0] == -1``, ``twist.covariance[0] == -1``). The
+orientation diagonal (``pose.covariance[21, 28, 35]``) is the square of the forecast's
+attitude truncation-error estimate at the stamp (rad^2) and the angular-rate diagonal
+(``twist.covariance[21, 28, 35]``) the square of its rate estimate (rad^2/s^2): how far
+the series solution may be from the exact one, the same on each axis (measurement
+noise not included); 0 at the rectification itself and on numerical segments.
+``header.frame_id`` is the inertial frame, ``child_frame_id`` the body
 frame, ``twist`` is in the body frame (as nav_msgs/Odometry defines it).
 """
 
@@ -72,6 +76,9 @@ PREDICTION_STATUS = "attitude_predictor: prediction"
 SPIN_STATUS = "attitude_predictor: spin rate"
 SPIN_JOINT = "spin"
 _UNKNOWN = -1.0  # REP-145: "not provided"
+# builtin_interfaces/Time holds int32 seconds; a stamp outside cannot be published again
+_TIME_MIN_S = -(2.0**31)
+_TIME_END_S = 2.0**31
 
 
 # --- stamps and small types ------------------------------------------------------------------
@@ -124,6 +131,8 @@ class ImuInput:
     rates: tuple[float, float, float]
     orientation: tuple[float, float, float, float]
     orientation_known: bool  # orientation_covariance[0] != -1 (REP-145)
+    angular_velocity_covariance: tuple[float, ...] = ()  # row-major 3x3, as sent
+    orientation_covariance: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -135,20 +144,41 @@ class TorqueInput:
     torque: tuple[float, float, float]
 
 
+def _input_stamp(stamp: Any) -> float:
+    """An input stamp in seconds; NaN (rejected as non_finite) if no Time can hold it.
+
+    ``nanosec`` is uint32: up to 4.29 s beyond ``sec``. A stamp that normalises outside
+    the int32 seconds of builtin_interfaces/Time could not stamp a forecast.
+    """
+    t = stamp_to_seconds(stamp)
+    return t if _TIME_MIN_S <= math.floor(t) < _TIME_END_S else math.nan
+
+
 def imu_input(msg: Any) -> ImuInput:
-    """Plain values of an Imu message (no validation: the predictor decides)."""
+    """Plain values of an Imu message (no validation beyond the stamp's range: the
+    predictor decides)."""
     w, q = msg.angular_velocity, msg.orientation
     return ImuInput(
-        stamp=stamp_to_seconds(msg.header.stamp), frame_id=str(msg.header.frame_id),
+        stamp=_input_stamp(msg.header.stamp), frame_id=str(msg.header.frame_id),
         rates=(float(w.x), float(w.y), float(w.z)),
         orientation=(float(q.x), float(q.y), float(q.z), float(q.w)),
-        orientation_known=float(msg.orientation_covariance[0]) != -1.0)
+        orientation_known=float(msg.orientation_covariance[0]) != -1.0,
+        angular_velocity_covariance=_covariance(msg.angular_velocity_covariance),
+        orientation_covariance=_covariance(msg.orientation_covariance))
+
+
+def _covariance(values: Any) -> tuple[float, ...]:
+    """A covariance field as floats; () if it is not numbers (the predictor falls back)."""
+    try:
+        return tuple(float(v) for v in values)
+    except (TypeError, ValueError):
+        return ()
 
 
 def torque_input(msg: Any) -> TorqueInput:
     """Plain values of a WrenchStamped message."""
     t = msg.wrench.torque
-    return TorqueInput(stamp=stamp_to_seconds(msg.header.stamp),
+    return TorqueInput(stamp=_input_stamp(msg.header.stamp),
                        frame_id=str(msg.header.frame_id),
                        torque=(float(t.x), float(t.y), float(t.z)))
 
@@ -158,7 +188,9 @@ def feed_imu(predictor: OnlinePredictor, msg: Any, *, now: float) -> Outcome:
     m = imu_input(msg)
     return predictor.add_imu(stamp=m.stamp, rates=m.rates, orientation=m.orientation,
                              orientation_known=m.orientation_known, frame_id=m.frame_id,
-                             now=now)
+                             now=now,
+                             angular_velocity_covariance=m.angular_velocity_covariance or None,
+                             orientation_covariance=m.orientation_covariance or None)
 
 
 def feed_torque(predictor: OnlinePredictor, msg: Any, *, now: float) -> Outcome:
@@ -257,9 +289,20 @@ def odometry_msg(state: State, *, inertial_frame_id: str, body_frame_id: str) ->
     for i in (0, 7, 14):  # x, y, z diagonal entries
         pose_cov[i] = _UNKNOWN
         twist_cov[i] = _UNKNOWN
+    attitude_var = _finite_square(state.attitude_error_estimate)
+    rate_var = _finite_square(state.rate_error_estimate)
+    for i in (21, 28, 35):  # rotation about x, y, z diagonal entries
+        pose_cov[i] = attitude_var
+        twist_cov[i] = rate_var
     msg.pose.covariance = pose_cov
     msg.twist.covariance = twist_cov
     return msg
+
+
+def _finite_square(value: float) -> float:
+    """``value**2`` for the covariance diagonal; 0 (unknown) if it is not finite."""
+    square = float(value) ** 2
+    return square if math.isfinite(square) else 0.0
 
 
 # --- diagnostics -----------------------------------------------------------------------------
@@ -278,6 +321,19 @@ def _status(name: str, level: bytes, message: str, hardware_id: str,
 def prediction_status(predictor: OnlinePredictor, forecast: Forecast | None, *,
                       now: float, hardware_id: str) -> DiagnosticStatus:
     """``attitude_predictor: prediction``: quality of the last forecast, inputs, counters.
+
+    Counter keys: ``accepted`` (and ``accepted.<input>``), ``rejected.<reason>`` for every
+    reason in :data:`REASONS`, ``lost`` (best estimate of messages that never arrived:
+    the largest of the three counts below, which overlap), ``lost.gaps`` (inferred from
+    IMU stamp gaps), ``lost.sequence`` (jumps in the publishers' sequence numbers),
+    ``lost.qos`` (middleware message-lost events), ``dropouts`` (IMU pauses longer than
+    ``stale_warn_after``), ``imu_period_s`` (running median IMU spacing), ``resets``,
+    ``reinitialisations``, ``propagation_failures``, ``renormalized``,
+    ``history_truncated``. Forecast keys: ``attitude_error_estimate_rad`` and
+    ``rate_error_estimate_rad_s`` (the largest truncation-error estimate over the last
+    forecast), ``order_used`` ("rate_order,attitude_order") and
+    ``rectify_interval_used`` (s) it was computed with (the automatic choice when
+    tolerances are set), ``rectification`` (reset or weighted).
 
     Level: ERROR when the last measurement is older than ``stale_error_after``; WARN when
     older than ``stale_warn_after``, before the first measurement, or when the last
@@ -309,15 +365,37 @@ def prediction_status(predictor: OnlinePredictor, forecast: Forecast | None, *,
     values.extend((f"accepted.{name}", str(c.accepted)) for name, c in counters.inputs.items())
     rejected = counters.rejected
     values.extend((f"rejected.{reason}", str(rejected.get(reason, 0))) for reason in REASONS)
+    period = predictor.imu_period
     values.extend([
+        ("lost", str(counters.lost)),
+        ("lost.gaps", str(counters.lost_gaps)),
+        ("lost.sequence", str(counters.lost_sequence)),
+        ("lost.qos", str(counters.lost_qos)),
+        ("dropouts", str(counters.dropouts)),
+        ("imu_period_s", _number(period) if period is not None else "none"),
         ("resets", str(counters.resets)),
         ("reinitialisations", str(counters.reinitialisations)),
         ("propagation_failures", str(counters.propagation_failures)),
         ("renormalized", str(counters.renormalized)),
         ("history_truncated", str(counters.history_truncated)),
         ("forecast_epoch", _number(forecast.epoch) if forecast else "none"),
+        ("attitude_error_estimate_rad", _estimate(forecast.attitude_error_estimate)
+         if forecast else "none"),
+        ("rate_error_estimate_rad_s", _estimate(forecast.rate_error_estimate)
+         if forecast else "none"),
+        ("order_used", f"{forecast.rate_order},{forecast.attitude_order}"
+         if forecast else "none"),
+        ("rectify_interval_used", _number(forecast.rectify_interval) if forecast else "none"),
+        ("rectification", cfg.rectification),
     ])
     return _status(PREDICTION_STATUS, level, message, hardware_id, values)
+
+
+def _estimate(values: Any) -> str:
+    """The largest value of a forecast's error estimate ("none" when it has none)."""
+    if values is None or len(values) == 0:
+        return "none"
+    return _number(float(max(values)))
 
 
 def spin_rate_status(predictor: OnlinePredictor, forecast: Forecast | None, *,

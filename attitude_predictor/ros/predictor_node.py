@@ -23,11 +23,39 @@ Topics (relative names):
   node-clock timer: sim time works). The odometry holds the attitude
   (``pose.pose.orientation``) and body rates (``twist.twist.angular``), ``child_frame_id``
   = body frame; position and linear velocity are zero and marked unknown the REP-145 way,
-  their diagonal covariance entries -1 (so ``pose.covariance[0] == -1``); orientation and
-  rate covariances are 0 (not estimated). Nothing is published before the first
+  their diagonal covariance entries -1 (so ``pose.covariance[0] == -1``). The orientation
+  covariance diagonal (``pose.covariance[21, 28, 35]``) is the square of the attitude
+  truncation-error estimate at now (rad^2), the angular-rate diagonal
+  (``twist.covariance[21, 28, 35]``) the square of the rate estimate (rad^2/s^2): how far
+  the series may be from the exact solution (0 at the rectification and on numerical
+  segments; measurement noise not included). Nothing is published before the first
   measurement or more than ``forecast_horizon`` after the last one.
 * out ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) once a second (node clock):
-  ``attitude_predictor: prediction`` and ``attitude_predictor: spin rate``.
+  ``attitude_predictor: prediction`` and ``attitude_predictor: spin rate``. The prediction
+  status carries the last forecast's largest error estimates
+  (``attitude_error_estimate_rad``, ``rate_error_estimate_rad_s``) and the orders and
+  rectify interval it used (``order_used``, ``rectify_interval_used``).
+
+Measurement update (``rectification``): ``reset`` restarts from each measurement (the
+paper); ``weighted`` blends prediction and measurement per rate component with the
+measurement's ``angular_velocity_covariance`` / ``orientation_covariance`` diagonals
+(REP-145; not provided or all zero: ``rate_measurement_stddev`` /
+``attitude_measurement_stddev``), see :mod:`attitude_predictor.core.predictor`.
+Automatic order choice: ``attitude_tolerance_rad`` / ``rate_tolerance_rad_s`` > 0.
+
+Losses (messages that never reached a callback), counted three ways that overlap;
+``lost`` in /diagnostics is the largest:
+
+* ``lost.sequence``: jumps in the publication sequence number of the message info, on
+  both inputs, unless several publishers are matched (their numbers interleave: not
+  counted). Exact, including messages the ``qos_depth`` queue overwrote because the
+  node was behind; rmw_fastrtps_cpp fills it in.
+* ``lost.qos``: the middleware's QoS message-lost events (rmw_fastrtps_cpp reports
+  samples a best-effort reader saw skipped on the wire, not queue overwrites). A
+  middleware without the event (``UnsupportedEventTypeError``) is logged once at start.
+* ``lost.gaps``: IMU messages missing from gaps in the stamps (the predictor's own
+  rule, the same in the bag replay; it undercounts when the node is so far behind
+  that it never takes two consecutive messages).
 
 No TF is broadcast (there is no tf2 on PyPI); the odometry carries the attitude.
 
@@ -59,6 +87,11 @@ from rcl_interfaces.msg import (  # type: ignore[import-untyped, unused-ignore]
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.event_handler import (
+    QoSMessageLostInfo,
+    SubscriptionEventCallbacks,
+    UnsupportedEventTypeError,
+)
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -69,7 +102,9 @@ from sensor_msgs.msg import Imu  # type: ignore[import-untyped, unused-ignore]
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory  # type: ignore[import-untyped, unused-ignore]
 
 from attitude_predictor.core.predictor import (
+    IMU,
     PARAMETERS,
+    TORQUE,
     Forecast,
     OnlinePredictor,
     Outcome,
@@ -138,6 +173,10 @@ class PredictorNode(Node):
         self._last_forecast: Forecast | None = None
         self._last_log: dict[str, float] = {}
         self._last_failures = 0
+        self._last_lost = 0
+        self._last_sequence: dict[str, int | None] = {IMU: None, TORQUE: None}
+        self._subscriptions_by_input: dict[str, Any] = {}
+        self.message_lost_events = True  # False: the middleware does not give them
 
         depth = config.qos_depth
         sensor_qos = QoSProfile(  # type: ignore[no-untyped-call, unused-ignore]
@@ -151,8 +190,13 @@ class PredictorNode(Node):
         self._attitude_pub = self.create_publisher(QuaternionStamped, "~/attitude", 10)
         self._odometry_pub = self.create_publisher(Odometry, "~/odometry", 10)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Imu, "imu", self._on_imu, sensor_qos)
-        self.create_subscription(WrenchStamped, "torque_cmd", self._on_torque, command_qos)
+        self._subscribe(Imu, "imu", self._on_imu_message, sensor_qos, IMU)
+        self._subscribe(WrenchStamped, "torque_cmd", self._on_torque_message, command_qos,
+                        TORQUE)
+        if not self.message_lost_events:
+            self._log().info("the middleware gives no message-lost events: losses are "
+                             "counted from sequence numbers and imu stamp gaps only "
+                             "(lost.qos stays 0)")
         self._publish_timer = self.create_timer(1.0 / config.publish_rate, self._on_publish)
         self.create_timer(_DIAGNOSTICS_PERIOD_S, self._on_diagnostics)
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -175,6 +219,49 @@ class PredictorNode(Node):
         return float(self.get_clock().now().nanoseconds) * 1e-9
 
     # --- inputs ----------------------------------------------------------------------------
+
+    def _subscribe(self, msg_type: Any, topic: str, callback: Any, qos: QoSProfile,
+                   source: str) -> None:
+        """A subscription with a message-lost event handler where the middleware has one."""
+        if self.message_lost_events:
+            def on_lost(info: QoSMessageLostInfo) -> None:
+                self._predictor.note_lost(int(info.total_count_change), source=source)
+
+            events = SubscriptionEventCallbacks(message_lost=on_lost)
+            try:
+                self._subscriptions_by_input[source] = self.create_subscription(
+                    msg_type, topic, callback, qos, event_callbacks=events)
+                return
+            except UnsupportedEventTypeError:
+                self.message_lost_events = False
+        self._subscriptions_by_input[source] = self.create_subscription(
+            msg_type, topic, callback, qos)
+
+    def _track_sequence(self, source: str, info: Any) -> None:
+        """Count a jump in the publication sequence number as lost messages.
+
+        Not while several publishers are matched (the message info names no publisher:
+        their numbers interleave); none matched is the one that just left, whose last
+        messages are still queued. A number that goes back (a restarted publisher)
+        starts over; a middleware that does not fill it in (None) gives nothing.
+        """
+        seq = info.get("publication_sequence_number") if isinstance(info, dict) else None
+        if (isinstance(seq, bool) or not isinstance(seq, int) or not 0 < seq < 2**63
+                or self._subscriptions_by_input[source].get_publisher_count() > 1):
+            self._last_sequence[source] = None
+            return
+        last = self._last_sequence[source]
+        self._last_sequence[source] = seq
+        if last is not None and seq > last + 1:
+            self._predictor.note_lost(seq - last - 1, source=source, kind="sequence")
+
+    def _on_imu_message(self, msg: Imu, info: Any) -> None:
+        self._track_sequence(IMU, info)
+        self._on_imu(msg)
+
+    def _on_torque_message(self, msg: WrenchStamped, info: Any) -> None:
+        self._track_sequence(TORQUE, info)
+        self._on_torque(msg)
 
     def _on_imu(self, msg: Imu) -> None:
         outcome = conv.feed_imu(self._predictor, msg, now=self.now_seconds())
@@ -222,7 +309,12 @@ class PredictorNode(Node):
             return
         self._last_log[key] = now
         logger = self._log()
-        (logger.warning if warn else logger.info)(text)
+        # one call site per severity: rclpy refuses a severity change at a call site
+        # ("Logger severity cannot be changed between calls")
+        if warn:
+            logger.warning(text)
+        else:
+            logger.info(text)
 
     # --- timers ----------------------------------------------------------------------------
 
@@ -239,6 +331,13 @@ class PredictorNode(Node):
 
     def _on_diagnostics(self) -> None:
         now = self.now_seconds()
+        counters = self._predictor.counters()
+        if counters.lost != self._last_lost:
+            self._last_lost = counters.lost
+            self._log_throttled("lost", f"input messages lost: {counters.lost} so far "
+                                f"(by sequence number {counters.lost_sequence}, by imu stamp "
+                                f"gaps {counters.lost_gaps}, by QoS events "
+                                f"{counters.lost_qos})")
         hardware_id = self._config.body_frame_id
         statuses = [
             conv.prediction_status(self._predictor, self._last_forecast, now=now,

@@ -91,3 +91,15 @@ def test_estimate_grows_along_a_chain() -> None:
     est = r.attitude_error_estimate
     assert est is not None and len(r.segments) > 5
     assert est[-1] > 5 * np.max(est[t < 17.0])  # inherited from each restart
+
+
+def test_rate_estimate_without_axial_torque() -> None:
+    """GEOS-1 thrust (Tz = 0): the odd rate orders vanish, so the estimate must look two
+    orders up; measured estimate 1.89e-4 against a true error of 1.94e-4 rad/s at 10 s."""
+    t = np.linspace(0, 10, 6)
+    args = ((100, 150, 185.42), (0, 0, 1.1519), (0, 0, 0, 1), (3.26, -3.89, 0), t)
+    r = ap.propagate(*args)  # type: ignore[arg-type]
+    truth = ap.propagate(*args, method="numerical")  # type: ignore[arg-type]
+    true_error = np.linalg.norm(r.omega - truth.omega, axis=1)[-1]
+    assert r.rate_error_estimate is not None
+    assert true_error / 3 <= r.rate_error_estimate[-1] <= 3 * true_error

@@ -160,7 +160,7 @@ def test_body_constants_refuse_intermediate_axis() -> None:
         body_constants(100.0, 150.0, 120.0)
 
 
-@pytest.mark.parametrize("order", [(4, 1), (2, 4), (-1, 0)])
+@pytest.mark.parametrize("order", [(5, 1), (2, 4), (-1, 0)])
 def test_compile_refuses_orders_out_of_range(order: tuple[int, int]) -> None:
     with pytest.raises(ValueError, match="order"):
         compile_solution(100.0, 120.0, 150.0, *order)

@@ -146,7 +146,8 @@ def test_forecast_is_the_propagation_from_the_rectified_state(
     assert imu(p, 100.0, q=Q0).accepted
     f = p.forecast()
     assert f is not None and f.epoch == 100.0
-    ref = ap.propagate(INERTIA, W0, Q0, TORQUE, f.times, method=method, spin_axis="z")
+    ref = ap.propagate(INERTIA, W0, Q0, TORQUE, f.times, method=method, spin_axis="z",
+                       attitude_order=p.config.attitude_order)
     np.testing.assert_allclose(f.omega, ref.omega, atol=EXACT)
     np.testing.assert_allclose(f.quaternion, ref.quaternion, atol=EXACT)
     np.testing.assert_allclose(f.angular_acceleration, ref.angular_acceleration, atol=EXACT)
@@ -186,7 +187,8 @@ def test_attitude_from_the_measurement_or_continued_from_the_prediction(
     second = p.epoch_state()
     assert second is not None
     start = Q0 if use_orientation else quat.IDENTITY
-    ref = ap.propagate(INERTIA, W0, start, TORQUE, [0.05], spin_axis="z")
+    ref = ap.propagate(INERTIA, W0, start, TORQUE, [0.05], spin_axis="z",
+                       attitude_order=p.config.attitude_order)
     np.testing.assert_allclose(second.quaternion, ref.quaternion[-1], atol=EXACT)
     np.testing.assert_allclose(second.omega, w1, atol=0.0)  # rates: the measurement
 
@@ -498,3 +500,84 @@ def test_a_late_command_beyond_the_kept_history_is_counted() -> None:
         imu(p, 0.01 * k)
     assert cmd(p, 0.0, now=0.09).accepted  # older than the 3 kept rectifications
     assert p.counters().history_truncated == 1
+
+
+# --- losses ----------------------------------------------------------------------------------
+
+
+def test_losses_are_counted_from_gaps_in_the_stamps() -> None:
+    p = make()
+    assert p.imu_period is None
+    stamps = [0.01 * k for k in range(40)]
+    missing = {12, 20, 21, 22, 30}  # one, then three in a row, then one
+    for k, t in enumerate(stamps):
+        if k not in missing:
+            assert imu(p, t).accepted
+    assert p.imu_period == pytest.approx(0.01, rel=1e-9)
+    c = p.counters()
+    assert c.inputs[pr.IMU].lost_gaps == c.lost == c.lost_gaps == len(missing)
+    assert c.inputs[pr.IMU].count == len(stamps) - len(missing)  # what arrived
+    assert c.lost_qos == 0 and c.dropouts == 0
+
+
+def test_rejected_and_foreign_messages_are_not_losses() -> None:
+    p = make()
+    for k in range(20):
+        t = 0.01 * k
+        if k % 4 == 1:  # received, refused for its value: arrived, not lost
+            assert imu(p, t, w=[NAN, 0.0, 1.0]).reason == pr.NON_FINITE
+        elif k % 4 == 2:
+            assert imu(p, t, w=[0.0, 0.0, 500.0]).reason == pr.ABSURD_MAGNITUDE
+        else:
+            assert imu(p, t).accepted
+        imu(p, t + 0.004, frame_id="camera")  # another sensor's stream: not ours
+        imu(p, t - 0.005)  # out of order: no gap, no period
+    assert p.counters().lost == 0
+    assert p.imu_period == pytest.approx(0.01, rel=1e-9)
+
+
+def test_a_pause_is_a_dropout_not_a_loss_and_a_reset_forgets_the_spacing() -> None:
+    p = make(stale_warn_after=1.0, stale_error_after=5.0)
+    for k in range(20):
+        imu(p, 0.01 * k)
+    imu(p, 3.0)  # 2.8 s pause (> stale_warn_after): the sensor stopped, then resumed
+    c = p.counters()
+    assert c.dropouts == 1 and c.lost == 0
+    assert p.imu_period == pytest.approx(0.01, rel=1e-9)  # the pause is not the period
+    imu(p, 3.05)  # 0.05 s: four missing at 100 Hz
+    assert p.counters().lost_gaps == 4
+    out = imu(p, 0.5)  # simulator restarted: reset, spacing forgotten, nothing lost
+    assert out.reset and p.imu_period is None
+    for k in range(1, 12):
+        imu(p, 0.5 + 0.1 * k)  # restarted at 10 Hz: learnt afresh, no loss
+    assert p.counters().lost_gaps == 4 and p.imu_period == pytest.approx(0.1, rel=1e-9)
+
+
+@pytest.mark.parametrize(("count", "expected"), [
+    (3, 3), (np.int64(7), 7), (0, 0), (-2, 0), (True, 0), ("4", 0), (None, 0), (2.7, 0)])
+def test_middleware_losses_are_added_and_the_larger_count_is_the_estimate(
+        count: Any, expected: int) -> None:
+    p = make()
+    p.note_lost(count)
+    p.note_lost(5, source="no_such_input")  # ignored
+    c = p.counters()
+    assert c.lost_qos == c.inputs[pr.IMU].lost_qos == expected
+    assert c.lost == expected  # no gaps: the middleware's count
+    p.note_lost(2, source=pr.TORQUE)
+    assert p.counters().lost == expected + 2
+
+
+@pytest.mark.parametrize("q", [[1e300, 1e300, 0.0, 0.0], [1e300, 0.0, 0.0, 0.0],
+                               [0.0, 0.0, 3e-300, 1e-7]])
+def test_extreme_orientations_are_renormalised_or_zero_without_overflow(q: list[float]) -> None:
+    p = make()
+    with np.errstate(over="raise", invalid="raise"):  # (underflow to 0 is harmless)
+        out = imu(p, 1.0, q=q)
+    if max(abs(v) for v in q) < pr.ZERO_QUATERNION_NORM:
+        assert out.reason == pr.ZERO_QUATERNION
+        return
+    assert out.accepted and out.renormalized
+    state = p.epoch_state()
+    assert state is not None
+    expected = np.array(q) / max(q)
+    np.testing.assert_allclose(state.quaternion, expected / np.linalg.norm(expected))

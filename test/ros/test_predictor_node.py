@@ -315,6 +315,31 @@ def test_attitude_and_odometry_follow_the_node_clock(make: Callable[..., Harness
     assert h.attitudes[-1].header.frame_id == "inertial"
 
 
+def test_odometry_covariance_and_diagnostics_carry_the_error_estimate(
+        make: Callable[..., Harness]) -> None:
+    # attitude_order 1 over 0.25 s: a non-zero estimate (first order is not exact)
+    h = make(publish_rate=20.0, attitude_order=1, attitude_tolerance_rad=0.0)
+    h.send_imu(T0, orientation=Q0)
+    for k in range(1, 6):
+        h.set_clock(T0 + 0.05 * k)
+    h.spin_until(lambda: len(h.odometry) >= 2, "odometry")
+    odo = h.odometry[-1]
+    state = h.node.predictor.state_at(stamp_to_seconds(odo.header.stamp))
+    assert state is not None and state.attitude_error_estimate > 0.0
+    for i in (21, 28, 35):  # rotation diagonal: the estimate squared (REP-145 units)
+        assert odo.pose.covariance[i] == pytest.approx(state.attitude_error_estimate ** 2)
+        assert odo.twist.covariance[i] == pytest.approx(state.rate_error_estimate ** 2)
+    assert odo.pose.covariance[0] == -1.0 and odo.twist.covariance[14] == -1.0
+    v = values(h.next_diagnostics()[PREDICTION_STATUS])
+    forecast = h.node.predictor.forecast()
+    assert forecast is not None and forecast.attitude_error_estimate is not None
+    assert float(v["attitude_error_estimate_rad"]) == pytest.approx(
+        float(np.max(forecast.attitude_error_estimate)), rel=1e-8)
+    assert float(v["rate_error_estimate_rad_s"]) >= 0.0
+    assert v["order_used"] == "2,1" and v["rectification"] == "reset"
+    assert float(v["rectify_interval_used"]) == pytest.approx(forecast.rectify_interval)
+
+
 # --- parameters ------------------------------------------------------------------------------
 
 
@@ -327,6 +352,8 @@ def test_attitude_and_odometry_follow_the_node_clock(make: Callable[..., Harness
     ("forecast_rate", "fast", "forecast_rate: must be a number"),
     ("spin_rate_max", 0.0, "spin_rate_max: must be > spin_rate_min"),
     ("spin_axis", "w", "spin_axis: must be auto, x, y or z"),
+    ("rectification", "kalman", "rectification: must be reset or weighted"),
+    ("rate_process_noise", -1.0, "rate_process_noise out of range"),  # descriptor range
     ("body_frame_id", "other", "read-only"),
 ])
 def test_parameter_refusals_give_the_reason_and_keep_the_config(
@@ -516,3 +543,20 @@ def test_forecast_messages_follow_the_forecast_shape() -> None:
         r = multi.points[-1].transforms[0].rotation
         np.testing.assert_array_equal([r.x, r.y, r.z, r.w], f.quaternion[-1])
         assert spin.points[-1].accelerations[0] == f.spin_acceleration[-1]
+
+
+@pytest.mark.parametrize(("sec", "nanosec", "usable"), [
+    (2**31 - 1, 999_000_000, True), (2**31 - 1, 2**32 - 1, False),  # nanosec past int32 sec
+    (2**31 - 1, 999_999_999, False),  # float64 seconds round it up to 2**31 s
+    (-(2**31), 0, True), (-(2**31), 2**32 - 1, True), (0, 2**32 - 1, True)])
+def test_an_input_stamp_no_time_can_hold_is_non_finite(sec: int, nanosec: int,
+                                                       usable: bool) -> None:
+    msg = Imu()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    m = conv.imu_input(msg)
+    assert math.isfinite(m.stamp) == usable
+    if usable:  # and it can stamp a forecast again
+        assert stamp_to_seconds(seconds_to_stamp(m.stamp)) == pytest.approx(m.stamp, abs=1e-6)
+    p = pr.OnlinePredictor(pr.PredictorConfig())
+    out = conv.feed_imu(p, msg, now=m.stamp if usable else 0.0)
+    assert out.accepted == usable and (usable or out.reason == pr.NON_FINITE)

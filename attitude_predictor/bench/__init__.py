@@ -1,0 +1,250 @@
+"""``attitude-predictor bench [--quick] [--json OUT]``: the analytical forecast against
+numerical integration at matched accuracy, batch throughput, cost growth, node latency.
+
+Sections (issue 5): (a) :mod:`.single` one forecast, (b) :mod:`.batch` 10,000 states,
+(c) :mod:`.growth` cost against points and horizon, (d) :mod:`.node` predictor_node
+in process. Every timing is the median of repeats, with its spread in the details.
+``--json`` writes the headline figures, each a float, and a ``<key>_detail`` object for
+each (matched errors, tolerances, cases; the cost growth sits in the single-forecast
+detail, the machine and load in every detail).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["FULL", "KEYS", "QUICK", "BenchConfig", "add_arguments", "run", "run_bench"]
+
+KEYS = (
+    "single_forecast_speedup_vs_dop853",
+    "single_forecast_speedup_vs_rk4",
+    "batch_points_per_s",
+    "batch_speedup_vs_rk4",
+    "node_p99_rectify_ms_1khz",
+    "node_p99_forecast_ms_1khz",
+)
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """Sizes and repeats of one bench run."""
+
+    repeats: int = 7
+    min_time: float = 0.05
+    batch_states: int = 10_000
+    batch_subsample: int = 20
+    batch_repeats: int = 3
+    growth_points: tuple[int, ...] = (10, 100, 1_000, 10_000, 100_000)
+    growth_periods: tuple[int, ...] = (1, 3, 10, 30, 100)
+    node_runs: tuple[tuple[str, float, float], ...] = (  # method, IMU Hz, seconds
+        ("perturbation", 100.0, 10.0), ("perturbation", 1000.0, 10.0),
+        ("numerical", 100.0, 5.0), ("numerical", 1000.0, 5.0))
+    node_warm_up_s: float = 0.3
+    order_variant: bool = True  # also the other attitude order (1 or 2; details only)
+
+
+FULL = BenchConfig()
+QUICK = BenchConfig(repeats=5, min_time=0.02, batch_states=2_000, batch_subsample=5,
+                    batch_repeats=2, growth_points=(10, 100, 1_000, 10_000),
+                    growth_periods=(1, 10),
+                    node_runs=(("perturbation", 100.0, 1.0), ("perturbation", 1000.0, 2.0),
+                               ("numerical", 100.0, 1.0), ("numerical", 1000.0, 1.0)),
+                    order_variant=False)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--quick", action="store_true",
+                        help="smaller sizes and fewer repeats (under a minute)")
+    parser.add_argument("--json", metavar="OUT", help="write the figures as JSON to OUT")
+
+
+def run(args: argparse.Namespace) -> int:
+    config = QUICK if args.quick else FULL
+    started = time.perf_counter()
+    results = run_bench(config, log=lambda text: print(text, file=sys.stderr, flush=True))
+    _print_table(results, command="attitude-predictor bench" + (" --quick" if args.quick
+                                                                 else ""))
+    print(f"(bench took {time.perf_counter() - started:.1f} s)")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as out:
+            json.dump(results, out, indent=2, allow_nan=True)
+            out.write("\n")
+    return 0
+
+
+def run_bench(config: BenchConfig, *, log: Callable[[str], None] | None = None
+              ) -> dict[str, Any]:
+    """All four sections; the JSON object (:data:`KEYS` and their ``_detail`` objects)."""
+    from attitude_predictor.bench import batch, common, growth, node, single
+
+    say = log or (lambda _text: None)
+    environment = _environment()
+    say("bench: (a) single forecast")
+    cases = {case.name: single.single_forecast(case, repeats=config.repeats,
+                                               min_time=config.min_time)
+             for case in common.CASES}
+    major = common.CASES[0]
+    variant = 1 if common.forecaster(major).attitude_order == 2 else 2  # the other order
+    order_variant = ({"attitude_order": variant, "cases": {
+        case.name: single.single_forecast(case, repeats=config.repeats,
+                                          min_time=config.min_time, attitude_order=variant)
+        for case in common.CASES}} if config.order_variant else None)
+    say("bench: (b) batch")
+    batched = batch.batch_forecast(major, states=config.batch_states,
+                                   subsample=config.batch_subsample,
+                                   repeats=config.batch_repeats)
+    batched_variant = (batch.batch_forecast(major, states=config.batch_states,
+                                            subsample=config.batch_subsample,
+                                            repeats=config.batch_repeats,
+                                            attitude_order=variant)
+                       if config.order_variant else None)
+    say("bench: (c) cost growth")
+    rtol = cases[major.name]["dop853"]["rtol"]
+    cost = {"case": major.name, "dop853_rtol": rtol,
+            "points": growth.cost_vs_points(major, config.growth_points, rtol,
+                                            repeats=config.repeats, min_time=config.min_time),
+            "horizon": growth.cost_vs_horizon(major, config.growth_periods, rtol,
+                                              repeats=max(3, config.repeats // 2),
+                                              min_time=config.min_time)}
+    say("bench: (d) node")
+    node_runs = _node_runs(node.node_latency, config)
+    fast = next((r for r in node_runs if r.get("method") == "perturbation"
+                 and r.get("imu_rate_hz") == 1000.0 and "error" not in r), None)
+    environment["load_average_end"] = _load()
+
+    single_definition = (
+        "Propagator.propagate, default orders (input checks, frame mapping, rectification, "
+        "validity check, 100 points over one nutation period, body frame, angular "
+        "acceleration; no truncation-error estimate) against "
+        "scipy DOP853 (solve_ivp, t_eval, plain numpy RHS) at the loosest rtol in 1e-1.."
+        "1e-10 (atol = rtol * 1e-3) whose max attitude error is <= the perturbation "
+        "solution's, and fixed-step RK4 at the largest matching step; the smaller of the "
+        "major- and minor-axis speedups")
+    results: dict[str, Any] = {
+        "single_forecast_speedup_vs_dop853": min(c["speedup_vs_dop853"]
+                                                 for c in cases.values()),
+        "single_forecast_speedup_vs_dop853_detail": {
+            "definition": single_definition, "cases": cases,
+            "other_attitude_order": order_variant, "cost_growth": cost,
+            "environment": environment},
+        "single_forecast_speedup_vs_rk4": min(c["speedup_vs_rk4"] for c in cases.values()),
+        "single_forecast_speedup_vs_rk4_detail": {
+            "definition": single_definition,
+            "cases": {name: {"perturbation_s": c["perturbation"]["time"]["median_s"],
+                             "perturbation_attitude_error_rad":
+                                 c["perturbation"]["attitude_error_rad"],
+                             "rk4": c["rk4"], "speedup_vs_rk4": c["speedup_vs_rk4"]}
+                      for name, c in cases.items()},
+            "environment": environment},
+        "batch_points_per_s": batched["perturbation"]["points_per_s"],
+        "batch_points_per_s_detail": {**batched, "other_attitude_order": batched_variant,
+                                      "environment": environment},
+        "batch_speedup_vs_rk4": batched["speedup_vs_rk4"],
+        "batch_speedup_vs_rk4_detail": {
+            "perturbation_s": batched["perturbation"]["time"]["median_s"],
+            "perturbation_attitude_error_rad": batched["perturbation"]["attitude_error_rad"],
+            "rk4_vectorised": batched["rk4_vectorised"],
+            "dop853_per_state": batched["dop853_per_state"],
+            "speedup_vs_dop853": batched["speedup_vs_dop853"],
+            "states": batched["states"], "environment": environment},
+        "node_p99_rectify_ms_1khz": (fast["rectify_latency"]["p99_ms"] if fast
+                                     else math.nan),
+        "node_p99_rectify_ms_1khz_detail": {"runs": node_runs, "environment": environment},
+        "node_p99_forecast_ms_1khz": (fast["forecast_latency"]["p99_ms"] if fast
+                                      else math.nan),
+        "node_p99_forecast_ms_1khz_detail": {
+            "run": fast, "definition": "receipt (IMU callback start) to ~/forecast handed "
+            "to the middleware, forecasts of 101 points at forecast_rate 10 Hz",
+            "environment": environment},
+    }
+    return {key: _floats(value) for key, value in results.items()}
+
+
+def _node_runs(latency: Callable[..., dict[str, Any]], config: BenchConfig
+               ) -> list[dict[str, Any]]:
+    runs = []
+    for method, rate, duration in config.node_runs:
+        try:
+            runs.append(latency(rate_hz=rate, duration_s=duration, method=method,
+                                warm_up_s=config.node_warm_up_s))
+        except Exception as exc:  # a ROS problem must not lose the other sections
+            runs.append({"method": method, "imu_rate_hz": rate,
+                         "error": f"{type(exc).__name__}: {exc}"})
+    return runs
+
+
+def _floats(value: Any) -> Any:
+    """numpy scalars to Python numbers, recursively (json.dump takes only those)."""
+    if isinstance(value, dict):
+        return {k: _floats(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_floats(v) for v in value]
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
+        return value.item()
+    return value
+
+
+def _load() -> list[float] | None:
+    try:
+        return [float(v) for v in os.getloadavg()]
+    except OSError:
+        return None
+
+
+def _environment() -> dict[str, Any]:
+    import numba
+    import numpy
+    import scipy
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as info:
+            cpu = next((line.split(":", 1)[1].strip() for line in info
+                        if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return {"cpu": cpu, "cpu_count": os.cpu_count(), "platform": platform.platform(),
+            "python": platform.python_version(), "numpy": numpy.__version__,
+            "scipy": scipy.__version__, "numba": numba.__version__,
+            "load_average_start": _load()}
+
+
+def _print_table(results: dict[str, Any], *, command: str) -> None:
+    single = results["single_forecast_speedup_vs_dop853_detail"]
+    env = single["environment"]
+    print(f"{command}: {env['cpu']} ({env['cpu_count']} cores), load {env['load_average_start']}"
+          f" -> {env['load_average_end']}")
+    print(f"{'case':8s} {'eps':>6s} {'pert us':>8s} {'err rad':>9s} {'DOP853 rtol':>11s} "
+          f"{'us':>7s} {'x':>6s} {'RK4 steps':>9s} {'us':>7s} {'x':>6s}")
+    for name, c in single["cases"].items():
+        print(f"{name:8s} {c['eps']:6.3f} {c['perturbation']['time']['median_s'] * 1e6:8.1f} "
+              f"{c['perturbation']['attitude_error_rad']:9.2e} {c['dop853']['rtol']:11.0e} "
+              f"{c['dop853']['time']['median_s'] * 1e6:7.0f} {c['speedup_vs_dop853']:6.1f} "
+              f"{c['rk4']['steps']:9d} {c['rk4']['median_s'] * 1e6:7.0f} "
+              f"{c['speedup_vs_rk4']:6.1f}")
+    for key in KEYS:
+        print(f"{key:36s} {results[key]:.4g}")
+    growth = single["cost_growth"]
+    print("points:  " + "  ".join(f"{r['points']}: {r['perturbation_s'] * 1e6:.0f} us "
+                                   f"(x{r['speedup_vs_dop853']:.0f})" for r in growth["points"]))
+    print("horizon: " + "  ".join(f"{r['nutation_periods']} T: {r['perturbation_s'] * 1e3:.2f} ms"
+                                  f" (x{r['speedup_vs_dop853']:.0f})" for r in growth["horizon"]))
+    for run in results["node_p99_rectify_ms_1khz_detail"]["runs"]:
+        if "error" in run:
+            print(f"node {run['method']} {run['imu_rate_hz']:.0f} Hz: {run['error']}")
+            continue
+        print(f"node {run['method']:12s} {run['imu_rate_hz']:6.0f} Hz: rectify p50/p99 "
+              f"{run['rectify_latency']['p50_ms']:.2f}/{run['rectify_latency']['p99_ms']:.2f} ms,"
+              f" forecast p50/p99 {run['forecast_latency']['p50_ms']:.2f}/"
+              f"{run['forecast_latency']['p99_ms']:.2f} ms, cpu/msg "
+              f"{run['callback_cpu_us_mean']:.0f} us, lost {run['lost']}, queue growth "
+              f"{run['queue_growth']}")
