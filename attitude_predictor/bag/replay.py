@@ -49,6 +49,7 @@ from attitude_predictor.core.predictor import (
     TORQUE,
     ZERO_QUATERNION,
     ZERO_QUATERNION_NORM,
+    Counters,
     Forecast,
     InputCounters,
     OnlinePredictor,
@@ -651,7 +652,31 @@ def replay_offline(
             truth.add(decode_message(data, m.ODOMETRY, topic, timestamp))
     if progress is not None:
         progress.update(done)
-    counters = predictor.counters()
+    return replay_result(config, topics, counters=predictor.counters(), truth=truth,
+                         imu_times=imu_times, imu_rates=imu_rates, scorer=scorer,
+                         first_axis=first_axis, origin=origin, mode="offline",
+                         records=records)
+
+
+def replay_result(
+    config: PredictorConfig,
+    topics: TopicChoice,
+    *,
+    counters: Counters,
+    truth: TruthCollector,
+    imu_times: list[float],
+    imu_rates: list[list[float]],
+    scorer: Scorer,
+    first_axis: np.ndarray[Any, np.dtype[np.float64]] | None,
+    origin: float | None,
+    mode: str,
+    records: list[ForecastRecord],
+) -> ReplayResult:
+    """The :class:`ReplayResult` of a finished replay (offline or through the node).
+
+    Per-topic counts from the predictor's ``counters`` (and the truth collector); the
+    reference is the truth when the bag had any, else the accepted IMU rates.
+    """
     messages: dict[str, Any] = {topics.imu: input_summary(counters.inputs[IMU])}
     if topics.torque is not None:
         messages[topics.torque] = input_summary(counters.inputs[TORQUE])
@@ -663,5 +688,5 @@ def replay_offline(
         reference, kind = Reference.from_samples(imu_times, imu_rates, None), "imu"
     return ReplayResult(config=config, topics=topics, messages=messages, scorer=scorer,
                         reference=reference, reference_kind=kind, first_axis=first_axis,
-                        origin=origin if origin is not None else 0.0, mode="offline",
+                        origin=origin if origin is not None else 0.0, mode=mode,
                         records=records)

@@ -41,11 +41,10 @@ from attitude_predictor.bag.replay import (
     TruthCollector,
     decode_message,
     imu_body_rates,
-    input_summary,
+    replay_result,
 )
 from attitude_predictor.bag.scoring import (
     ForecastRecord,
-    Reference,
     Scorer,
     spin_axis_from_forecast,
 )
@@ -258,19 +257,10 @@ def replay_through_node(
         for n in nodes:
             n.destroy_node()
         try_shutdown(context=context)
-    messages: dict[str, Any] = {topics.imu: input_summary(counters.inputs[IMU])}
-    if topics.torque is not None:
-        messages[topics.torque] = input_summary(counters.inputs[TORQUE])
-    if topics.truth is not None:
-        messages[topics.truth] = truth.summary()
-    if topics.truth is not None and truth.times:
-        reference, kind = truth.reference(), "truth"
-    else:
-        reference, kind = Reference.from_samples(imu_times, imu_rates, None), "imu"
-    return ReplayResult(config=config, topics=topics, messages=messages, scorer=scorer,
-                        reference=reference, reference_kind=kind, first_axis=first_axis,
-                        origin=origin if origin is not None else 0.0, mode="through_node",
-                        records=records)
+    return replay_result(config, topics, counters=counters, truth=truth,
+                         imu_times=imu_times, imu_rates=imu_rates, scorer=scorer,
+                         first_axis=first_axis, origin=origin, mode="through_node",
+                         records=records)
 
 
 

@@ -27,22 +27,18 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
+import rosutil
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.utilities import try_shutdown
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -120,30 +116,11 @@ rclpy.try_shutdown()
 '''
 
 
-def _env() -> dict[str, str]:
-    env = dict(os.environ)
-    for name in ("ROS_DOMAIN_ID", "AMENT_PREFIX_PATH", "ROS_LOG_DIR", "RMW_IMPLEMENTATION"):
-        assert env.get(name), name
-    assert env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
-
-
 def _rss_mb(pid: int) -> float:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024.0
     raise AssertionError("no VmRSS")
-
-
-@pytest.fixture
-def context() -> Iterator[Context]:
-    ctx = Context()
-    rclpy.init(context=ctx)
-    try:
-        yield ctx
-    finally:
-        try_shutdown(context=ctx)
 
 
 @pytest.mark.slow
@@ -155,7 +132,7 @@ def test_a_10_khz_imu_burst(context: Context, tmp_path: Path) -> None:
         [sys.executable, "-m", "attitude_predictor.ros.predictor_node", "--ros-args",
          "-p", "use_sim_time:=true", "-p", "spin_axis:=z",
          "-p", "stale_warn_after:=5.0", "-p", "stale_error_after:=10.0"],
-        env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        env=rosutil.process_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     tester = Node("load_probe", context=context)
     forecasts: list[tuple[float, float, bool]] = []  # (arrival wall time, epoch, finite)
     diagnostics: list[DiagnosticArray] = []
@@ -178,9 +155,7 @@ def test_a_10_khz_imu_burst(context: Context, tmp_path: Path) -> None:
     executor.add_node(tester)
 
     def spin_for(seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.01)
+        rosutil.spin_for(executor, seconds)
 
     publisher: subprocess.Popen[str] | None = None
     try:
@@ -193,7 +168,7 @@ def test_a_10_khz_imu_burst(context: Context, tmp_path: Path) -> None:
         rss_before = _rss_mb(node_proc.pid)
         publisher = subprocess.Popen(
             [sys.executable, str(script), str(MESSAGES), str(1.0 / RATE_HZ), str(T0)],
-            env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            env=rosutil.process_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         rss: list[float] = []
         while publisher.poll() is None:
             spin_for(0.5)
@@ -224,13 +199,7 @@ def test_a_10_khz_imu_burst(context: Context, tmp_path: Path) -> None:
             publisher.communicate()
         executor.shutdown()
         tester.destroy_node()
-        if node_proc.poll() is None:
-            node_proc.send_signal(signal.SIGINT)
-        try:
-            _, node_err = node_proc.communicate(timeout=30)
-        except subprocess.TimeoutExpired:
-            node_proc.kill()
-            _, node_err = node_proc.communicate()
+        node_err = rosutil.stop(node_proc, timeout=30)
     assert node_proc.returncode == 0, node_err
     assert "Traceback" not in node_err, node_err
 

@@ -10,17 +10,15 @@ runs on sim time from a /clock the test publishes, so every stamp is the test's.
 from __future__ import annotations
 
 import math
-import os
 import subprocess
 import sys
-import time
 from collections.abc import Callable, Iterator
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped
 from nav_msgs.msg import Odometry
@@ -30,8 +28,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.utilities import try_shutdown
 from rosgraph_msgs.msg import Clock
+from rosutil import closing_factory, parameters, spin_until
 from sensor_msgs.msg import Imu
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
@@ -53,20 +51,7 @@ RATES = [0.01, -0.02, 1.15]
 Q0 = quat.normalize([0.1, -0.2, 0.3, 0.9]).tolist()
 TORQUE = [3.2621471191591866, -3.8876755488288133, 0.0]
 T0 = 100.0  # sim time of the first measurement
-WAIT = 20.0  # s of wall time before a wait gives up
 EXACT = 1e-9  # same computation through the node: float64 stamps (ns) only
-
-
-@pytest.fixture
-def context() -> Iterator[Context]:
-    assert os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
-    assert os.environ.get("ROS_DOMAIN_ID")
-    ctx = Context()
-    rclpy.init(context=ctx)
-    try:
-        yield ctx
-    finally:
-        try_shutdown(context=ctx)
 
 
 class Harness:
@@ -74,8 +59,7 @@ class Harness:
 
     def __init__(self, ctx: Context, imu_reliable: bool = False, **overrides: Any) -> None:
         params = {"use_sim_time": True, "inertia": INERTIA, "spin_axis": "z", **overrides}
-        self.node = PredictorNode(context=ctx, parameter_overrides=[
-            Parameter(k, value=v) for k, v in params.items()])
+        self.node = PredictorNode(context=ctx, parameter_overrides=parameters(params))
         self.tester = Node("predictor_test", context=ctx)
         self.forecasts: list[MultiDOFJointTrajectory] = []
         self.spins: list[JointTrajectory] = []
@@ -102,10 +86,7 @@ class Harness:
         self.set_clock(T0)
 
     def spin_until(self, done: Callable[[], bool], what: str) -> None:
-        deadline = time.monotonic() + WAIT
-        while not done():
-            assert time.monotonic() < deadline, f"gave up waiting for {what}"
-            self.executor.spin_once(timeout_sec=0.01)
+        spin_until(self.executor, done, what)
 
     def set_clock(self, t: float) -> None:
         self.now = t
@@ -186,16 +167,8 @@ class Harness:
 
 @pytest.fixture
 def make(context: Context) -> Iterator[Callable[..., Harness]]:
-    made: list[Harness] = []
-
-    def factory(**kwargs: Any) -> Harness:
-        h = Harness(context, **kwargs)
-        made.append(h)
-        return h
-
-    yield factory
-    for h in made:
-        h.close()
+    with closing_factory(partial(Harness, context)) as factory:
+        yield factory
 
 
 def values(status: DiagnosticStatus) -> dict[str, str]:

@@ -19,18 +19,16 @@ assertion).
 from __future__ import annotations
 
 import math
-import os
-import signal
 import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
+from functools import partial
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped
 from nav_msgs.msg import Odometry
@@ -38,10 +36,9 @@ from rclpy.context import Context
 from rclpy.event_handler import QoSSubscriptionEventType, UnsupportedEventTypeError
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.utilities import try_shutdown
 from rosgraph_msgs.msg import Clock
+from rosutil import WAIT, closing_factory, parameters, process_env, spin_for, spin_until, stop
 from sensor_msgs.msg import Imu
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
@@ -58,7 +55,6 @@ INERTIA = [100.0, 150.0, 185.42]  # GEOS-1
 RATES = [0.01, -0.02, 1.15]
 Q0 = quat.normalize([0.1, -0.2, 0.3, 0.9]).tolist()
 TORQUE = [3.2621471191591866, -3.8876755488288133, 0.0]
-WAIT = 20.0  # s of wall time before a wait gives up
 NAN, INF = math.nan, math.inf
 
 
@@ -110,18 +106,6 @@ def published_numbers(forecasts: list[MultiDOFJointTrajectory], spins: list[Join
     return np.array(out, dtype=np.float64)
 
 
-@pytest.fixture
-def context() -> Iterator[Context]:
-    assert os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
-    assert os.environ.get("ROS_DOMAIN_ID")
-    ctx = Context()
-    rclpy.init(context=ctx)
-    try:
-        yield ctx
-    finally:
-        try_shutdown(context=ctx)
-
-
 class Probe:
     """A test node: publishes imu, torque_cmd and /clock, records the predictor's outputs."""
 
@@ -148,15 +132,10 @@ class Probe:
         self.now = 0.0
 
     def spin_until(self, done: Callable[[], bool], what: str, timeout: float = WAIT) -> None:
-        deadline = time.monotonic() + timeout
-        while not done():
-            assert time.monotonic() < deadline, f"gave up waiting for {what}"
-            self.executor.spin_once(timeout_sec=0.01)
+        spin_until(self.executor, done, what, timeout=timeout)
 
     def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.005)
+        spin_for(self.executor, seconds, step=0.005)
 
     def connected(self) -> bool:
         return (all(p.get_subscription_count() > 0
@@ -226,24 +205,14 @@ def _expected_rejections() -> dict[str, int]:
     return out
 
 
-def _process_env() -> dict[str, str]:
-    env = dict(os.environ)
-    for name in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "AMENT_PREFIX_PATH",
-                 "ROS_LOG_DIR", "RMW_IMPLEMENTATION"):
-        assert env.get(name), name
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    env["PYTHONUNBUFFERED"] = "1"
-    env["RCUTILS_COLORIZED_OUTPUT"] = "0"
-    return env
-
-
 def test_a_running_node_survives_every_bad_message(context: Context) -> None:
     proc = subprocess.Popen(
         [sys.executable, "-m", "attitude_predictor.ros.predictor_node", "--ros-args",
          "-p", "use_sim_time:=true", "-p", "spin_axis:=z", "-p", "qos_depth:=100",
          # diagnostics come once per second of sim time: keep the status OK meanwhile
          "-p", "stale_warn_after:=10.0", "-p", "stale_error_after:=20.0"],
-        env=_process_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        env=process_env(RCUTILS_COLORIZED_OUTPUT="0"), stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True)
     probe = Probe(context)
     try:
         probe.spin_until(probe.connected, "the predictor process to connect", timeout=60.0)
@@ -302,13 +271,7 @@ def test_a_running_node_survives_every_bad_message(context: Context) -> None:
         assert proc.poll() is None, "the node exited"
     finally:
         probe.close()
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-        try:
-            _, err = proc.communicate(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            _, err = proc.communicate()
+        err = stop(proc, timeout=20)
     assert proc.returncode == 0, err
     assert "Traceback" not in err, err
     assert probe.forecasts and probe.spins and probe.attitudes and probe.odometry
@@ -331,8 +294,7 @@ class InProcess(Probe):
     def __init__(self, ctx: Context, *, torque_depth: int = 100, **overrides: Any) -> None:
         super().__init__(ctx, torque_depth=torque_depth)
         params = {"use_sim_time": True, "inertia": INERTIA, "spin_axis": "z", **overrides}
-        self.predictor_node = PredictorNode(context=ctx, parameter_overrides=[
-            Parameter(k, value=v) for k, v in params.items()])
+        self.predictor_node = PredictorNode(context=ctx, parameter_overrides=parameters(params))
         self.executor.add_node(self.predictor_node)
         self.spin_until(self.connected, "the node's subscriptions")
 
@@ -364,16 +326,8 @@ class InProcess(Probe):
 
 @pytest.fixture
 def make(context: Context) -> Iterator[Callable[..., InProcess]]:
-    made: list[InProcess] = []
-
-    def factory(**kwargs: Any) -> InProcess:
-        h = InProcess(context, **kwargs)
-        made.append(h)
-        return h
-
-    yield factory
-    for h in made:
-        h.close()
+    with closing_factory(partial(InProcess, context)) as factory:
+        yield factory
 
 
 def test_a_restarted_simulator_resets_and_its_new_stream_is_taken(

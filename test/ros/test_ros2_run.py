@@ -15,11 +15,9 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-import rclpy
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -106,16 +104,6 @@ def test_the_install_is_what_runs(sourced: dict[str, str], install: Path) -> Non
                           env=sourced, cwd=install, capture_output=True, text=True, timeout=60,
                           check=True)
     assert Path(proc.stdout.strip()).is_relative_to(install / PACKAGE)
-
-
-@pytest.fixture
-def context() -> Iterator[Context]:
-    ctx = Context()
-    rclpy.init(context=ctx)
-    try:
-        yield ctx
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 def test_predictor_node_started_like_ros2_run_publishes_a_forecast(

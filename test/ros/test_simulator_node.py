@@ -10,13 +10,11 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import pytest
-import rclpy
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.context import Context
@@ -26,6 +24,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
+from rosutil import parameters, spin_until
 from sensor_msgs.msg import Imu
 
 from attitude_predictor.core import quaternion as quat
@@ -36,26 +35,13 @@ from attitude_predictor.ros.simulator_node import ParameterError, SimulatorNode
 INERTIA = [100.0, 150.0, 185.42]
 RATES = [0.01, -0.02, 1.15]
 ATTITUDE = [0.0, 0.0, 0.38268343236508984, 0.9238795325112867]
-WAIT = 20.0  # s of wall time before a wait gives up (a failure, not a timing assertion)
-
-
-@pytest.fixture
-def context() -> Iterator[Context]:
-    assert os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
-    ctx = Context()
-    rclpy.init(context=ctx)
-    try:
-        yield ctx
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 class Harness:
     """A simulator node, a test node with subscriptions, one executor."""
 
     def __init__(self, ctx: Context, overrides: dict[str, Any]) -> None:
-        self.sim = SimulatorNode(context=ctx, parameter_overrides=[
-            Parameter(k, value=v) for k, v in overrides.items()])
+        self.sim = SimulatorNode(context=ctx, parameter_overrides=parameters(overrides))
         self.node = Node("simulator_test", context=ctx)
         self.imu: list[Imu] = []
         self.truth: list[Odometry] = []
@@ -72,10 +58,7 @@ class Harness:
         self.executor.add_node(self.node)
 
     def spin_until(self, done: Callable[[], bool], what: str) -> None:
-        deadline = time.monotonic() + WAIT
-        while not done():
-            assert time.monotonic() < deadline, f"gave up waiting for {what}"
-            self.executor.spin_once(timeout_sec=0.01)
+        spin_until(self.executor, done, what)
 
     def connect(self) -> None:
         self.spin_until(lambda: self.sim.count_subscribers("truth") > 0
@@ -199,8 +182,7 @@ def test_publish_clock_drives_time(context: Context) -> None:
 def test_bad_startup_parameters_are_refused(context: Context, overrides: dict[str, Any],
                                             words: list[str]) -> None:
     with pytest.raises((ParameterError, ParameterException)) as info:
-        SimulatorNode(context=context, parameter_overrides=[
-            Parameter(k, value=v) for k, v in overrides.items()])
+        SimulatorNode(context=context, parameter_overrides=parameters(overrides))
     for word in words:
         assert word in str(info.value)
 

@@ -6,14 +6,11 @@ Launch-free: one rclpy Context per test, a SingleThreadedExecutor; the test owns
 
 from __future__ import annotations
 
-import os
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
-import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -21,6 +18,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
+from rosutil import parameters, spin_until
 
 from attitude_predictor.core.scenario import load_scenario
 from attitude_predictor.ros.conversions import seconds_to_stamp, stamp_to_seconds
@@ -28,24 +26,12 @@ from attitude_predictor.ros.simulator_node import ParameterError
 from attitude_predictor.ros.torque_profile_node import TorqueProfileNode
 
 GEOS1 = Path(__file__).resolve().parents[2] / "config" / "scenarios" / "geos1_manoeuvre.yaml"
-WAIT = 20.0  # s of wall time before a wait gives up (a failure, not a timing assertion)
-
-
-@pytest.fixture
-def context() -> Iterator[Context]:
-    assert os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
-    ctx = Context()
-    rclpy.init(context=ctx)
-    try:
-        yield ctx
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 class Harness:
     def __init__(self, ctx: Context, **params: Any) -> None:
-        self.profile = TorqueProfileNode(context=ctx, parameter_overrides=[
-            Parameter(k, value=v) for k, v in (dict(use_sim_time=True) | params).items()])
+        self.profile = TorqueProfileNode(context=ctx, parameter_overrides=parameters(
+            dict(use_sim_time=True) | params))
         self.node = Node("torque_profile_test", context=ctx)
         self.got: list[WrenchStamped] = []
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
@@ -59,10 +45,7 @@ class Harness:
                         and self.profile.count_subscribers("torque_cmd") > 0, "discovery")
 
     def spin_until(self, done: Callable[[], bool], what: str) -> None:
-        deadline = time.monotonic() + WAIT
-        while not done():
-            assert time.monotonic() < deadline, f"gave up waiting for {what}"
-            self.executor.spin_once(timeout_sec=0.01)
+        spin_until(self.executor, done, what)
 
     def set_clock(self, t: float) -> None:
         self.clock.publish(Clock(clock=seconds_to_stamp(t)))
@@ -126,8 +109,7 @@ def test_negative_start_time_starts_at_the_first_clock_reading(context: Context)
 def test_bad_parameters_are_refused(context: Context, params: dict[str, Any],
                                     words: list[str]) -> None:
     with pytest.raises(ParameterError) as info:
-        TorqueProfileNode(context=context, parameter_overrides=[
-            Parameter(k, value=v) for k, v in params.items()])
+        TorqueProfileNode(context=context, parameter_overrides=parameters(params))
     for word in words:
         assert word in str(info.value)
 
