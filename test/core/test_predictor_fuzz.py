@@ -32,7 +32,8 @@ from attitude_predictor.core.predictor import OnlinePredictor, PredictorConfig
 # A few bodies and settings; propagators are built (and their series compiled) once.
 CONFIGS = [
     PredictorConfig(inertia=(100.0, 150.0, 185.42), spin_axis="z"),  # GEOS-1, major axis
-    PredictorConfig(inertia=(100.0, 150.0, 185.42), spin_axis="auto"),  # any axis, fallback
+    PredictorConfig(inertia=(100.0, 150.0, 185.42), spin_axis="auto",  # any axis, fallback
+                    forecast_horizon=3.0),
     PredictorConfig(inertia=(300.0, 320.0, 150.0), spin_axis="z",  # minor axis, no orientation
                     use_orientation=False, forecast_rate=0.0, forecast_horizon=2.0,
                     forecast_step=0.5, history_limit=5, max_commands=4),
@@ -66,17 +67,24 @@ def _vector(n: int) -> st.SearchStrategy[Any]:
     )
 
 
-# Plausible values are drawn three times in four, junk otherwise (hypothesis' one_of
-# flattens nested one_ofs and weighs their leaves alike: junk would win), so that a
-# case's messages reach the state and not only the first check.
+# A message has at most one field of junk (picked once: "" = none, three times in
+# seven), the others plausible, so that messages reach the state and not only the
+# first check (hypothesis' one_of flattens nested one_ofs and weighs their leaves
+# alike: junk would win), and a case costs few draws.
 _spin = st.tuples(st.floats(-0.05, 0.05), st.floats(-0.05, 0.05),
                   st.floats(0.5, 2.0)).map(list)
-_rates = st.one_of(_spin, st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3))
+_rates = st.one_of(_spin, st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3),
+                   # at rest; around max_abs_rate (100 rad/s) about the spin axis (off
+                   # it the numerical fallback takes ~1 s per 10 s forecast)
+                   st.sampled_from([[0.0, 0.0, 0.0], [0.0, 0.0, 150.0], [0.0, 0.0, 99.0],
+                                    [0.0, -100.5, 1.0]]))
 _unit = st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(
     lambda q: sum(v * v for v in q) > 1e-3).map(
     lambda q: [v / math.sqrt(sum(u * u for u in q)) for v in q])
-_orientation = st.one_of(st.none(), _unit, _unit.map(lambda q: [2.0 * v for v in q]))
-_torque_values = st.lists(st.floats(-5.0, 5.0), min_size=3, max_size=3)
+_orientation = st.one_of(st.none(), _unit, _unit.map(lambda q: [2.0 * v for v in q]),
+                         st.sampled_from([[0.0] * 4, [0.0, 0.0, 0.0, 1e-7]]))  # zero
+_torque_values = st.one_of(st.lists(st.floats(-5.0, 5.0), min_size=3, max_size=3),
+                           st.sampled_from([[0.0, 0.0, 2e4], [1e4, 0.0, 0.0]]))  # max_abs_torque
 _offset = st.one_of(  # stamp relative to the running clock
     st.floats(-0.05, 0.05), st.floats(-1.5, 1.5), st.sampled_from([0.0, -3.0, 1e4, -1e6]),
 )
@@ -85,29 +93,30 @@ _frames = st.sampled_from(["", "base_link", "", "base_link", "imu_link", "camera
 _frame_junk = st.one_of(_junk, st.just(["base_link"]), st.text(max_size=4))
 
 
-def _mostly(draw: st.DrawFn, good: st.SearchStrategy[Any],
-            bad: st.SearchStrategy[Any]) -> Any:
-    return draw(bad) if draw(st.integers(0, 3)) == 0 else draw(good)
+_bad_imu_field = st.sampled_from(["", "", "", "stamp", "rates", "orientation", "frame"])
+_bad_torque_field = st.sampled_from(["", "", "", "stamp", "torque", "frame"])
 
 
 @st.composite
 def _imu(draw: st.DrawFn) -> dict[str, Any]:
+    bad = draw(_bad_imu_field)
     return {"kind": "imu", "advance": draw(st.floats(0.0, 0.2)),
             "offset": draw(_offset),
-            "stamp_junk": _mostly(draw, st.none(), _stamp_junk),
-            "rates": _mostly(draw, _rates, _vector(3)),
-            "orientation": _mostly(draw, _orientation, _vector(4)),
+            "stamp_junk": draw(_stamp_junk) if bad == "stamp" else None,
+            "rates": draw(_vector(3) if bad == "rates" else _rates),
+            "orientation": draw(_vector(4) if bad == "orientation" else _orientation),
             "orientation_known": draw(st.booleans()),
-            "frame_id": _mostly(draw, _frames, _frame_junk)}
+            "frame_id": draw(_frame_junk if bad == "frame" else _frames)}
 
 
 @st.composite
 def _torque(draw: st.DrawFn) -> dict[str, Any]:
+    bad = draw(_bad_torque_field)
     return {"kind": "torque", "advance": draw(st.floats(0.0, 0.2)),
             "offset": draw(st.one_of(_offset, st.floats(0.0, 20.0))),
-            "stamp_junk": _mostly(draw, st.none(), _stamp_junk),
-            "torque": _mostly(draw, _torque_values, _vector(3)),
-            "frame_id": _mostly(draw, _frames, _frame_junk)}
+            "stamp_junk": draw(_stamp_junk) if bad == "stamp" else None,
+            "torque": draw(_vector(3) if bad == "torque" else _torque_values),
+            "frame_id": draw(_frame_junk if bad == "frame" else _frames)}
 
 
 _other = st.one_of(
