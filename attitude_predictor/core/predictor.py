@@ -28,7 +28,12 @@ Semantics (issue 3, issue 6):
   loop, a restarted simulator; counted in ``resets``) and takes the message as its
   first. A command older than ``now - max_command_latency`` is ``stale_command``; a
   not-stale command older than the last measurement by more than
-  ``time_jump_threshold`` also resets (the clock went back).
+  ``time_jump_threshold`` also resets (the clock went back). An IMU stamp more than
+  ``forecast_horizon`` after the last accepted one starts the solution over too
+  (counted in ``resets``; torque commands are kept): the prediction ends at the
+  horizon (:meth:`OnlinePredictor.state_at`), and continuing the attitude across the
+  gap would cost time in proportion to it (a stamp jumping from boot time to epoch
+  time: hours of propagation for one message).
 * **Bad values**: non-finite numbers in any field used, or values that are not numbers
   at all (a string, a wrong length: ``non_finite``), rates above
   ``max_abs_rate`` rad/s or torques above ``max_abs_torque`` N m in any component
@@ -581,7 +586,8 @@ class Outcome:
     """What became of one input: accepted, or the rejection ``reason`` (one of REASONS).
 
     ``renormalized``: a non-unit orientation was scaled to unit norm (warn, throttled).
-    ``reset``: the message came after a time jump and the predictor started over.
+    ``reset``: the predictor started over with this message: it came after a time jump
+    back, or more than ``forecast_horizon`` after the last measurement (``detail`` says).
     ``forecast_due``: a forecast should be published now (throttled by header stamps).
     ``repropagated``: rectifications recomputed because of a late command.
     ``changed``: the state or schedule changed (false for an identical repeat).
@@ -915,6 +921,7 @@ class OnlinePredictor:
         if stamp > now + cfg.future_tolerance:
             return self._reject(IMU, FUTURE_STAMP, f"{stamp - now:g} s ahead of now")
         reset = False
+        detail = ""
         if self._history:
             last = self._history[-1].stamp
             if stamp == last:
@@ -925,6 +932,12 @@ class OnlinePredictor:
                 reset = True
             elif stamp < last:
                 return self._reject(IMU, OUT_OF_ORDER, f"{last - stamp:g} s before the last")
+            elif stamp - last > cfg.forecast_horizon:  # nothing to continue from (module doc)
+                self._resets += 1
+                self._clear(keep_commands=True)
+                reset = True
+                detail = (f"{stamp - last:g} s after the last measurement (more than "
+                          f"forecast_horizon {cfg.forecast_horizon:g} s): started over")
         rate_noise = _variances(angular_velocity_covariance, cfg.rate_measurement_stddev)
         attitude_noise = float(np.mean(_variances(orientation_covariance,
                                                   cfg.attitude_measurement_stddev)))
@@ -948,7 +961,7 @@ class OnlinePredictor:
         if due:
             self._last_forecast_stamp = stamp
         return Outcome(accepted=True, renormalized=renormalized, reset=reset, forecast_due=due,
-                       changed=True)
+                       changed=True, detail=detail)
 
     def add_torque_command(
         self,
@@ -1308,9 +1321,10 @@ class OnlinePredictor:
         ix, iy, iz = (float(m) for m in frame.moments)
         product = (iz - ix) * (iz - iy) / (ix * iy)
         spin = abs(float(np.dot(omega, frame.spin_axis_body)))
-        if not (product > 0.0 and spin > 0.0):
+        rate = math.sqrt(product) * spin if product > 0.0 else 0.0
+        if not rate > 0.0:  # (a subnormal spin underflows the product to 0)
             return math.inf
-        return 2.0 * math.pi / (math.sqrt(product) * spin)
+        return 2.0 * math.pi / rate
 
     def _propagate(self, omega: FloatArray, q: FloatArray, epoch: float,
                    times: FloatArray, *,

@@ -292,8 +292,9 @@ class PredictorNode(Node):
             self._log_throttled("renormalized", "imu orientation was not a unit quaternion: "
                                 "renormalised (counted in renormalized)")
         if outcome.reset:
-            self._log_throttled("reset", f"{source} stamp jumped back by more than "
-                                "time_jump_threshold: predictor reset", warn=False)
+            self._log_throttled("reset", f"{source} stamp " + (
+                outcome.detail or "jumped back by more than time_jump_threshold")
+                + ": predictor reset", warn=False)
 
     def _report_failures(self) -> None:
         failures = self._predictor.counters().propagation_failures

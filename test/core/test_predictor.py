@@ -581,3 +581,40 @@ def test_extreme_orientations_are_renormalised_or_zero_without_overflow(q: list[
     assert state is not None
     expected = np.array(q) / max(q)
     np.testing.assert_allclose(state.quaternion, expected / np.linalg.norm(expected))
+
+
+@pytest.mark.parametrize("use_orientation", [True, False])
+def test_a_stamp_far_ahead_starts_over_instead_of_propagating_across_the_gap(
+        use_orientation: bool) -> None:
+    # A sensor switching from boot time to epoch time: 1.7e9 s later. Continuing the
+    # attitude across the gap would propagate for 1.7e9 s (hours of CPU for one message).
+    p = make(use_orientation=use_orientation)
+    cmd(p, 100.0)
+    imu(p, 100.0, q=Q0)
+    imu(p, 100.05, q=Q0)
+    stamp = 100.0 + 1.7e9
+    out = imu(p, stamp, w=[0.0, 0.0, 1.0], q=Q0)
+    assert out.accepted and out.reset and "forecast_horizon" in out.detail
+    assert p.epoch == stamp and p.history_length == 1 and p.counters().resets == 1
+    state = p.epoch_state()
+    assert state is not None
+    expected = Q0 if use_orientation else quat.IDENTITY  # initial_attitude without one
+    np.testing.assert_allclose(quat.angle_between(state.quaternion, expected), 0.0,
+                               atol=1e-12)
+    np.testing.assert_array_equal(p.torque_at(stamp), TORQUE)  # commands are kept
+    assert imu(p, stamp + 10.0, w=[0.0, 0.0, 1.0]).accepted  # within the horizon: continues
+    assert p.counters().resets == 1 and p.history_length == 2
+
+
+@pytest.mark.parametrize("spin", [0.0, 5e-324, 1e-300])
+def test_a_vanishing_spin_rate_forecasts_without_error(spin: float) -> None:
+    # found by the input fuzz: a subnormal spin rate underflowed the nutation period's
+    # denominator to zero (ZeroDivisionError out of forecast()). propagate() itself may
+    # still fail on it: then the forecast is None and the failure counted, never raised.
+    p = make()
+    assert imu(p, 1.0, w=[0.0, 0.0, spin]).accepted
+    f = p.forecast()
+    if f is None:
+        assert p.counters().propagation_failures >= 1 and spin != 0.0
+        return
+    assert np.all(np.isfinite(f.quaternion)) and not math.isnan(f.eps)

@@ -30,16 +30,19 @@ from attitude_predictor.core import predictor as pr
 from attitude_predictor.core.predictor import OnlinePredictor, PredictorConfig
 
 # A few bodies and settings; propagators are built (and their series compiled) once.
+# Short horizons and max_abs_rate 10 rad/s keep the numerical fallback cheap (off the
+# spin axis at 100 rad/s it takes ~1 s per 10 s forecast): this fuzzes the input
+# handling, not the physics (test_fuzz.py, test_properties.py do that).
+_FAST = {"forecast_horizon": 2.0, "forecast_step": 0.1, "max_abs_rate": 10.0}
 CONFIGS = [
-    PredictorConfig(inertia=(100.0, 150.0, 185.42), spin_axis="z"),  # GEOS-1, major axis
-    PredictorConfig(inertia=(100.0, 150.0, 185.42), spin_axis="auto",  # any axis, fallback
-                    forecast_horizon=3.0),
+    PredictorConfig(inertia=(100.0, 150.0, 185.42), spin_axis="z", **_FAST),  # GEOS-1, major
+    PredictorConfig(inertia=(100.0, 150.0, 185.42), spin_axis="auto", **_FAST),  # any axis
     PredictorConfig(inertia=(300.0, 320.0, 150.0), spin_axis="z",  # minor axis, no orientation
                     use_orientation=False, forecast_rate=0.0, forecast_horizon=2.0,
-                    forecast_step=0.5, history_limit=5, max_commands=4),
+                    forecast_step=0.5, history_limit=5, max_commands=4, max_abs_rate=10.0),
     PredictorConfig(inertia=(100.0, 150.0, 185.42), imu_frame_id="imu_link",  # mounted IMU
                     imu_to_body=(0.0, 0.0, math.sqrt(0.5), math.sqrt(0.5)),
-                    forecast_horizon=1.0, forecast_step=0.25),
+                    forecast_horizon=1.0, forecast_step=0.25, max_abs_rate=10.0),
 ]
 FRAMES = ["", "base_link", "imu_link", "camera", "inertial"]
 
@@ -49,7 +52,7 @@ _junk = st.one_of(st.none(), st.text(max_size=3), st.booleans(), st.just(object(
 _number = st.one_of(
     st.floats(-2.0, 2.0),
     st.floats(allow_nan=True, allow_infinity=True),
-    st.sampled_from([0.0, -0.0, 5e-324, 1e-300, 1e300, 99.9, 100.1, 1e4, math.nan, math.inf,
+    st.sampled_from([0.0, -0.0, 5e-324, 1e-300, 1e300, 9.99, 10.01, 1e4, math.nan, math.inf,
                      -math.inf]),
     st.integers(-3, 3),
 )
@@ -74,10 +77,9 @@ def _vector(n: int) -> st.SearchStrategy[Any]:
 _spin = st.tuples(st.floats(-0.05, 0.05), st.floats(-0.05, 0.05),
                   st.floats(0.5, 2.0)).map(list)
 _rates = st.one_of(_spin, st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3),
-                   # at rest; around max_abs_rate (100 rad/s) about the spin axis (off
-                   # it the numerical fallback takes ~1 s per 10 s forecast)
-                   st.sampled_from([[0.0, 0.0, 0.0], [0.0, 0.0, 150.0], [0.0, 0.0, 99.0],
-                                    [0.0, -100.5, 1.0]]))
+                   # at rest; around max_abs_rate (10 rad/s here)
+                   st.sampled_from([[0.0, 0.0, 0.0], [0.0, 0.0, 15.0], [0.0, 0.0, 9.9],
+                                    [0.0, -10.05, 1.0]]))
 _unit = st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(
     lambda q: sum(v * v for v in q) > 1e-3).map(
     lambda q: [v / math.sqrt(sum(u * u for u in q)) for v in q])
@@ -223,7 +225,7 @@ def test_fuzz_predictor_inputs(case: tuple[int, float, list[dict[str, Any]]]) ->
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(3600)
+@pytest.mark.timeout(7200)  # ~15 ms a case: 25 min on a free core, more when shared
 @settings(max_examples=100_000, **_SETTINGS)
 @given(_case)
 def test_fuzz_predictor_inputs_100k(case: tuple[int, float, list[dict[str, Any]]]) -> None:

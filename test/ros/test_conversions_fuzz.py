@@ -29,10 +29,14 @@ from attitude_predictor.core import predictor as pr
 from attitude_predictor.core.predictor import OnlinePredictor, PredictorConfig
 from attitude_predictor.ros import conversions as conv
 
+# Short horizons and max_abs_rate 10 rad/s keep the numerical fallback cheap (any
+# float64 rate below the limit is accepted, and off the spin axis at tens of rad/s a
+# 10 s forecast takes ~1 s): this fuzzes the conversions, not the physics.
 CONFIGS = [
-    PredictorConfig(inertia=(100.0, 150.0, 185.42), spin_axis="z"),
+    PredictorConfig(inertia=(100.0, 150.0, 185.42), spin_axis="z", forecast_horizon=2.0,
+                    max_abs_rate=10.0),
     PredictorConfig(inertia=(300.0, 320.0, 150.0), spin_axis="auto", forecast_rate=0.0,
-                    forecast_horizon=2.0, forecast_step=0.5),
+                    forecast_horizon=2.0, forecast_step=0.5, max_abs_rate=10.0),
 ]
 INT32 = (-(2**31), 2**31 - 1)
 UINT32 = (0, 2**32 - 1)
@@ -181,7 +185,7 @@ def test_fuzz_message_conversions(case: tuple[int, list[tuple[float, Any]]]) -> 
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(3600)
+@pytest.mark.timeout(7200)  # ~15 ms a case: 25 min on a free core, more when shared
 @settings(max_examples=100_000, **_SETTINGS)
 @given(_case())
 def test_fuzz_message_conversions_100k(case: tuple[int, list[tuple[float, Any]]]) -> None:

@@ -171,6 +171,7 @@ class Probe:
 # --- bad messages into a running process -----------------------------------------------------
 
 T0 = 100.0
+COMMAND_LATENCY = 5.0  # the process's max_command_latency, s (default 0.5)
 
 # (input, message, expected outcome: "accepted" or a reason); sent in this order at now = T0
 BAD_MESSAGES: list[tuple[str, Any, str]] = [
@@ -191,7 +192,7 @@ BAD_MESSAGES: list[tuple[str, Any, str]] = [
     ("torque", torque_msg(T0, [0.0, -INF, 0.0]), pr.NON_FINITE),
     ("torque", torque_msg(T0, frame_id="inertial"), pr.WRONG_FRAME),
     ("torque", torque_msg(T0, [0.0, 0.0, 1.0e6]), pr.ABSURD_MAGNITUDE),  # > 1e4 N m
-    ("torque", torque_msg(T0 - 2.0), pr.STALE_COMMAND),  # > max_command_latency (0.5 s)
+    ("torque", torque_msg(T0 - COMMAND_LATENCY - 1.0), pr.STALE_COMMAND),
     ("torque", torque_msg(T0 + 1.0e5), pr.FUTURE_STAMP),  # > max_command_lead (3600 s)
     ("imu", imu_msg(T0 + 0.10), "accepted"),
 ]
@@ -210,7 +211,13 @@ def test_a_running_node_survives_every_bad_message(context: Context) -> None:
         [sys.executable, "-m", "attitude_predictor.ros.predictor_node", "--ros-args",
          "-p", "use_sim_time:=true", "-p", "spin_axis:=z", "-p", "qos_depth:=100",
          # diagnostics come once per second of sim time: keep the status OK meanwhile
-         "-p", "stale_warn_after:=10.0", "-p", "stale_error_after:=20.0"],
+         "-p", "stale_warn_after:=10.0", "-p", "stale_error_after:=20.0",
+         # a command stays acceptable for COMMAND_LATENCY s of sim time after its stamp,
+         # longer than any clock this test sets before it checks the command arrived
+         # (/clock and torque_cmd are separate topics: the node may take a later /clock
+         # before an earlier command)
+         "-p", f"max_command_latency:={COMMAND_LATENCY}",
+         "-p", f"time_jump_threshold:={COMMAND_LATENCY + 1.0}"],
         env=process_env(RCUTILS_COLORIZED_OUTPUT="0"), stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True)
     probe = Probe(context)
@@ -231,7 +238,7 @@ def test_a_running_node_survives_every_bad_message(context: Context) -> None:
         statuses = probe.advance(t)
         while arrived(statuses) < sent:
             t += 1.01
-            assert t < T0 + 5.0, "the node did not take every message"
+            assert t < T0 + COMMAND_LATENCY, "the node did not take every message"
             statuses = probe.advance(t)
         status = statuses[PREDICTION_STATUS]
         v = values(status)
@@ -257,7 +264,8 @@ def test_a_running_node_survives_every_bad_message(context: Context) -> None:
         statuses = probe.advance(t)
         while int(values(statuses[PREDICTION_STATUS])["accepted"]) < accepted + 3:
             t += 1.01
-            assert t < 26.0, "the node did not take the messages after the restart"
+            assert t < 20.9 + COMMAND_LATENCY, (
+                "the node did not take the messages after the restart")
             statuses = probe.advance(t)
         v = values(statuses[PREDICTION_STATUS])
         assert v["resets"] == "1" and v["accepted.torque_cmd"] == "2"
