@@ -22,7 +22,7 @@ __all__ = ["build_parser", "main"]
 # Subcommands living in other modules: name -> (module, help). Each module has
 # add_arguments(parser) and run(args) -> int; it is imported only when used.
 _PLUGINS = {
-    "demo": ("attitude_predictor.demo", "closed-loop demo: simulator + predictor (ROS)"),
+    "demo": ("attitude_predictor.evaluation.demo", "closed-loop demo: simulator + predictor (ROS)"),
     "bench": ("attitude_predictor.bench", "benchmark against numerical integration"),
     "record": ("attitude_predictor.bag.record_cli", "record a simulated rosbag2 bag"),
     "replay": ("attitude_predictor.bag.replay_cli", "replay a bag through the predictor"),
@@ -133,7 +133,7 @@ def _run_paper(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
     from attitude_predictor.core.scenario import load_scenario
-    from attitude_predictor.paper import format_table, spin_change_table
+    from attitude_predictor.evaluation.paper import format_table, spin_change_table
     from attitude_predictor.resources import config_path
 
     path = args.scenario or config_path("scenarios/geos1_manoeuvre.yaml")
@@ -153,7 +153,7 @@ def _add_accuracy(sub: Any) -> None:
 
 
 def _run_accuracy(args: argparse.Namespace) -> int:
-    from attitude_predictor.accuracy import accuracy_table, format_accuracy
+    from attitude_predictor.evaluation.accuracy import accuracy_table, format_accuracy
 
     if args.chained_periods < 1:
         raise _CliError("--chained-periods must be >= 1")

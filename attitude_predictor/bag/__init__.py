@@ -3,7 +3,7 @@
 Modules: :mod:`~attitude_predictor.bag.messages` (types, definitions, hashes, QoS, CDR),
 :mod:`~attitude_predictor.bag.record`, :mod:`~attitude_predictor.bag.replay`,
 :mod:`~attitude_predictor.bag.through_node` (``--through-node``),
-:mod:`~attitude_predictor.bag.scoring` (numpy), :mod:`~attitude_predictor.bag.report`,
+:mod:`~attitude_predictor.evaluation.scoring` (numpy), :mod:`~attitude_predictor.bag.report`,
 and the command-line front ends ``record_cli`` / ``replay_cli``. Nothing is imported
 here, so ``attitude-predictor`` starts without loading rosbags or matplotlib.
 """

@@ -14,7 +14,7 @@
   the bag's own ``custom_data`` (inertia and frame ids written by ``record``), then
   ``--params``, then ``--inertia``; ``forecast_horizon`` is extended to the largest
   horizon scored.
-* **Scoring** (:mod:`attitude_predictor.bag.scoring`): every forecast at every horizon
+* **Scoring** (:mod:`attitude_predictor.evaluation.scoring`): every forecast at every horizon
   against the truth, or, without truth, the rates against the later accepted IMU
   measurements (attitude not scored).
 * ``--through-node`` (:mod:`attitude_predictor.bag.through_node`): the same, but through
@@ -41,7 +41,6 @@ import yaml
 
 from attitude_predictor.bag import messages as m
 from attitude_predictor.bag.record import CUSTOM_PREFIX
-from attitude_predictor.bag.scoring import ForecastRecord, Reference, Scorer
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.predictor import (
     IMU,
@@ -55,6 +54,7 @@ from attitude_predictor.core.predictor import (
     OnlinePredictor,
     PredictorConfig,
 )
+from attitude_predictor.evaluation.scoring import ForecastRecord, Reference, Scorer
 
 __all__ = [
     "DEFAULT_HORIZONS",

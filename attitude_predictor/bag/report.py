@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from attitude_predictor.bag.scoring import HorizonScore, Reference
+from attitude_predictor.evaluation.scoring import HorizonScore, Reference
 
 __all__ = [
     "ATTITUDE_PLOT",

@@ -43,13 +43,13 @@ from attitude_predictor.bag.replay import (
     imu_body_rates,
     replay_result,
 )
-from attitude_predictor.bag.scoring import (
+from attitude_predictor.core.predictor import IMU, TORQUE, PredictorConfig
+from attitude_predictor.core.rigid_body import RigidBody
+from attitude_predictor.evaluation.scoring import (
     ForecastRecord,
     Scorer,
     spin_axis_from_forecast,
 )
-from attitude_predictor.core.predictor import IMU, TORQUE, PredictorConfig
-from attitude_predictor.core.rigid_body import RigidBody
 
 __all__ = ["forecast_from_messages", "replay_through_node"]
 
@@ -65,7 +65,8 @@ def forecast_from_messages(multi: Any, spin: Any, principal_axes: Any) -> Foreca
     """A :class:`ForecastRecord` from a decoded ``~/forecast`` and ``~/spin_rate_forecast``.
 
     The spin axis is not published; it is the principal axis whose rate component is
-    the published spin rate (:func:`~attitude_predictor.bag.scoring.spin_axis_from_forecast`).
+    the published spin rate
+    (:func:`~attitude_predictor.evaluation.scoring.spin_axis_from_forecast`).
     """
     points = multi.points
     times = np.array([_seconds(p.time_from_start) for p in points], dtype=np.float64)

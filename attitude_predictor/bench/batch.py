@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 
 from attitude_predictor.bench import common
-from attitude_predictor.core import kernels
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.propagation import Propagator
+from attitude_predictor.core.series import kernels
 
 __all__ = ["batch_forecast", "forecast_batch", "random_states"]
 

@@ -23,8 +23,8 @@ from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
 
 from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core.perturbation import body_constants
 from attitude_predictor.core.propagation import Propagator
+from attitude_predictor.core.series.perturbation import body_constants
 
 __all__ = [
     "ATOL_PER_RTOL",

@@ -83,7 +83,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core.perturbation import MAX_ATTITUDE_ORDER, MAX_RATE_ORDER
 from attitude_predictor.core.propagation import Method, PropagationResult, Propagator
 from attitude_predictor.core.rigid_body import (
     AXIS_NAMES,
@@ -91,6 +90,7 @@ from attitude_predictor.core.rigid_body import (
     IntermediateAxisSpinError,
     RigidBody,
 )
+from attitude_predictor.core.series.perturbation import MAX_ATTITUDE_ORDER, MAX_RATE_ORDER
 
 __all__ = [
     "ABSURD_MAGNITUDE",

@@ -25,18 +25,19 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from attitude_predictor.core import kernels, reference
 from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core.perturbation import (
-    MAX_ATTITUDE_ORDER,
-    MAX_RATE_ORDER,
-    CompiledSolution,
-    compile_solution,
-)
+from attitude_predictor.core import reference
 from attitude_predictor.core.rigid_body import (
     IntermediateAxisSpinError,
     PaperFrame,
     RigidBody,
+)
+from attitude_predictor.core.series import kernels
+from attitude_predictor.core.series.perturbation import (
+    MAX_ATTITUDE_ORDER,
+    MAX_RATE_ORDER,
+    CompiledSolution,
+    compile_solution,
 )
 
 __all__ = [

@@ -15,7 +15,7 @@ and the Euler parameters ``rho = alpha + i beta``, ``sigma = gamma + i delta`` o
 eq. (36). Both axes are solved directly in these variables, so no Appendix
 substitution is needed (for the minor axis it would be wrong for the attitude,
 see ERRATA). The series ``u = u0 + u1 + u2 + ...`` (eq. 15) and the Euler-parameter
-series are produced order by order with :mod:`attitude_predictor.core.exppoly`;
+series are produced order by order with :mod:`attitude_predictor.core.series.exppoly`;
 eqs. (17), (20), (22)-(27) and (37), (41)-(43) are what it gives for the major axis
 (checked in the tests).
 
@@ -25,7 +25,7 @@ and order and turns it into matrices over a basis ``tau**n exp(i (a + b w) tau)`
 one matrix product), and :meth:`Segment.evaluate` evaluates them on a time grid
 (time inversion by Newton iteration from eq. 29, then the basis from two complex
 exponentials per point, combined with the coefficients). The run-time loops are
-compiled (:mod:`attitude_predictor.core.kernels`); :meth:`CompiledSolution.
+compiled (:mod:`attitude_predictor.core.series.kernels`); :meth:`CompiledSolution.
 rectify_batch` and :class:`SegmentBatch` run them over many states at once, and a
 single state is a batch of one.
 """
@@ -39,9 +39,9 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from attitude_predictor.core import exppoly as ep
-from attitude_predictor.core import kernels
 from attitude_predictor.core.rigid_body import IntermediateAxisSpinError
+from attitude_predictor.core.series import exppoly as ep
+from attitude_predictor.core.series import kernels
 
 __all__ = [
     "MAX_ATTITUDE_ORDER",
@@ -378,7 +378,7 @@ class SegmentBatch:
     """Coefficients of ``M`` states of one body (:meth:`CompiledSolution.rectify_batch`)."""
 
     solution: CompiledSolution
-    rows: ComplexArray  # (M, L): packed as in attitude_predictor.core.kernels
+    rows: ComplexArray  # (M, L): packed as in attitude_predictor.core.series.kernels
     finite: NDArray[np.bool_]  # (M,): every state coefficient is finite
 
     def __len__(self) -> int:

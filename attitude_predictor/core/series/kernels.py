@@ -1,7 +1,7 @@
 """Compiled loops of the run-time path (numba, machine code cached on disk).
 
 The perturbation series of one body is a set of coefficients over a small basis
-``tau**n exp(i (a + b w) tau)`` (:mod:`attitude_predictor.core.perturbation`). At run
+``tau**n exp(i (a + b w) tau)`` (:mod:`attitude_predictor.core.series.perturbation`). At run
 time only numbers flow, through these loops; each takes many states at once (one
 state is a batch of one, so there is one path):
 

@@ -1,6 +1,6 @@
 """The derived series against the paper's printed formulas and against numerics.
 
-The exponential-polynomial derivation (core/perturbation.py) must reproduce the
+The exponential-polynomial derivation (core/series/perturbation.py) must reproduce the
 paper's rate solution, eqs. (17), (20), (22)-(27), and first-order Euler parameters,
 eqs. (41)-(43), for the major axis with ERRATA's corrected constants: the printed
 formulas are a test of the machinery. Agreement is to rounding (1e-12), since both
@@ -14,8 +14,8 @@ import math
 import numpy as np
 import pytest
 
-from attitude_predictor.core import exppoly as ep
-from attitude_predictor.core.perturbation import (
+from attitude_predictor.core.series import exppoly as ep
+from attitude_predictor.core.series.perturbation import (
     IntermediateAxisSpinError,
     body_constants,
     compile_solution,

@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from attitude_predictor.bag.replay import Progress, parse_horizons
-from attitude_predictor.bag.scoring import (
+from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core.rigid_body import RigidBody
+from attitude_predictor.evaluation.scoring import (
     ForecastRecord,
     Reference,
     Scorer,
@@ -18,8 +20,6 @@ from attitude_predictor.bag.scoring import (
     sample_forecast,
     spin_axis_from_forecast,
 )
-from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core.rigid_body import RigidBody
 
 SPIN = 0.7  # rad/s about z: q(t) = (0, 0, sin(SPIN t / 2), cos(SPIN t / 2))
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from attitude_predictor.core import exppoly as ep
+from attitude_predictor.core.series import exppoly as ep
 
 VALUES = [0.3 + 0.1j, 0.3 - 0.1j, -0.2 + 0.5j, -0.2 - 0.5j, 0.7, 1.0 + 0.0j, 0.5j]
 W = 1.37

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from attitude_predictor.demo import closed_loop, run_demo
+from attitude_predictor.evaluation.demo import closed_loop, run_demo
 
 
 def test_demo_prints_the_report_and_writes_the_plot(tmp_path: Path) -> None:

@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 
 from attitude_predictor.core.scenario import load_scenario
-from attitude_predictor.paper import format_table, spin_change_table
+from attitude_predictor.evaluation.paper import format_table, spin_change_table
 
-GEOS = Path(__file__).resolve().parents[1] / "config" / "scenarios" / "geos1_manoeuvre.yaml"
+GEOS = Path(__file__).resolve().parents[2] / "config" / "scenarios" / "geos1_manoeuvre.yaml"
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,1 @@
+"""The perturbation series: exponential-polynomial algebra, derivation, compiled kernels."""

@@ -1,0 +1,1 @@
+"""How well the predictor does: scoring, the closed-loop demo, the paper's tables, accuracy."""
