@@ -26,6 +26,8 @@ _PLUGINS = {
     "bench": ("attitude_predictor.bench", "benchmark against numerical integration"),
     "record": ("attitude_predictor.bag.record_cli", "record a simulated rosbag2 bag"),
     "replay": ("attitude_predictor.bag.replay_cli", "replay a bag through the predictor"),
+    "plan": ("attitude_predictor.planning.cli", "manoeuvre planning: burn duration, torque "
+             "direction"),
 }
 
 
