@@ -8,3 +8,12 @@ from attitude_predictor.core.propagation import PropagationResult, Propagator, p
 
 __all__ = ["PropagationResult", "Propagator", "propagate"]
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str) -> object:
+    """``attitude_predictor.plan``: the planning API, imported on first use."""
+    if name == "plan":
+        import importlib
+
+        return importlib.import_module("attitude_predictor.planning")
+    raise AttributeError(f"module 'attitude_predictor' has no attribute {name!r}")

@@ -31,7 +31,7 @@ __all__ = [
     "TorqueDirectionResult",
     "burn_duration",
     "nutation_angle",
-    "scan_shift",
     "optimise",
+    "scan_shift",
     "torque_direction",
 ]

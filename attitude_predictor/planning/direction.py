@@ -114,7 +114,7 @@ def make_problem(omega0: ArrayLike | Sequence[ArrayLike], q0: ArrayLike, magnitu
                          ) from exc
     if omegas.ndim != 2 or omegas.shape[1] != 3 or omegas.shape[0] == 0:
         raise ValueError(f"omega0 must be a rate vector (3 numbers, rad/s) or a sequence of "
-                         f"them; got shape {np.shape(omega0)}")
+                         f"them; got shape {omegas.shape}")
     if not np.all(np.isfinite(omegas)):
         raise ValueError("omega0 must be finite")
     if not (isinstance(plane, (tuple, list)) and len(plane) == 2 and plane[0] != plane[1]):
@@ -134,7 +134,7 @@ def make_problem(omega0: ArrayLike | Sequence[ArrayLike], q0: ArrayLike, magnitu
                          f"got {half_basic_angle!r}")
     return DirectionProblem(omegas=omegas, q0=np.asarray(q0, dtype=np.float64),
                             magnitude=float(magnitude), axes=axes,
-                            objective=objective,  # type: ignore[arg-type]
+                            objective=objective,
                             window=float(window),
                             aggregate=aggregate,  # type: ignore[arg-type]
                             half_basic_angle=float(half_basic_angle))

@@ -169,7 +169,7 @@ def _objective(objective: str | ObjectiveFunction, half_basic_angle: float
     name = objective
 
     def value(model: Model, q0: FloatArray, s: States) -> float:
-        return abs(evaluate(name, body=model.body, q0=q0,  # type: ignore[arg-type]
+        return abs(evaluate(name, body=model.body, q0=q0,
                             omega=s.omega[-1], quaternion=s.quaternion[-1],
                             spin_axis=s.spin_axis, half_basic_angle=half_basic_angle))
     return value
@@ -199,7 +199,8 @@ def optimise(
     ``objective``: ``"scan_shift"``, ``"spin_axis_drift"``, ``"transverse_rate"``,
     ``"nutation"`` (:mod:`~attitude_predictor.planning.objectives`) or a callable
     ``(omega, quaternion) -> float`` of the state at the horizon. ``seed``, ``maxiter``:
-    of the differential evolution (coarse, tol 1e-3; Nelder-Mead refines its best). ``settings``: of the perturbation solution.
+    of the differential evolution (coarse, tol 1e-3; Nelder-Mead refines its best).
+    ``settings``: of the perturbation solution.
     """
     from scipy.optimize import differential_evolution, minimize
 
@@ -224,7 +225,7 @@ def optimise(
     omegas = np.atleast_2d(np.asarray(omega0, dtype=np.float64))
     if omegas.ndim != 2 or omegas.shape[1] != 3:
         raise ValueError(f"omega0 must be a rate vector or a sequence of them; "
-                         f"got shape {np.shape(omega0)}")
+                         f"got shape {omegas.shape}")
     q_start = np.asarray(q0, dtype=np.float64)
     value_of = _objective(objective, half_basic_angle)
     model = PerturbationModel(inertia, **settings)
