@@ -31,6 +31,8 @@ KEYS = (
     "batch_speedup_vs_rk4",
     "node_p99_rectify_ms_1khz",
     "node_p99_forecast_ms_1khz",
+    "plan_torque_direction_speedup_vs_dop853",  # bench/plan.py
+    "plan_burn_duration_speedup_vs_dop853",
 )
 
 
@@ -50,6 +52,8 @@ class BenchConfig:
         ("numerical", 100.0, 5.0), ("numerical", 1000.0, 5.0))
     node_warm_up_s: float = 0.3
     order_variant: bool = True  # also the other attitude order (1 or 2; details only)
+    plan_samples: int = 72  # torque angles scanned by the planning benchmark
+    plan_repeats: int = 3
 
 
 FULL = BenchConfig()
@@ -58,7 +62,7 @@ QUICK = BenchConfig(repeats=5, min_time=0.02, batch_states=2_000, batch_subsampl
                     growth_periods=(1, 10),
                     node_runs=(("perturbation", 100.0, 1.0), ("perturbation", 1000.0, 2.0),
                                ("numerical", 100.0, 1.0), ("numerical", 1000.0, 1.0)),
-                    order_variant=False)
+                    order_variant=False, plan_samples=24, plan_repeats=2)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -166,6 +170,9 @@ def run_bench(config: BenchConfig, *, log: Callable[[str], None] | None = None
             "to the middleware, forecasts of 101 points at forecast_rate 10 Hz",
             "environment": environment},
     }
+    from attitude_predictor.bench import plan
+    results.update(plan.plan_bench(samples=config.plan_samples, repeats=config.plan_repeats,
+                                   log=say, environment=environment))
     return {key: _floats(value) for key, value in results.items()}
 
 

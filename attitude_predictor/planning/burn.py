@@ -12,8 +12,8 @@ reference.
 The perturbation solution's spin change at eps ~ 0.2 (GEOS-1) is ~2 % off with one
 rectification per nutation period and converges about linearly in the rectification
 interval; unless ``rectify_interval`` is given, the interval is halved from one nutation
-period until two successive intervals agree on the spin change to within a quarter of
-the tolerance.
+period until two successive intervals agree on the spin change to within a third of the
+tolerance.
 """
 
 from __future__ import annotations
@@ -34,8 +34,16 @@ from attitude_predictor.planning.model import (
 )
 from attitude_predictor.planning.objectives import nutation_angle
 
-__all__ = ["BurnDurationResult", "BurnProblem", "burn_duration", "find_duration", "make_problem",
-           "mean_spin_after"]
+__all__ = [
+    "BurnDurationResult",
+    "BurnProblem",
+    "burn_duration",
+    "duration_xtol",
+    "find_duration",
+    "make_problem",
+    "mean_spin_after",
+    "plan_on_perturbation",
+]
 
 FloatArray = NDArray[np.float64]
 _MIN_INTERVAL_FRACTION = 1.0 / 1024.0  # of a nutation period: the finest interval tried
@@ -175,7 +183,9 @@ def find_duration(model: Model, problem: BurnProblem, *, xtol: float
 def _choose_interval(problem: BurnProblem, inertia: ArrayLike, tolerance: float,
                      settings: dict[str, Any]) -> tuple[float | None, int]:
     """Halve the rectification interval until the spin change at eq. (45)'s duration
-    agrees with the next finer to ``tolerance / 4`` of the target change."""
+    agrees with the next finer to a third of ``tolerance`` of the target change (the
+    error falls about linearly with the interval, so the difference is about the finer
+    one's error)."""
     period = 2.0 * math.pi / (problem.big_k * abs(problem.initial_spin_rate))
     duration = problem.first_guess
     count = 1
@@ -191,10 +201,34 @@ def _choose_interval(problem: BurnProblem, inertia: ArrayLike, tolerance: float,
         step *= 0.5
         fine = change(step)
         count += 1
-        if abs(fine - coarse) <= 0.25 * tolerance * abs(problem.target_change):
+        if abs(fine - coarse) <= tolerance * abs(problem.target_change) / 3.0:
             return step, count
         coarse, interval = fine, step
     return interval, count
+
+
+def plan_on_perturbation(inertia: ArrayLike, omega0: ArrayLike, q0: ArrayLike,
+                         torque: ArrayLike, target_spin_rate: float, *, tolerance: float,
+                         settings: dict[str, Any]
+                         ) -> tuple[BurnProblem, PerturbationModel, float, int]:
+    """The planning part of :func:`burn_duration` (no verification): the problem, the
+    perturbation model with the chosen settings, the duration, the evaluations."""
+    settings = dict(settings)
+    probe = Propagator(inertia, error_estimate=False, **settings)
+    problem = _problem(probe, omega0, q0, torque, target_spin_rate)
+    count = 0
+    if "rectify_interval" not in settings:
+        interval, count = _choose_interval(problem, inertia, tolerance, settings)
+        settings["rectify_interval"] = interval
+    model = PerturbationModel(inertia, **settings)
+    duration, evaluations = find_duration(model, problem, xtol=duration_xtol(problem,
+                                                                              tolerance))
+    return problem, model, duration, count + evaluations
+
+
+def duration_xtol(problem: BurnProblem, tolerance: float) -> float:
+    """The root's tolerance in s: a thousandth of the spin-change tolerance."""
+    return abs(problem.first_guess) * tolerance * 1e-3
 
 
 def burn_duration(
@@ -229,15 +263,9 @@ def burn_duration(
         raise ValueError(f"tolerance must be a relative accuracy in (0, 1); got {tolerance!r}")
     if isinstance(scan, bool) or not isinstance(scan, int) or scan < 0:
         raise ValueError(f"scan must be an integer >= 0 (durations to tabulate); got {scan!r}")
-    probe = Propagator(inertia, error_estimate=False, **settings)
-    problem = _problem(probe, omega0, q0, torque, target_spin_rate)
-    count = 0
-    if "rectify_interval" not in settings:
-        interval, count = _choose_interval(problem, inertia, tolerance, settings)
-        settings["rectify_interval"] = interval
-    model = PerturbationModel(inertia, **settings)
-    xtol = abs(problem.first_guess) * tolerance * 1e-3
-    duration, evaluations = find_duration(model, problem, xtol=xtol)
+    problem, model, duration, evaluations = plan_on_perturbation(
+        inertia, omega0, q0, torque, target_spin_rate, tolerance=tolerance, settings=settings)
+    settings = model.settings
     predicted, _, _ = mean_spin_after(model, problem, duration)
     end = model.propagator.propagate(problem.omega0, problem.q0,
                                      [(0.0, problem.torque), (duration, np.zeros(3))],
@@ -259,7 +287,7 @@ def burn_duration(
         verified=bool(abs(error) <= tolerance), initial_spin_rate=problem.initial_spin_rate,
         target_spin_rate=problem.target_spin_rate, tolerance=float(tolerance),
         achieved_relative_error=error, rectify_interval=settings["rectify_interval"],
-        eps=end.eps, evaluations=count + evaluations + 1, durations=durations,
+        eps=end.eps, evaluations=evaluations + 1, durations=durations,
         spin_rates=rates)
 
 
