@@ -75,9 +75,10 @@ def plan_torque_direction(*, samples: int = 72, repeats: int = 3) -> dict[str, A
     pert_times, found = [], None
     for k in range(repeats):
         body = _new_body(inertia, k + 1)
-        elapsed, found = _time(lambda: direction.find_direction(  # noqa: B023 (called now)
-            PerturbationModel(body, spin_axis="z"), problem, samples=samples))
-        pert_times.append(elapsed)
+        start = time.perf_counter()
+        found = direction.find_direction(PerturbationModel(body, spin_axis="z"), problem,
+                                         samples=samples)
+        pert_times.append(time.perf_counter() - start)
     assert found is not None
     angle = found[0]
     # accuracy of the objective, at the optimum and at a few other angles
@@ -127,10 +128,11 @@ def plan_burn_duration(*, target_rpm: float = 10.0, tolerance: float = 0.005,
     pert_times, planned = [], None
     for k in range(repeats):
         body = _new_body(inertia, k + 1)
-        elapsed, planned = _time(lambda: burn.plan_on_perturbation(  # noqa: B023 (called now)
-            body, scenario.initial_rates, scenario.initial_attitude,
-            torque, target, tolerance=tolerance, settings={"spin_axis": "z"}))
-        pert_times.append(elapsed)
+        start = time.perf_counter()
+        planned = burn.plan_on_perturbation(
+            body, scenario.initial_rates, scenario.initial_attitude, torque, target,
+            tolerance=tolerance, settings={"spin_axis": "z"})
+        pert_times.append(time.perf_counter() - start)
     assert planned is not None
     problem, model, duration, evaluations = planned
     reference = NumericalModel(inertia, rtol=_REFERENCE_RTOL, atol_ratio=_ATOL_RATIO,
