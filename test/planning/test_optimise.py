@@ -22,12 +22,19 @@ def test_two_pulses_cancel_a_nutation() -> None:
     left = nutation_angle(RigidBody.from_inertia(GEOS), after_first.omega[-1],
                           after_first.spin_axis)
     assert left > 0.02  # 3 N m for 1 s: ~0.03 rad / 1.15 rad/s of transverse rate
-    r = optimise(template, "nutation", {"start": (2.0, 25.0), "direction": (-math.pi, math.pi)},
+    r = optimise(template, "nutation", {"start": (2.0, 10.0), "direction": (-math.pi, math.pi)},
                  inertia=GEOS, omega0=w0)
     assert r.verified and r.success
     # the residual on the numerical reference: a thousandth of the nutation left
     assert r.numerical_objective_value < 1e-3 * left
     assert r.horizon == pytest.approx(r.parameters["start"] + 1.0)
+    # torque-free, the transverse rate is reversed half a nutation period 2 pi/(K spin)
+    # later (the polhode is symmetric), so the same pulse then cancels it: found to 1e-3
+    # of the period (the pulses' 1 s length shifts it slightly), same direction to 0.01 rad
+    big_k = math.sqrt((GEOS[2] - GEOS[1]) / GEOS[0] * (GEOS[2] - GEOS[0]) / GEOS[1])
+    half_period = math.pi / (big_k * w0[2])
+    assert abs(r.parameters["start"] - half_period) < 1e-3 * 2 * half_period
+    assert abs(r.parameters["direction"]) < 0.01
     assert set(r.parameters) == {"start", "direction"}
     # the schedule holds the optimum: the first pulse, a gap, the second, zero
     assert [t for t, _ in r.schedule] == pytest.approx([0.0, 1.0, r.parameters["start"],
