@@ -116,6 +116,9 @@ def _problem(propagator: Propagator, omega0: ArrayLike, q0: ArrayLike, torque: A
         raise ValueError("target_spin_rate must be a finite number > 0 (rad/s, in the sense "
                          f"of the initial spin); got {target_spin_rate!r}")
     spin = float(frame.vector_to_paper(w0)[2])
+    if not spin > 0.0:
+        raise ValueError(f"omega0 must have a spin rate about a principal axis; got "
+                         f"{w0.tolist()} rad/s")
     tp = frame.vector_to_paper(t)
     big_k = math.sqrt(abs((iz - iy) / ix * (iz - ix) / iy))
     if big_k == 0.0:

@@ -106,3 +106,5 @@ def test_a_torque_that_spins_the_wrong_way_is_refused() -> None:
         burn_duration((100, 150, 185.42), (0, 0, 1.15), (0, 0, 0, 1), (3.26, -3.89, 0), 1.25)
     with pytest.raises(ValueError, match="target_spin_rate"):
         burn_duration((100, 150, 185.42), (0, 0, 1.15), (0, 0, 0, 1), (3.26, -3.89, 0), -1.0)
+    with pytest.raises(ValueError, match="omega0"):
+        burn_duration((100, 150, 185.42), (0, 0, 0), (0, 0, 0, 1), (3.26, -3.89, 0), 1.0)

@@ -81,7 +81,7 @@ def test_the_optimum_equals_the_paper_modules_table2_optimum(planned: Any) -> No
     if optimum is None:
         pytest.skip("evaluation.paper has no table2_optimum yet")
     expected = optimum()
-    alpha = getattr(expected, "optimum_alpha_deg", expected)
+    alpha = expected.alpha_deg  # same conventions: alpha from x towards +y, scan about +z
     # same scenario, same minimax: the same angle to the Brent refinement's 1e-7 rad,
     # allowing 0.01 deg for a grid-based optimum on the paper module's side
     assert math.degrees(planned.angle) == pytest.approx(float(alpha), abs=0.01)
