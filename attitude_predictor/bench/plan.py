@@ -191,9 +191,9 @@ def plan_bench(*, samples: int = 72, repeats: int = 3,
                environment: dict[str, Any] | None = None) -> dict[str, Any]:
     """The two planning keys and their ``_detail`` objects."""
     say = log or (lambda _text: None)
-    say("bench: (e) planning: torque direction")
+    say("bench: planning: torque direction")
     direction_result = plan_torque_direction(samples=samples, repeats=repeats)
-    say("bench: (e) planning: burn duration")
+    say("bench: planning: burn duration")
     burn_result = plan_burn_duration(repeats=repeats)
     env = environment or {}
     return {
