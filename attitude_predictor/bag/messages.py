@@ -42,12 +42,14 @@ from attitude_predictor.core.simulation import ImuSample, TorqueCommand, TruthSa
 
 __all__ = [
     "CLOCK",
+    "DIAGNOSTIC_ARRAY",
     "IMU",
     "INFINITE_DURATION",
     "JOINT_TRAJECTORY",
     "MULTI_DOF_JOINT_TRAJECTORY",
     "ODOMETRY",
     "QUATERNION_STAMPED",
+    "TF_MESSAGE",
     "WRENCH_STAMPED",
     "MessageDecodeError",
     "MessageDefinition",
@@ -61,6 +63,7 @@ __all__ = [
     "serialize",
     "stamp_ns",
     "stamp_seconds",
+    "tf_message",
     "torque_message",
     "truth_message",
     "typestore",
@@ -73,6 +76,8 @@ MULTI_DOF_JOINT_TRAJECTORY = "trajectory_msgs/msg/MultiDOFJointTrajectory"
 JOINT_TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
 QUATERNION_STAMPED = "geometry_msgs/msg/QuaternionStamped"
 CLOCK = "rosgraph_msgs/msg/Clock"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 
 # RMW_DURATION_INFINITE as rosbag2 (metadata version 9) writes it.
 INFINITE_DURATION = QosTime(sec=9223372036, nsec=854775807)
@@ -326,6 +331,23 @@ def truth_message(sample: TruthSample, *, frame_id: str, child_frame_id: str) ->
         covariance=np.zeros(36))
     return types[ODOMETRY](header=_header(sample.time, frame_id), child_frame_id=child_frame_id,
                            pose=pose, twist=twist)
+
+
+def tf_message(stamp_ns_: int, quaternion: Sequence[float] | Any, *, frame_id: str,
+               child_frame_id: str) -> Any:
+    """``tf2_msgs/TFMessage`` with one transform ``frame_id -> child_frame_id``: the
+    attitude (body-to-inertial quaternion, x y z w) as rotation, zero translation, stamped
+    ``stamp_ns_`` (integer ns)."""
+    types = typestore().types
+    sec, nanosec = divmod(int(stamp_ns_), 1_000_000_000)
+    header = types["std_msgs/msg/Header"](
+        stamp=types["builtin_interfaces/msg/Time"](sec=int(sec), nanosec=int(nanosec)),
+        frame_id=frame_id)
+    transform = types["geometry_msgs/msg/TransformStamped"](
+        header=header, child_frame_id=child_frame_id,
+        transform=types["geometry_msgs/msg/Transform"](translation=_vector3((0.0, 0.0, 0.0)),
+                                                      rotation=_quaternion(quaternion)))
+    return types[TF_MESSAGE](transforms=[transform])
 
 
 # --- CDR -----------------------------------------------------------------------------------------

@@ -10,28 +10,37 @@ sqlite3 storage):
 * ``/imu`` (``sensor_msgs/msg/Imu``): the IMU model of :mod:`attitude_predictor.core.
   simulation` (as ``simulator_node``); offered with the sensor-data profile.
 * ``/truth`` (``nav_msgs/msg/Odometry``): the true attitude and body rates; reliable.
+* ``/tf`` (``tf2_msgs/msg/TFMessage``): the true attitude as the transform inertial
+  frame -> body frame, at the truth samples (as a tf2 broadcaster: reliable, depth 100).
 
-Bag time (the record timestamp) = header stamp = simulation time, to the nanosecond.
-The bag is written into a temporary folder beside ``OUT`` and moved into place when it
-is complete: a failed or interrupted run leaves no partial bag. An existing ``OUT`` is
-refused unless ``force`` is set (then it is replaced only once the new bag is done).
+Bag time (the record timestamp) = header stamp = simulation time, to the nanosecond;
+no ``/clock`` is recorded (``ros2 bag play --clock`` publishes its own). Bags are
+written by :class:`~attitude_predictor.bag.bagwriter.BagWriter` (``ros_distro: jazzy``,
+mcap channels with ``topic_type_hash``) into a staging folder beside ``OUT`` and moved
+into place when complete (:mod:`~attitude_predictor.bag.staging`): a failed or
+interrupted run leaves no partial bag. An existing ``OUT`` is refused unless ``force``
+is set, and then replaced only if it is a bag this tool wrote.
+
+Limits (refused before any work): rates up to :data:`MAX_RATE` Hz, at most
+:data:`MAX_MESSAGES` messages, stamps below 2^31 s (``builtin_interfaces/Time.sec`` is
+an int32), orientation noise up to pi rad.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import shutil
-import tempfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Literal
 
 from rosbags.interfaces import Connection, Qos
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import StoragePlugin
 
 from attitude_predictor.bag import messages as m
+from attitude_predictor.bag.bagwriter import BagWriter
+from attitude_predictor.bag.staging import CUSTOM_PREFIX, StagedOutputs, StagingError
 from attitude_predictor.core.scenario import Scenario
 from attitude_predictor.core.simulation import (
     ImuModel,
@@ -45,8 +54,13 @@ from attitude_predictor.core.simulation import (
 )
 
 __all__ = [
+    "CUSTOM_PREFIX",
     "IMU_TOPIC",
+    "MAX_MESSAGES",
+    "MAX_RATE",
+    "MAX_STAMP",
     "STORAGES",
+    "TF_TOPIC",
     "TORQUE_TOPIC",
     "TRUTH_TOPIC",
     "RecordError",
@@ -58,6 +72,7 @@ __all__ = [
 IMU_TOPIC = "/imu"
 TORQUE_TOPIC = "/torque_cmd"
 TRUTH_TOPIC = "/truth"
+TF_TOPIC = "/tf"
 STORAGES: dict[str, StoragePlugin] = {"mcap": StoragePlugin.MCAP,
                                       "sqlite3": StoragePlugin.SQLITE3}
 Storage = Literal["mcap", "sqlite3"]
@@ -65,8 +80,12 @@ Storage = Literal["mcap", "sqlite3"]
 # Depths offered by the nodes (rclpy's sensor-data profile keeps 5).
 _SENSOR_DATA_DEPTH = 5
 _TRUTH_DEPTH = 50
-# custom_data key prefix (metadata.yaml): how the bag was made, for the replay and users.
-CUSTOM_PREFIX = "attitude_predictor."
+_TF_DEPTH = 100  # tf2_ros.TransformBroadcaster
+# Bounds of a recording: the simulator samples one second of each grid at a time, so
+# memory grows with the rate; the bag grows with the message count (~0.4 kB each).
+MAX_RATE = 10_000.0  # Hz, IMU and truth
+MAX_MESSAGES = 50_000_000
+MAX_STAMP = 2.0**31 - 1.0  # s: builtin_interfaces/Time.sec is an int32
 
 
 class RecordError(ValueError):
@@ -92,9 +111,19 @@ class RecordSettings:
             if not (math.isfinite(value) and value > 0.0):
                 raise RecordError(f"{name.replace('_', '-')} must be a finite number > 0 Hz, "
                                   f"got {value}")
-        if not (math.isfinite(self.start_time) and self.start_time >= 0.0):
-            raise RecordError(f"start-time must be a finite number >= 0 s, got "
-                              f"{self.start_time}")
+            if value > MAX_RATE:
+                raise RecordError(f"{name.replace('_', '-')} {value:g} Hz is above the limit "
+                                  f"of {MAX_RATE:g} Hz")
+        if not (math.isfinite(self.start_time) and 0.0 <= self.start_time < MAX_STAMP):
+            raise RecordError(f"start-time must be a finite number in [0, {MAX_STAMP:.0f}) s "
+                              f"(the int32 seconds of a ROS stamp), got {self.start_time}")
+        sigma = self.noise.orientation_stddev
+        if sigma > math.pi:
+            raise RecordError(f"orientation-stddev must be at most pi rad (< 0: no "
+                              f"orientation), got {sigma:g}")
+        if self.noise.angular_velocity_stddev > 1e150:
+            raise RecordError(f"angular-velocity-stddev {self.noise.angular_velocity_stddev:g} "
+                              "rad/s is too large (its square, the covariance, overflows)")
         if not self.body_frame_id or not self.inertial_frame_id:
             raise RecordError("frame ids must not be empty")
         if self.body_frame_id == self.inertial_frame_id:
@@ -111,22 +140,6 @@ class RecordSummary:
     counts: dict[str, int]
     start_time: float
     end_time: float
-
-
-def _check_output(out: Path, force: bool) -> None:
-    if (out.exists() or out.is_symlink()) and not force:
-        raise RecordError(f"{out} exists; give --force to replace it")
-    parent = out.parent if str(out.parent) else Path(".")
-    if not parent.is_dir():
-        raise RecordError(f"folder {parent} does not exist")
-
-
-def _replace(src: Path, out: Path) -> None:
-    if out.is_symlink() or out.is_file():
-        out.unlink()
-    elif out.is_dir():
-        shutil.rmtree(out)
-    src.rename(out)
 
 
 def record_bag(
@@ -150,21 +163,32 @@ def record_bag(
     span = scenario.duration if duration is None else float(duration)
     if not (math.isfinite(span) and span > 0.0):
         raise RecordError(f"duration must be a finite number > 0 s, got {span}")
+    if cfg.start_time + span >= MAX_STAMP:
+        raise RecordError(f"start-time + duration = {cfg.start_time + span:.0f} s is beyond "
+                          f"the last ROS stamp, {MAX_STAMP:.0f} s (int32 seconds)")
+    messages = (math.floor(span * cfg.imu_rate) + 1) + 2 * (math.floor(span * cfg.truth_rate)
+                                                           + 1)
+    if messages > MAX_MESSAGES:
+        raise RecordError(f"the bag would hold ~{messages:.3g} messages, above the limit of "
+                          f"{MAX_MESSAGES:.3g}; lower --duration or the rates")
     out_path = Path(out)
-    _check_output(out_path, force)
+    staged = StagedOutputs()
+    try:
+        target = staged.add(out_path, flag="OUT", kind="bag", force=force)
+    except StagingError as exc:
+        raise RecordError(str(exc)) from None
 
     simulator = simulator_from_scenario(scenario, start_time=cfg.start_time)
     imu = ImuModel(cfg.noise, seed=cfg.seed)
     commands = [c for c in scenario_commands(scenario, start_time=cfg.start_time)
                 if c.time <= cfg.start_time + span]
-    defs = {t: m.message_definition(t) for t in (m.WRENCH_STAMPED, m.IMU, m.ODOMETRY)}
+    defs = {t: m.message_definition(t)
+            for t in (m.WRENCH_STAMPED, m.IMU, m.ODOMETRY, m.TF_MESSAGE)}
 
-    parent = out_path.parent if str(out_path.parent) else Path(".")
-    staging = Path(tempfile.mkdtemp(prefix=f".{out_path.name}.", dir=parent))
-    try:
-        target = staging / out_path.name
-        writer = Writer(target, version=9, storage_plugin=STORAGES[storage])
+    with staged:
+        writer = BagWriter(target, storage_plugin=STORAGES[storage])
         custom = {
+            "tool": "record",
             "scenario": scenario.name,
             "inertia": json.dumps(list(scenario.inertia)),
             "spin_axis": scenario.spin_axis,
@@ -191,7 +215,9 @@ def record_bag(
                 reliability="best_effort", depth=_SENSOR_DATA_DEPTH))
             truth_conn = connect(TRUTH_TOPIC, m.ODOMETRY, m.offered_qos(
                 reliability="reliable", depth=_TRUTH_DEPTH))
-            counts = {TORQUE_TOPIC: 0, IMU_TOPIC: 0, TRUTH_TOPIC: 0}
+            tf_conn = connect(TF_TOPIC, m.TF_MESSAGE, m.offered_qos(
+                reliability="reliable", depth=_TF_DEPTH))
+            counts = {TORQUE_TOPIC: 0, IMU_TOPIC: 0, TRUTH_TOPIC: 0, TF_TOPIC: 0}
             last = cfg.start_time
             for event in simulate(simulator, imu, duration=span, imu_rate=cfg.imu_rate,
                                   truth_rate=cfg.truth_rate, commands=commands):
@@ -209,8 +235,14 @@ def record_bag(
                         m.truth_message(event, frame_id=cfg.inertial_frame_id,
                                         child_frame_id=cfg.body_frame_id),
                         m.ODOMETRY, truth_conn, TRUTH_TOPIC)
-                writer.write(conn, m.stamp_ns(msg.header.stamp), m.serialize(msg, msgtype))
+                stamp = m.stamp_ns(msg.header.stamp)
+                writer.write(conn, stamp, m.serialize(msg, msgtype))
                 counts[topic] += 1
+                if isinstance(event, TruthSample):
+                    tf = m.tf_message(stamp, event.quaternion, frame_id=cfg.inertial_frame_id,
+                                      child_frame_id=cfg.body_frame_id)
+                    writer.write(tf_conn, stamp, m.serialize(tf, m.TF_MESSAGE))
+                    counts[TF_TOPIC] += 1
                 if progress is not None and event.time > last:
                     last = event.time
                     progress((event.time - cfg.start_time) / span)
@@ -218,8 +250,9 @@ def record_bag(
             writer.abort()
             raise
         writer.close()
-        _replace(target, out_path)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
+        try:
+            staged.commit()
+        except StagingError as exc:
+            raise RecordError(str(exc)) from None
     return RecordSummary(path=out_path, storage=storage, counts=counts,
                          start_time=cfg.start_time, end_time=cfg.start_time + span)

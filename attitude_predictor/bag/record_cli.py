@@ -2,7 +2,8 @@
 
 See :mod:`attitude_predictor.bag.record`. Defaults of the simulator flags are those of
 ``config/simulator.yaml``. Errors print one line
-(``attitude-predictor record: error: ...``) and exit 2, leaving no partial bag.
+(``attitude-predictor record: error: ...``) and exit 2, leaving no partial bag; an
+interrupted run (SIGINT, SIGTERM, SIGHUP) leaves nothing either and exits 130.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 
 from attitude_predictor.bag.record import STORAGES, RecordError, RecordSettings, record_bag
 from attitude_predictor.bag.replay import Progress
+from attitude_predictor.bag.staging import termination_as_interrupt
 
 __all__ = ["add_arguments", "run"]
 
@@ -23,8 +25,8 @@ _PROG = "attitude-predictor record"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     defaults = RecordSettings()
     parser.description = ("Simulate a scenario (rigid body, IMU, torque schedule) faster "
-                          "than real time and write /torque_cmd, /imu and /truth to a rosbag2 "
-                          "bag (bag time = header stamp = sim time).")
+                          "than real time and write /torque_cmd, /imu, /truth and /tf to a "
+                          "rosbag2 bag (bag time = header stamp = sim time).")
     parser.add_argument("out", metavar="OUT", help="bag folder to create")
     parser.add_argument("--scenario", required=True, metavar="FILE",
                         help="scenario YAML, e.g. config/scenarios/geos1_manoeuvre.yaml (a "
@@ -34,7 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="storage plugin (default %(default)s)")
     parser.add_argument("--duration", type=float, metavar="S",
                         help="seconds of simulation (default: the scenario's duration)")
-    parser.add_argument("--force", action="store_true", help="replace an existing OUT")
+    parser.add_argument("--force", action="store_true",
+                        help="replace an existing OUT (only a bag this tool wrote)")
     parser.add_argument("--imu-rate", type=float, default=defaults.imu_rate, metavar="HZ",
                         help="IMU rate, Hz of sim time (default %(default)s)")
     parser.add_argument("--truth-rate", type=float, default=defaults.truth_rate, metavar="HZ",
@@ -115,9 +118,12 @@ def _record(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Record; one line on stderr and exit code 2 for a bad setting or output path."""
+    """Record; one line on stderr and exit code 2 for a bad setting or output path.
+
+    SIGINT, SIGTERM and SIGHUP stop the run, leave no bag and exit 130."""
     try:
-        return _record(args)
+        with termination_as_interrupt():
+            return _record(args)
     except (RecordError, ValueError, OSError) as exc:
         text = " ".join(str(exc).split())
         print(f"{_PROG}: error: {text}", file=sys.stderr)

@@ -7,21 +7,23 @@ attitude_error_rms_rad, attitude_error_max_rad, rate_error_rms_rad_s,
 rate_error_max_rad_s, spin_rate_error_max_rad_s}``; attitude keys ``null`` without
 attitude truth, every error ``null`` for a horizon with no sample), plus ``mode``
 (``offline`` or ``through_node``), ``reference`` (``truth`` or ``imu``), ``topics``
-(the topics used), ``forecasts`` (how many were scored) and ``plots`` (file names).
+(the topics used, role -> name or null), ``topics_used`` (role -> ``{topic, type,
+chosen_by}``: how each was chosen), ``forecasts`` (how many were scored) and ``plots``
+(file names).
 Non-finite parameter values are written as the strings ``"inf"``, ``"-inf"``, ``"nan"``
 so the file is strict JSON.
 
-Files are written into a temporary folder beside ``DIR`` and moved into ``DIR`` once
-all are complete; if that fails nothing of this run is left in ``DIR``.
+The folder is staged (:mod:`attitude_predictor.bag.staging`): written beside ``DIR``
+and put in place once complete, with the marker file
+:data:`~attitude_predictor.bag.staging.REPORT_MARKER`; an existing report folder of
+this tool is replaced whole, any other non-empty folder is refused. If writing fails,
+nothing of this run is left.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import os
-import shutil
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from attitude_predictor.bag.staging import StagedOutputs, StagingError
 from attitude_predictor.evaluation.scoring import HorizonScore, Reference
 
 __all__ = [
@@ -43,6 +46,7 @@ __all__ = [
     "format_markdown",
     "format_summary",
     "write_report",
+    "write_report_files",
 ]
 
 JSON_NAME = "report.json"
@@ -82,14 +86,18 @@ def _json_value(value: Any) -> Any:
 def build_report(*, bag: str, storage: str, mode: str, reference: str,
                  topics: Mapping[str, str | None], messages: Mapping[str, Any],
                  predictor: Mapping[str, Any], scores: Sequence[HorizonScore],
-                 forecasts: int, plots: Sequence[str] = ()) -> dict[str, Any]:
+                 forecasts: int, plots: Sequence[str] = (),
+                 topics_used: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The report object (JSON-ready)."""
+    used = dict(topics_used) if topics_used is not None else {
+        role: {"topic": topic, "type": None, "chosen_by": ""} for role, topic in topics.items()}
     report = {
         "bag": bag,
         "storage": storage,
         "mode": mode,
         "reference": reference,
         "topics": dict(topics),
+        "topics_used": used,
         "messages": dict(messages),
         "predictor": dict(predictor),
         "forecasts": forecasts,
@@ -122,6 +130,11 @@ def format_summary(report: Mapping[str, Any]) -> str:
     against = "truth" if report["reference"] == "truth" else "later IMU rates (no truth topic)"
     lines.append(f"{report['forecasts']} forecasts scored against {against}; "
                  f"mode {report['mode']}")
+    used = report.get("topics_used") or {}
+    if used:
+        lines.append("topics used: " + ", ".join(
+            f"{role} {entry.get('topic') or 'none'} ({entry.get('chosen_by') or '-'})"
+            for role, entry in used.items()))
     return "\n".join(lines)
 
 
@@ -215,40 +228,37 @@ def _plots(folder: Path, series: ReportSeries) -> None:
     plt.close(fig)
 
 
+def write_report_files(folder: str | Path, report: Mapping[str, Any],
+                       series: ReportSeries | None) -> None:
+    """Write ``report.json``, ``report.md`` and the plots into the (staged) ``folder``.
+
+    Raises :class:`ReportError`."""
+    out = Path(folder)
+    try:
+        (out / JSON_NAME).write_text(
+            json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        (out / MD_NAME).write_text(format_markdown(report), encoding="utf-8")
+        if series is not None:
+            _plots(out, series)
+    except Exception as exc:
+        raise ReportError(f"cannot write the report: {' '.join(str(exc).split())}; "
+                          "no report was written") from None
+
+
 def write_report(directory: str | Path, report: Mapping[str, Any],
                  series: ReportSeries | None) -> Path:
-    """Write ``report.json``, ``report.md`` and the plots into ``directory`` (created).
+    """Write ``report.json``, ``report.md`` and the plots as folder ``directory``.
 
-    Raises :class:`ReportError` (with nothing of this report left in ``directory``)."""
+    Raises :class:`ReportError` (with nothing of this report left behind)."""
     out = Path(directory)
-    try:
-        if out.exists() and not out.is_dir():
-            raise ReportError(f"report folder {out} exists and is not a folder")
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        if isinstance(exc, ReportError):
-            raise
-        raise ReportError(f"cannot create report folder {out}: {exc}") from None
-    staging = Path(tempfile.mkdtemp(prefix=".report.", dir=out))
-    moved: list[Path] = []
-    try:
-        (staging / JSON_NAME).write_text(
-            json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-        (staging / MD_NAME).write_text(format_markdown(report), encoding="utf-8")
-        if series is not None:
-            _plots(staging, series)
-        names = sorted(os.listdir(staging))
-        for stale in (ATTITUDE_PLOT, RATE_PLOT, SPIN_PLOT):  # of an earlier report here
-            if stale not in names and (out / stale).is_file():
-                (out / stale).unlink()
-        for name in names:
-            os.replace(staging / name, out / name)
-            moved.append(out / name)
-    except Exception as exc:
-        for path in moved:
-            path.unlink(missing_ok=True)
-        raise ReportError(f"cannot write the report into {out}: {exc}; "
-                          "no report was written") from None
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
+    with StagedOutputs() as staged:
+        try:
+            folder = staged.add(out, flag="report folder", kind="report")
+        except StagingError as exc:
+            raise ReportError(str(exc)) from None
+        write_report_files(folder, report, series)
+        try:
+            staged.commit()
+        except StagingError as exc:
+            raise ReportError(str(exc)) from None
     return out

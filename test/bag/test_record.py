@@ -26,7 +26,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from attitude_predictor.bag import messages as m
-from attitude_predictor.bag.record import IMU_TOPIC, TORQUE_TOPIC, TRUTH_TOPIC
+from attitude_predictor.bag.record import IMU_TOPIC, TF_TOPIC, TORQUE_TOPIC, TRUTH_TOPIC
 from attitude_predictor.core.scenario import Scenario
 from attitude_predictor.core.simulation import (
     ImuModel,
@@ -39,7 +39,9 @@ from attitude_predictor.core.simulation import (
 )
 
 STORAGES = ("mcap", "sqlite3")
-TYPES = {TORQUE_TOPIC: m.WRENCH_STAMPED, IMU_TOPIC: m.IMU, TRUTH_TOPIC: m.ODOMETRY}
+CLOCK_TOPIC = "/clock"  # not recorded: ros2 bag play --clock publishes its own
+TYPES = {TORQUE_TOPIC: m.WRENCH_STAMPED, IMU_TOPIC: m.IMU, TRUTH_TOPIC: m.ODOMETRY,
+         TF_TOPIC: m.TF_MESSAGE}
 SAMPLES = int(DURATION * RATE) + 1  # both ends of the grid
 QOS_KEYS = {"history", "depth", "reliability", "durability", "deadline", "lifespan",
             "liveliness", "liveliness_lease_duration", "avoid_ros_namespace_conventions"}
@@ -54,8 +56,14 @@ def _metadata(bag: Path) -> dict[str, Any]:
 
 
 def _installed(msgtype: str) -> tuple[str, str]:
-    """(.msg text, RIHS01 hash) straight from the installed interface files."""
+    """(.msg text, RIHS01 hash) straight from the installed interface files; for a type
+    not installed (tf2_msgs is not on PyPI), the rosbags Jazzy typestore's text and hash
+    (that hash is computed from the type description as rosidl computes it)."""
     package, _, name = msgtype.split("/")
+    if msgtype == m.TF_MESSAGE:
+        store = get_typestore(Stores.ROS2_JAZZY)
+        text = str(store.generate_msgdef(msgtype, ros_version=2)[0])
+        return text.split("=" * 80 + "\n")[0], str(store.hash_rihs01(msgtype))
     share = Path(get_package_share_directory(package)) / "msg"
     text = (share / f"{name}.msg").read_text()
     description = json.loads((share / f"{name}.json").read_text())
@@ -87,9 +95,11 @@ def test_metadata_version_9_is_complete(bags: dict[str, Path], storage: str) -> 
     assert info["starting_time"]["nanoseconds_since_epoch"] == start_ns
     assert info["duration"]["nanoseconds"] == int(DURATION * 1e9)
     assert info["compression_format"] == "" and info["compression_mode"] == ""
+    assert info["ros_distro"] == "jazzy"
     counts = {t["topic_metadata"]["name"]: t["message_count"]
               for t in info["topics_with_message_count"]}
-    assert counts == {TORQUE_TOPIC: 1, IMU_TOPIC: SAMPLES, TRUTH_TOPIC: SAMPLES}
+    assert counts == {TORQUE_TOPIC: 1, IMU_TOPIC: SAMPLES, TRUTH_TOPIC: SAMPLES,
+                      TF_TOPIC: SAMPLES}
     assert info["message_count"] == sum(counts.values())
     for entry in info["topics_with_message_count"]:
         topic = entry["topic_metadata"]
@@ -120,6 +130,7 @@ def test_offered_qos_profiles_are_the_publishers(bags: dict[str, Path], storage:
         IMU_TOPIC: ("best_effort", "volatile", 5),
         TRUTH_TOPIC: ("reliable", "volatile", 50),
         TORQUE_TOPIC: ("reliable", "transient_local", 2),
+        TF_TOPIC: ("reliable", "volatile", 100),  # tf2_ros.TransformBroadcaster
     }
     for topic, (reliability, durability, depth) in expected.items():
         [qos] = profiles[topic]
@@ -166,8 +177,9 @@ def test_sqlite3_tables_as_rosbag2_has_them(bags: dict[str, Path]) -> None:
     bag = bags["noisy-sqlite3"]
     db = sqlite3.connect(bag / f"{bag.name}.db3")
     try:
-        [(version,)] = db.execute("SELECT schema_version FROM schema").fetchall()
-        assert version == 4
+        [(version, distro)] = db.execute(
+            "SELECT schema_version, ros_distro FROM schema").fetchall()
+        assert version == 4 and distro == "jazzy"
         topics = db.execute("SELECT name, type, serialization_format, offered_qos_profiles, "
                             "type_description_hash FROM topics").fetchall()
         definitions = {row[0]: row[1:] for row in db.execute(
@@ -186,6 +198,7 @@ def test_sqlite3_tables_as_rosbag2_has_them(bags: dict[str, Path]) -> None:
         assert encoding == "ros2msg" and definition_hash == rihs01
         assert text.startswith(_installed(msgtype)[0])
     assert yaml.safe_load(stored_metadata)["version"] == 9
+    assert yaml.safe_load(stored_metadata)["ros_distro"] == "jazzy"
 
 
 def test_mcap_reads_back_with_an_independent_reader(bags: dict[str, Path],
@@ -194,9 +207,12 @@ def test_mcap_reads_back_with_an_independent_reader(bags: dict[str, Path],
     with (bag / f"{bag.name}.mcap").open("rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         assert reader.get_header().profile == "ros2"
+        stored = {record.name: record.metadata for record in reader.iter_metadata()}
+        assert yaml.safe_load(stored["rosbag2"]["serialized_metadata"])["ros_distro"] == "jazzy"
         summary = reader.get_summary()
         assert summary is not None
         schemas = {s.name: s for s in summary.schemas.values()}
+        schemas_by_id = {s.id: s.name for s in summary.schemas.values()}
         assert set(schemas) == set(TYPES.values())
         for msgtype, schema in schemas.items():
             assert schema.encoding == "ros2msg"
@@ -207,12 +223,17 @@ def test_mcap_reads_back_with_an_independent_reader(bags: dict[str, Path],
         offered = {IMU_TOPIC: m.offered_qos(reliability="best_effort", depth=5),
                    TRUTH_TOPIC: m.offered_qos(reliability="reliable", depth=50),
                    TORQUE_TOPIC: m.offered_qos(reliability="reliable",
-                                               durability="transient_local", depth=2)}
+                                               durability="transient_local", depth=2),
+                   TF_TOPIC: m.offered_qos(reliability="reliable", depth=100)}
         for channel in summary.channels.values():
             assert channel.message_encoding == "cdr"
             text = channel.metadata["offered_qos_profiles"]
             assert yaml.safe_load(text) == profiles[channel.topic]
             assert text == m.qos_profiles_yaml([offered[channel.topic]])
+            # as rosbag2's mcap plugin: the channel's type hash, the installed interface's
+            assert set(channel.metadata) == {"offered_qos_profiles", "topic_type_hash"}
+            assert channel.metadata["topic_type_hash"] == _installed(
+                schemas_by_id[channel.schema_id])[1]
         decoded: dict[str, list[tuple[int, int, Any]]] = {t: [] for t in TYPES}
         for _, channel, message, value in reader.iter_decoded_messages():
             decoded[channel.topic].append((message.log_time, message.publish_time, value))
@@ -221,16 +242,26 @@ def test_mcap_reads_back_with_an_independent_reader(bags: dict[str, Path],
         TORQUE_TOPIC: [e for e in events if isinstance(e, TorqueCommand)],
         IMU_TOPIC: [e for e in events if isinstance(e, ImuSample)],
         TRUTH_TOPIC: [e for e in events if isinstance(e, TruthSample)],
+        TF_TOPIC: [e for e in events if isinstance(e, TruthSample)],
     }
     for topic, values in decoded.items():
         assert len(values) == len(expected[topic])
         for (log_time, publish_time, value), event in zip(values, expected[topic],
                                                           strict=True):
-            stamp = value.header.stamp.sec * 1_000_000_000 + value.header.stamp.nanosec
+            header = value.transforms[0].header if topic == TF_TOPIC else value.header
+            stamp = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
             assert log_time == publish_time == stamp == round(event.time * 1e9)
             if isinstance(event, TorqueCommand):
                 t = value.wrench.torque
                 assert [t.x, t.y, t.z] == event.torque.tolist()
+            elif topic == TF_TOPIC:  # inertial -> body: the true attitude
+                [tf] = value.transforms
+                assert (tf.header.frame_id, tf.child_frame_id) == (
+                    NOISY.inertial_frame_id, NOISY.body_frame_id)
+                assert tf.header.stamp.sec * 1_000_000_000 + tf.header.stamp.nanosec == stamp
+                r, p = tf.transform.rotation, tf.transform.translation
+                assert [r.x, r.y, r.z, r.w] == event.quaternion.tolist()
+                assert [p.x, p.y, p.z] == [0.0, 0.0, 0.0]
             elif isinstance(event, ImuSample):
                 w = value.angular_velocity
                 assert [w.x, w.y, w.z] == event.angular_velocity.tolist()
@@ -255,11 +286,14 @@ def test_bag_time_is_the_header_stamp(bags: dict[str, Path], storage: str) -> No
         previous = -1
         for conn, timestamp, data in reader.messages():
             msg = m.decode(data, conn.msgtype)
-            assert timestamp == m.stamp_ns(msg.header.stamp)
+            header = msg.transforms[0].header if conn.msgtype == m.TF_MESSAGE else msg.header
+            assert timestamp == m.stamp_ns(header.stamp)
             assert timestamp >= previous  # record order is time order
             previous = timestamp
             seen += 1
-    assert seen == 2 * SAMPLES + 1
+    assert seen == 3 * SAMPLES + 1
+    with Reader(bags[f"noisy-{storage}"]) as reader:
+        assert CLOCK_TOPIC not in {c.topic for c in reader.connections}
 
 
 def test_messages_are_the_nodes_messages(geos: Scenario) -> None:
@@ -304,8 +338,8 @@ def test_record_cli_refuses_to_overwrite_without_force(
     before = (out / "metadata.yaml").read_text()
     again = cli(_record_args(out, "--seed", "9"))
     assert again.code == 2
-    assert again.err_lines == [f"attitude-predictor record: error: {out} exists; give --force "
-                               "to replace it"]
+    assert again.err_lines == [f"attitude-predictor record: error: OUT {out} exists; give "
+                               "--force to replace it"]
     assert (out / "metadata.yaml").read_text() == before
     forced = cli(_record_args(out, "--seed", "9", "--force", "--storage", "sqlite3"))
     assert forced.code == 0

@@ -56,6 +56,7 @@ from attitude_predictor.bag.replay import (
     select_topics,
 )
 from attitude_predictor.bag.report import ATTITUDE_PLOT, RATE_PLOT, SPIN_PLOT
+from attitude_predictor.bag.staging import REPORT_MARKER
 from attitude_predictor.core.scenario import Scenario
 from attitude_predictor.core.simulation import ImuModel, ImuNoise, RigidBodySimulator
 
@@ -152,7 +153,7 @@ def test_report_files_and_keys(bags: dict[str, Path], tmp_path: Path, cli: Cli) 
     assert lines[0].split()[:2] == ["horizon", "s"]
     assert [float(line.split()[0]) for line in lines[1:4]] == [1.0, 5.0, 12.0]
     assert sorted(p.name for p in out.iterdir()) == sorted(
-        [ATTITUDE_PLOT, RATE_PLOT, SPIN_PLOT, "report.json", "report.md"])
+        [ATTITUDE_PLOT, RATE_PLOT, SPIN_PLOT, "report.json", "report.md", REPORT_MARKER])
 
 
 def _write_direct_bag(path: Path, geos: Scenario, *, truth: bool = True) -> None:
@@ -213,14 +214,20 @@ def _write_direct_bag(path: Path, geos: Scenario, *, truth: bool = True) -> None
 
 def test_a_bag_written_with_the_rosbags_api_replays(tmp_path: Path, geos: Scenario,
                                                     cli: Cli) -> None:
-    """Other topic names (found by type), epoch stamps, no orientation, no custom data:
-    the inertia comes from --inertia. Attitude continues from the prediction from the
-    identity (initial_attitude), which is the true start."""
+    """Other topic names (IMU and torque found by type, the truth named), epoch stamps, no
+    orientation, no custom data: the inertia comes from --inertia. Attitude continues
+    from the prediction from the identity (initial_attitude), which is the true start."""
     bag = tmp_path / "direct"
     _write_direct_bag(bag, geos)
-    report = _replay(cli, bag, tmp_path / "r", "--inertia", *map(str, geos.inertia))
+    report = _replay(cli, bag, tmp_path / "r", "--inertia", *map(str, geos.inertia),
+                     "--truth-topic", "/sat/odom")
     assert report["topics"] == {"imu": "/sat/gyro", "torque": "/sat/thruster",
                                 "truth": "/sat/odom"}
+    assert report["topics_used"] == {
+        "imu": {"topic": "/sat/gyro", "type": m.IMU, "chosen_by": "the only topic of its type"},
+        "torque": {"topic": "/sat/thruster", "type": m.WRENCH_STAMPED,
+                   "chosen_by": "the only topic of its type"},
+        "truth": {"topic": "/sat/odom", "type": m.ODOMETRY, "chosen_by": "--truth-topic"}}
     assert report["reference"] == "truth"
     assert report["messages"]["/sat/gyro"]["accepted"] == int(10 * RATE) + 1
     row = _rows(report)[1.0]
@@ -241,7 +248,12 @@ def test_topic_detection_by_type_and_ambiguity(tmp_path: Path, bags: dict[str, P
                                          r"/a/imu, /b/imu; choose one with --imu-topic"):
         select_topics(topics)
     chosen = select_topics(topics, imu="/b/imu")
-    assert chosen.as_dict() == {"imu": "/b/imu", "torque": None, "truth": "/odom"}
+    # an Odometry topic not named /truth is never taken for the truth; a note names it
+    assert chosen.as_dict() == {"imu": "/b/imu", "torque": None, "truth": None}
+    assert chosen.notes == ("not scoring against /odom (nav_msgs/msg/Odometry, not named "
+                            "/truth): to use one as the truth give --truth-topic /odom; "
+                            "scoring rates against later IMU measurements",)
+    assert select_topics(topics, imu="/b/imu", truth="/odom").truth == "/odom"
     with pytest.raises(ValueError, match="no sensor_msgs/msg/Imu topic in the bag"):
         select_topics({"/chatter": "x/msg/Y"})
     both = {"/imu": m.IMU, "/truth": m.ODOMETRY, "/attitude_predictor/odometry": m.ODOMETRY}
@@ -301,7 +313,14 @@ def test_write_bag_reads_back_with_the_predictors_topics(bags: dict[str, Path],
             assert t == epochs[-1]  # recorded when the IMU message that made it was
             assert len(msg.points) == 101 and msg.joint_names == ["base_link"]
     assert topics == {"/torque_cmd": m.WRENCH_STAMPED, "/imu": m.IMU, "/truth": m.ODOMETRY,
-                      **OUTPUT_TOPICS}
+                      "/tf": m.TF_MESSAGE, "/diagnostics": m.DIAGNOSTIC_ARRAY, **OUTPUT_TOPICS}
+    # /tf: the recorded truth (inertial -> base_link) and the prediction (-> base_link_
+    # predicted, one per ~/attitude message, the same stamp and rotation)
+    samples = int(DURATION * RATE) + 1
+    assert counts["/tf"] == samples + counts["/attitude_predictor/attitude"]
+    # /diagnostics once a second of bag time (the node's timer), from 1 s after the first
+    # message to before the last one
+    assert counts["/diagnostics"] == DURATION - 1
     assert counts["/imu"] == int(DURATION * RATE) + 1
     assert counts["/attitude_predictor/forecast"] == report["forecasts"]
     assert counts["/attitude_predictor/spin_rate_forecast"] == report["forecasts"]
@@ -311,18 +330,51 @@ def test_write_bag_reads_back_with_the_predictors_topics(bags: dict[str, Path],
     with Reader(bags["noisy-sqlite3"]) as src, Reader(out) as dst:
         a = [(c.topic, t, d) for c, t, d in src.messages()]
         b = [(c.topic, t, d) for c, t, d in dst.messages()
-             if c.topic in ("/imu", "/truth", "/torque_cmd")]
+             if c.topic in ("/imu", "/truth", "/torque_cmd", "/tf")]
+        tf_in = [x for x in a if x[0] == "/tf"]
+        a = [x for x in a if x[0] != "/tf"]
+        tf_out = [x for x in b if x[0] == "/tf"]
+        b = [x for x in b if x[0] != "/tf"]
         assert a == b
+        truth_tf = [x for x in tf_out
+                    if m.decode(x[2], m.TF_MESSAGE).transforms[0].child_frame_id == "base_link"]
+        assert truth_tf == tf_in
+        attitudes = [(t, m.decode(d, c.msgtype)) for c, t, d in dst.messages(
+            [c for c in dst.connections if c.topic == "/attitude_predictor/attitude"])]
+        predicted = [(t, m.decode(d, m.TF_MESSAGE).transforms[0]) for _, t, d in tf_out
+                     if (t, d) not in {(x[1], x[2]) for x in truth_tf}]
+        assert len(predicted) == len(attitudes)
+        for (t, tf), (ta, att) in zip(predicted, attitudes, strict=True):
+            assert t == ta and tf.header.frame_id == "inertial"
+            assert tf.child_frame_id == "base_link_predicted"
+            assert m.stamp_ns(tf.header.stamp) == m.stamp_ns(att.header.stamp) == t
+            assert tf.transform.rotation == att.quaternion
     # and an independent mcap reader decodes the predictor's topics
+    written = [*OUTPUT_TOPICS, "/tf", "/diagnostics"]
     with (out / f"{out.name}.mcap").open("rb") as stream:
         seen: dict[str, int] = {}
-        for _, channel, _, value in make_reader(
-                stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
-                topics=list(OUTPUT_TOPICS)):
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None
+        for channel in summary.channels.values():  # as rosbag2's mcap plugin writes them
+            assert channel.metadata["topic_type_hash"] == m.message_definition(
+                summary.schemas[channel.schema_id].name).rihs01
+        levels = []
+        for _, channel, message, value in reader.iter_decoded_messages(topics=written):
             seen[channel.topic] = seen.get(channel.topic, 0) + 1
             if channel.topic.endswith("spin_rate_forecast"):
                 assert value.joint_names == ["spin"] and len(value.points) == 101
-    assert seen == {t: counts[t] for t in OUTPUT_TOPICS}
+            if channel.topic == "/diagnostics":
+                stamp = value.header.stamp.sec * 10**9 + value.header.stamp.nanosec
+                assert message.log_time == stamp  # bag time = header stamp
+                names = [status.name for status in value.status]
+                assert names == ["attitude_predictor: prediction",
+                                 "attitude_predictor: spin rate"]
+                keys = {kv.key: kv.value for kv in value.status[0].values}
+                assert int(keys["accepted.imu"]) > 0 and keys["rejected.wrong_frame"] == "0"
+                levels.append(value.status[0].level)
+    assert seen == {t: counts[t] for t in written}
+    assert levels and set(levels) <= {0, 1}  # OK, or WARN (numerical fallback) at worst
 
 
 def test_offline_and_through_node_forecasts_agree(tmp_path: Path, geos: Scenario) -> None:
