@@ -309,6 +309,7 @@ def _storage_of(path: Path) -> str:
         if storage not in ("mcap", "sqlite3"):
             raise ReplayError(f"bag {path}: storage {storage!r} is not supported "
                               "(supported: mcap, sqlite3)")
+        _check_serialization(path, data)
         return storage
     suffixes = {".mcap": "mcap", ".db3": "sqlite3"}
     if path.suffix == ".bag":
@@ -318,6 +319,23 @@ def _storage_of(path: Path) -> str:
         raise ReplayError(f"{path}: not a bag folder, .mcap or .db3 file (unknown storage "
                           f"{path.suffix or 'without suffix'!r})")
     return suffixes[path.suffix]
+
+
+def _check_serialization(path: Path, data: Any) -> None:
+    """A bag whose topics are not CDR: say so (rosbags refuses to open it)."""
+    try:
+        entries = data["rosbag2_bagfile_information"]["topics_with_message_count"] or []
+        formats = {str(e["topic_metadata"]["name"]):
+                   str(e["topic_metadata"].get("serialization_format", "cdr"))
+                   for e in entries}
+    except (KeyError, TypeError, AttributeError):
+        return  # incomplete metadata: the reader says what is missing
+    other = sorted({f for f in formats.values() if f != "cdr"})
+    if other:
+        topics = ", ".join(sorted(t for t, f in formats.items() if f != "cdr"))
+        raise ReplayError(f"bag {path}: serialization format {', '.join(map(repr, other))} "
+                          f"(topics {topics}) is not supported; only 'cdr' (the ROS 2 "
+                          "default) can be read")
 
 
 @contextmanager

@@ -30,6 +30,7 @@ import numpy as np
 
 from attitude_predictor.bag import messages as m
 from attitude_predictor.bag.replay import (
+    DIAGNOSTICS_TOPIC,
     NODE_NAME,
     OUTPUT_TOPICS,
     BagSource,
@@ -156,6 +157,16 @@ def replay_through_node(
                 received[topic].append((clock_ns[0], bytes(data)))
             subscriptions.append(feeder.create_subscription(
                 types[msgtype], f"{namespace}{topic}", keep, reliable, raw=True))
+        if output is not None:  # the node's /diagnostics, for --write-bag only
+            from diagnostic_msgs.msg import DiagnosticArray
+
+            received[DIAGNOSTICS_TOPIC] = []
+
+            def keep_diagnostics(data: bytes) -> None:
+                received[DIAGNOSTICS_TOPIC].append((clock_ns[0], bytes(data)))
+            feeder.create_subscription(DiagnosticArray, f"{namespace}/diagnostics",
+                                       keep_diagnostics, reliable, raw=True)
+        written_topics = list(received)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         executor.add_node(feeder)
@@ -187,7 +198,7 @@ def replay_through_node(
         origin: float | None = None
         wanted = None if output is not None else [t for t in topics.as_dict().values() if t]
         done = 0
-        written = {topic: 0 for topic in OUTPUT_TOPICS}
+        written = {topic: 0 for topic in written_topics}
         for connection, timestamp, data in source.messages(wanted):
             done += 1
             if progress is not None and done % 200 == 0:
@@ -221,14 +232,14 @@ def replay_through_node(
                 imu_times.append(stamp)
                 imu_rates.append(rates)
             if output is not None:
-                for out_topic in OUTPUT_TOPICS:
+                for out_topic in written_topics:
                     for t_ns, raw in received[out_topic][written[out_topic]:]:
                         output.write_output(out_topic, t_ns, raw)
                     written[out_topic] = len(received[out_topic])
         for _ in range(5):  # late attitude / odometry from the last clock step
             executor.spin_once(timeout_sec=0.01)
         if output is not None:
-            for out_topic in OUTPUT_TOPICS:
+            for out_topic in written_topics:
                 for t_ns, raw in received[out_topic][written[out_topic]:]:
                     output.write_output(out_topic, t_ns, raw)
         if progress is not None:
