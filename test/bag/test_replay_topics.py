@@ -64,7 +64,7 @@ def test_other_odometry_is_named_and_never_taken(bags: dict[str, Path], tmp_path
         "chosen_by": "no /truth topic: rates scored against later IMU measurements"}
     assert report["topics_used"]["imu"] == {"topic": "/imu", "type": m.IMU,
                                             "chosen_by": "default name"}
-    assert (f"note: not scoring against /wheel/odom (nav_msgs/msg/Odometry, not named /truth): "
+    assert ("note: not scoring against /wheel/odom (nav_msgs/msg/Odometry, not named /truth): "
             "to use one as the truth give --truth-topic /wheel/odom") in result.err
     assert "topics used: imu /imu (default name), torque /torque_cmd (default name), truth " \
            "none" in result.out
@@ -81,7 +81,7 @@ def test_truth_topic_none_scores_against_later_imu(bags: dict[str, Path], tmp_pa
     _with_odometry(bags["noisy-mcap"], bag, truth_as="/truth")
     _, with_truth = _replay(cli, bag, tmp_path)
     assert with_truth["reference"] == "truth" and with_truth["topics"]["truth"] == "/truth"
-    result, report = _replay(cli, bag, tmp_path, "--truth-topic", "none")
+    _, report = _replay(cli, bag, tmp_path, "--truth-topic", "none")
     assert report["reference"] == "imu"
     assert report["topics"] == {"imu": "/imu", "torque": "/torque_cmd", "truth": None}
     assert report["topics_used"]["truth"]["chosen_by"] == (
