@@ -418,6 +418,11 @@ def test_offline_and_through_node_forecasts_agree(tmp_path: Path, geos: Scenario
             forecasts[mode] = [(t, m.decode(d, c.msgtype)) for c, t, d in
                                reader.messages(conns)]
     assert len(forecasts["offline"]) == len(forecasts["node"]) == 51
+    for mode in ("offline", "node"):  # the predictor's health and attitude for viewers
+        with Reader(tmp_path / f"out-{mode}") as reader:
+            counts = {c.topic: c.msgcount for c in reader.connections}
+        assert counts["/diagnostics"] >= 4  # once a second over 5 s
+        assert counts["/tf"] == counts["/truth"] + counts["/attitude_predictor/attitude"]
     for (ta, a), (tb, b) in zip(forecasts["offline"], forecasts["node"], strict=True):
         assert ta == tb and m.stamp_ns(a.header.stamp) == m.stamp_ns(b.header.stamp)
         assert a.points[-1].transforms[0].rotation == b.points[-1].transforms[0].rotation
