@@ -12,7 +12,8 @@ One helper for ``record``, ``replay --write-bag`` and ``replay --report``:
   (``.<name>.staging-XXXX``).
 * :meth:`StagedOutputs.commit` moves every staged output into place (an existing one
   is first moved aside and deleted only after all are in place; a failure rolls back
-  what was moved). Termination signals that arrive meanwhile are held until it is done.
+  what was moved). SIGINT and termination signals that arrive meanwhile wait until it
+  is done; the run then completes.
 * :meth:`StagedOutputs.abort` (also on any exception inside ``with``) deletes the
   staging folders: a failed or interrupted run leaves nothing.
 
@@ -222,17 +223,17 @@ def _raise_interrupt(signum: int, frame: FrameType | None) -> None:
 
 @contextmanager
 def _signals_held() -> Iterator[None]:
-    """SIGINT and the termination signals that arrive inside are raised after it."""
+    """SIGINT and the termination signals that arrive inside wait until it is done.
+
+    The commit is then complete, and the run ends as it would have a moment later
+    (a held signal is not raised: "nothing was written" would be untrue)."""
     _holding[0] = True
     try:
         with _swap_handler(signal.SIGINT):
             yield
     finally:
         _holding[0] = False
-    if _held:
-        signum = _held.pop()
         _held.clear()
-        raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
 
 
 @contextmanager

@@ -1,0 +1,82 @@
+"""The staged-output helper: overlap rule, all-or-none commit, signals during a commit."""
+
+from __future__ import annotations
+
+import os
+import signal
+from pathlib import Path
+
+import pytest
+
+from attitude_predictor.bag import staging
+from attitude_predictor.bag.staging import (
+    REPORT_MARKER,
+    StagedOutputs,
+    StagingError,
+    overlaps,
+    termination_as_interrupt,
+)
+
+
+def test_overlap_is_equal_or_inside_either_way(tmp_path: Path) -> None:
+    a = tmp_path / "B"
+    assert overlaps(a, a) and overlaps(a, a / "x.mcap") and overlaps(a / "x" / "y", a)
+    assert not overlaps(a, tmp_path / "B2") and not overlaps(a / "x", a / "y")
+    link = tmp_path / "link"
+    a.mkdir()
+    link.symlink_to(a)
+    assert overlaps(link / "out", a)  # through a symlink
+
+
+def test_commit_is_all_or_none(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    old_report = tmp_path / "report"
+    old_report.mkdir()
+    (old_report / REPORT_MARKER).write_text("")
+    (old_report / "report.json").write_text("old")
+    staged = StagedOutputs(inputs=[tmp_path / "input"])
+    report = staged.add(old_report, flag="--report", kind="report")
+    (report / "report.json").write_text("new")
+    bag = staged.add(tmp_path / "bag", flag="--write-bag", kind="bag")
+    bag.mkdir()
+    rename = os.rename
+
+    def failing(src: str | Path, dst: str | Path) -> None:
+        if Path(dst) == tmp_path / "bag":
+            raise OSError(28, "No space left on device")
+        rename(src, dst)
+
+    monkeypatch.setattr(staging.os, "rename", failing)
+    with pytest.raises(StagingError, match="nothing was written"):
+        staged.commit()
+    assert (old_report / "report.json").read_text() == "old"  # rolled back
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]  # no staging left
+    monkeypatch.setattr(staging.os, "rename", rename)
+    with StagedOutputs() as again:
+        report = again.add(old_report, flag="--report", kind="report")
+        (report / "report.json").write_text("new")
+        again.commit()
+    assert (old_report / "report.json").read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+
+
+def test_a_signal_during_the_commit_waits_for_it(tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    staged = StagedOutputs()
+    for name in ("a", "b"):
+        staged.add(tmp_path / name, flag=name, kind="bag").mkdir()
+    rename = os.rename
+    sent = []
+
+    def signalling(src: str | Path, dst: str | Path) -> None:
+        if not sent:
+            sent.append(True)
+            os.kill(os.getpid(), signal.SIGTERM)
+        rename(src, dst)
+
+    monkeypatch.setattr(staging.os, "rename", signalling)
+    with termination_as_interrupt():
+        staged.commit()  # both in place; the signal did not cut the commit in half
+        with pytest.raises(KeyboardInterrupt):  # outside a commit it interrupts
+            os.kill(os.getpid(), signal.SIGHUP)
+    assert sent and sorted(p.name for p in tmp_path.iterdir()) == ["a", "b"]
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
