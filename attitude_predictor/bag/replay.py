@@ -6,10 +6,10 @@
   truth (``nav_msgs/msg/Odometry``, optional) topics are the given ones, else
   ``/imu``, ``/torque_cmd``, ``/truth`` when present with that type, else the only
   topic of the type (more than one: an error naming them).
-* **Predictor**: :class:`attitude_predictor.core.predictor.OnlinePredictor`, the class
+* **Predictor**: :class:`attitude_predictor.core.online.OnlinePredictor`, the class
   ``predictor_node`` runs, fed through the same message adapters
   (:func:`attitude_predictor.ros.conversions.feed_imu` / ``feed_torque``) in record order
-  with "now" = the record time, so the stamp, rejection and forecast-throttling rules
+  with "now" = the record time (integer ns), so the stamp, rejection and forecast-throttling rules
   are the node's. Parameters: the built-in defaults (= ``config/predictor.yaml``), then
   the bag's own ``custom_data`` (inertia and frame ids written by ``record``), then
   ``--params``, then ``--inertia``; ``forecast_horizon`` is extended to the largest
@@ -42,7 +42,7 @@ import yaml
 from attitude_predictor.bag import messages as m
 from attitude_predictor.bag.record import CUSTOM_PREFIX
 from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core.predictor import (
+from attitude_predictor.core.online import (
     IMU,
     NON_FINITE,
     TORQUE,
@@ -404,7 +404,8 @@ def imu_body_rates(msg: Any, config: PredictorConfig) -> tuple[float, list[float
     rates = np.asarray(values.rates, dtype=np.float64)
     if config.imu_frame_id and values.frame_id == config.imu_frame_id:
         rates = quat.rotate(config.imu_to_body, rates)
-    return values.stamp, [float(v) for v in rates]
+    stamp = math.nan if values.stamp_ns is None else values.stamp_ns / 1e9
+    return stamp, [float(v) for v in rates]
 
 
 def forecast_record(forecast: Forecast) -> ForecastRecord:
@@ -550,7 +551,7 @@ class OfflineOutputs:
         while self._next_tick < timestamp:
             tick = self._next_tick
             self._next_tick += self._period_ns
-            state = predictor.state_at(tick * 1e-9)
+            state = predictor.state_at_ns(tick)
             if state is None:
                 continue
             self._bag.write_output(topics[2], tick, self._serialize(
@@ -621,13 +622,12 @@ def replay_offline(
             origin = timestamp * 1e-9
         if output is not None:
             output.copy(connection, timestamp, data)
-        now = timestamp * 1e-9
         topic = connection.topic
         if outputs is not None:
             outputs.advance(predictor, timestamp)  # timer ticks before this message
         if topic == topics.imu:
             msg = decode_message(data, m.IMU, topic, timestamp)
-            outcome = conv.feed_imu(predictor, msg, now=now)
+            outcome = conv.feed_imu(predictor, msg, now_ns=timestamp)
             if outcome.accepted:
                 stamp, rates = imu_body_rates(msg, config)
                 imu_times.append(stamp)
@@ -647,7 +647,7 @@ def replay_offline(
                             outputs.forecast(forecast, timestamp)
         elif topic == topics.torque:
             conv.feed_torque(predictor, decode_message(data, m.WRENCH_STAMPED, topic, timestamp),
-                             now=now)
+                             now_ns=timestamp)
         elif topic == topics.truth:
             truth.add(decode_message(data, m.ODOMETRY, topic, timestamp))
     if progress is not None:

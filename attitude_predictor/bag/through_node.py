@@ -43,7 +43,7 @@ from attitude_predictor.bag.replay import (
     imu_body_rates,
     replay_result,
 )
-from attitude_predictor.core.predictor import IMU, TORQUE, PredictorConfig
+from attitude_predictor.core.online import IMU, TORQUE, PredictorConfig
 from attitude_predictor.core.rigid_body import RigidBody
 from attitude_predictor.evaluation.scoring import (
     ForecastRecord,

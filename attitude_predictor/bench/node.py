@@ -80,8 +80,8 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
             add_imu, publish = predictor.add_imu, forecast_pub.publish
             build = self._messages.build
 
-            def timed_add_imu(**kw: Any) -> Any:
-                outcome = add_imu(**kw)
+            def timed_add_imu(measurement: Any, **kw: Any) -> Any:
+                outcome = add_imu(measurement, **kw)
                 if probe.current is not None:
                     probe.current.rectified = time.perf_counter_ns()
                 return outcome

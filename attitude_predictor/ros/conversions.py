@@ -2,8 +2,12 @@
 
 Inputs are read by attribute only (``msg.header.stamp.sec``, ``msg.angular_velocity.x``,
 ...), so the same functions take rclpy messages and the ``rosbags`` deserialised ones.
-They extract plain values; the rules about what is acceptable (finite, unit, frame,
-stamps) live in :class:`attitude_predictor.core.predictor.OnlinePredictor`, in one place.
+They build the predictor's records (:class:`~attitude_predictor.core.online.intake.
+ImuMeasurement`, :class:`~attitude_predictor.core.online.intake.TorqueCommand`) with
+the stamp converted once to integer nanoseconds; the rules about what is acceptable
+(finite, unit, frame, stamps) live in :mod:`attitude_predictor.core.online`, in one
+place. Output stamps are built from integer nanoseconds where the core gives them
+(``Forecast.epoch_ns``, ``State.stamp_ns``).
 
 Outputs are built for speed: :class:`ForecastMessages` keeps one preallocated
 ``MultiDOFJointTrajectory`` and ``JointTrajectory`` per point count and only rewrites
@@ -27,7 +31,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 from builtin_interfaces.msg import Duration, Time  # type: ignore[import-untyped, unused-ignore]
@@ -41,12 +44,16 @@ from trajectory_msgs.msg import (  # type: ignore[import-untyped, unused-ignore]
     MultiDOFJointTrajectoryPoint,
 )
 
-from attitude_predictor.core.predictor import (
+from attitude_predictor.core.online import (
     REASONS,
+    RESET_REASONS,
     Forecast,
+    ImuMeasurement,
     OnlinePredictor,
     Outcome,
     State,
+    TorqueCommand,
+    stamp_ns,
 )
 
 __all__ = [
@@ -54,19 +61,19 @@ __all__ = [
     "SPIN_JOINT",
     "SPIN_STATUS",
     "ForecastMessages",
-    "ImuInput",
-    "TorqueInput",
     "attitude_msg",
     "diagnostic_array",
     "duration_msg",
     "feed_imu",
     "feed_torque",
     "imu_input",
+    "ns_to_stamp",
     "odometry_msg",
     "prediction_status",
     "quaternion_msg",
     "seconds_to_stamp",
     "spin_rate_status",
+    "stamp_to_ns",
     "stamp_to_seconds",
     "torque_input",
     "vector3",
@@ -76,9 +83,6 @@ PREDICTION_STATUS = "attitude_predictor: prediction"
 SPIN_STATUS = "attitude_predictor: spin rate"
 SPIN_JOINT = "spin"
 _UNKNOWN = -1.0  # REP-145: "not provided"
-# builtin_interfaces/Time holds int32 seconds; a stamp outside cannot be published again
-_TIME_MIN_S = -(2.0**31)
-_TIME_END_S = 2.0**31
 
 
 # --- stamps and small types ------------------------------------------------------------------
@@ -87,6 +91,18 @@ _TIME_END_S = 2.0**31
 def stamp_to_seconds(stamp: Any) -> float:
     """``builtin_interfaces/Time`` (or ``Duration``) -> float seconds."""
     return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+
+
+def stamp_to_ns(stamp: Any) -> int | None:
+    """``builtin_interfaces/Time`` -> integer nanoseconds (None: not a valid stamp; see
+    :func:`attitude_predictor.core.online.intake.stamp_ns`)."""
+    return stamp_ns(stamp.sec, stamp.nanosec)
+
+
+def ns_to_stamp(t_ns: int) -> Time:
+    """Integer nanoseconds -> ``builtin_interfaces/Time`` (nanosec in [0, 1e9))."""
+    sec, nanosec = divmod(int(t_ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def seconds_to_stamp(t: float) -> Time:
@@ -122,44 +138,12 @@ def quaternion_msg(q: Sequence[float] | Any) -> Quaternion:
 # --- inputs ----------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class ImuInput:
-    """What the predictor uses of a ``sensor_msgs/Imu``."""
-
-    stamp: float
-    frame_id: str
-    rates: tuple[float, float, float]
-    orientation: tuple[float, float, float, float]
-    orientation_known: bool  # orientation_covariance[0] != -1 (REP-145)
-    angular_velocity_covariance: tuple[float, ...] = ()  # row-major 3x3, as sent
-    orientation_covariance: tuple[float, ...] = ()
-
-
-@dataclass(frozen=True)
-class TorqueInput:
-    """What the predictor uses of a ``geometry_msgs/WrenchStamped`` (force ignored)."""
-
-    stamp: float
-    frame_id: str
-    torque: tuple[float, float, float]
-
-
-def _input_stamp(stamp: Any) -> float:
-    """An input stamp in seconds; NaN (rejected as non_finite) if no Time can hold it.
-
-    ``nanosec`` is uint32: up to 4.29 s beyond ``sec``. A stamp that normalises outside
-    the int32 seconds of builtin_interfaces/Time could not stamp a forecast.
-    """
-    t = stamp_to_seconds(stamp)
-    return t if _TIME_MIN_S <= math.floor(t) < _TIME_END_S else math.nan
-
-
-def imu_input(msg: Any) -> ImuInput:
-    """Plain values of an Imu message (no validation beyond the stamp's range: the
-    predictor decides)."""
+def imu_input(msg: Any) -> ImuMeasurement:
+    """The predictor's record of an Imu message (no validation beyond the stamp's
+    range: the predictor decides)."""
     w, q = msg.angular_velocity, msg.orientation
-    return ImuInput(
-        stamp=_input_stamp(msg.header.stamp), frame_id=str(msg.header.frame_id),
+    return ImuMeasurement(
+        stamp_ns=stamp_to_ns(msg.header.stamp), frame_id=str(msg.header.frame_id),
         rates=(float(w.x), float(w.y), float(w.z)),
         orientation=(float(q.x), float(q.y), float(q.z), float(q.w)),
         orientation_known=float(msg.orientation_covariance[0]) != -1.0,
@@ -175,29 +159,25 @@ def _covariance(values: Any) -> tuple[float, ...]:
         return ()
 
 
-def torque_input(msg: Any) -> TorqueInput:
-    """Plain values of a WrenchStamped message."""
+def torque_input(msg: Any, *, late_joiner: bool = False) -> TorqueCommand:
+    """The predictor's record of a WrenchStamped message (force ignored);
+    ``late_joiner``: delivered by transient-local durability after the node started."""
     t = msg.wrench.torque
-    return TorqueInput(stamp=_input_stamp(msg.header.stamp),
-                       frame_id=str(msg.header.frame_id),
-                       torque=(float(t.x), float(t.y), float(t.z)))
+    return TorqueCommand(stamp_ns=stamp_to_ns(msg.header.stamp),
+                         frame_id=str(msg.header.frame_id),
+                         torque=(float(t.x), float(t.y), float(t.z)), late_joiner=late_joiner)
 
 
-def feed_imu(predictor: OnlinePredictor, msg: Any, *, now: float) -> Outcome:
-    """Give an Imu message to the predictor; "now" is the node clock or the record time."""
-    m = imu_input(msg)
-    return predictor.add_imu(stamp=m.stamp, rates=m.rates, orientation=m.orientation,
-                             orientation_known=m.orientation_known, frame_id=m.frame_id,
-                             now=now,
-                             angular_velocity_covariance=m.angular_velocity_covariance or None,
-                             orientation_covariance=m.orientation_covariance or None)
+def feed_imu(predictor: OnlinePredictor, msg: Any, *, now_ns: int) -> Outcome:
+    """Give an Imu message to the predictor; ``now_ns``: the node clock or the record time."""
+    return predictor.add_imu(imu_input(msg), now_ns=now_ns)
 
 
-def feed_torque(predictor: OnlinePredictor, msg: Any, *, now: float) -> Outcome:
+def feed_torque(predictor: OnlinePredictor, msg: Any, *, now_ns: int,
+                late_joiner: bool = False) -> Outcome:
     """Give a WrenchStamped torque command to the predictor."""
-    m = torque_input(msg)
-    return predictor.add_torque_command(stamp=m.stamp, torque=m.torque, frame_id=m.frame_id,
-                                        now=now)
+    return predictor.add_torque_command(torque_input(msg, late_joiner=late_joiner),
+                                        now_ns=now_ns)
 
 
 # --- forecasts -------------------------------------------------------------------------------
@@ -245,7 +225,7 @@ class ForecastMessages:
         times = forecast.times.tolist()
         if times != self._times:
             self._allocate(times)
-        stamp = seconds_to_stamp(forecast.epoch)
+        stamp = ns_to_stamp(forecast.epoch_ns)
         self._multi.header.stamp = stamp
         self._spin.header.stamp = stamp
         for r, (x, y, z, w) in zip(self._rotations, forecast.quaternion.tolist(), strict=True):
@@ -270,7 +250,7 @@ class ForecastMessages:
 def attitude_msg(state: State, *, inertial_frame_id: str) -> QuaternionStamped:
     """``~/attitude``: the predicted attitude at ``state.stamp``."""
     msg = QuaternionStamped()
-    msg.header.stamp = seconds_to_stamp(state.stamp)
+    msg.header.stamp = ns_to_stamp(state.stamp_ns)
     msg.header.frame_id = inertial_frame_id
     msg.quaternion = quaternion_msg(state.quaternion)
     return msg
@@ -279,7 +259,7 @@ def attitude_msg(state: State, *, inertial_frame_id: str) -> QuaternionStamped:
 def odometry_msg(state: State, *, inertial_frame_id: str, body_frame_id: str) -> Odometry:
     """``~/odometry``: attitude and body rates; position unknown (see the module doc)."""
     msg = Odometry()
-    msg.header.stamp = seconds_to_stamp(state.stamp)
+    msg.header.stamp = ns_to_stamp(state.stamp_ns)
     msg.header.frame_id = inertial_frame_id
     msg.child_frame_id = body_frame_id
     msg.pose.pose.orientation = quaternion_msg(state.quaternion)
@@ -328,16 +308,22 @@ def prediction_status(predictor: OnlinePredictor, forecast: Forecast | None, *,
     IMU stamp gaps), ``lost.sequence`` (jumps in the publishers' sequence numbers),
     ``lost.qos`` (middleware message-lost events), ``dropouts`` (IMU pauses longer than
     ``stale_warn_after``), ``imu_period_s`` (running median IMU spacing), ``resets``,
-    ``reinitialisations``, ``propagation_failures``, ``renormalized``,
-    ``history_truncated``. Forecast keys: ``attitude_error_estimate_rad`` and
+    ``resets.<reason>`` (``time_jump``, ``gap``), ``reinitialisations``,
+    ``propagation_failures``, ``renormalized``, ``history_truncated``,
+    ``duplicates`` (identical repeats of a kept command), ``work_limited`` (forecasts
+    whose rectify interval was lengthened to stay within ``max_propagation_segments``),
+    ``attitude_known`` (false after a gap too long to bridge until a measurement carries
+    an orientation: ``~/attitude``, ``~/odometry`` and ``~/forecast`` are withheld).
+    Forecast keys: ``attitude_error_estimate_rad`` and
     ``rate_error_estimate_rad_s`` (the largest truncation-error estimate over the last
     forecast), ``order_used`` ("rate_order,attitude_order") and
     ``rectify_interval_used`` (s) it was computed with (the automatic choice when
     tolerances are set), ``rectification`` (reset or weighted).
 
     Level: ERROR when the last measurement is older than ``stale_error_after``; WARN when
-    older than ``stale_warn_after``, before the first measurement, or when the last
-    forecast fell back to the numerical propagator (``valid`` false); OK otherwise.
+    older than ``stale_warn_after``, before the first measurement, while the attitude
+    is unknown, or when the last forecast fell back to the numerical propagator
+    (``valid`` false); OK otherwise.
     """
     cfg = predictor.config
     counters = predictor.counters()
@@ -352,6 +338,10 @@ def prediction_status(predictor: OnlinePredictor, forecast: Forecast | None, *,
     elif status == "stale":
         level, message = DiagnosticStatus.WARN, (
             f"no measurement for {age:.3g} s (> stale_warn_after {cfg.stale_warn_after:g} s)")
+    elif not predictor.attitude_known:
+        level, message = DiagnosticStatus.WARN, (
+            "attitude unknown (a gap too long to bridge, no orientation since): "
+            "~/attitude, ~/odometry and ~/forecast withheld; rates still forecast")
     elif forecast is not None and not forecast.valid:
         level, message = DiagnosticStatus.WARN, "outside validity: numerical fallback in use"
     values: list[tuple[str, str]] = [
@@ -374,10 +364,15 @@ def prediction_status(predictor: OnlinePredictor, forecast: Forecast | None, *,
         ("dropouts", str(counters.dropouts)),
         ("imu_period_s", _number(period) if period is not None else "none"),
         ("resets", str(counters.resets)),
+        *((f"resets.{reason}", str(counters.resets_by_reason.get(reason, 0)))
+          for reason in RESET_REASONS),
         ("reinitialisations", str(counters.reinitialisations)),
         ("propagation_failures", str(counters.propagation_failures)),
         ("renormalized", str(counters.renormalized)),
         ("history_truncated", str(counters.history_truncated)),
+        ("duplicates", str(counters.duplicates)),
+        ("work_limited", str(counters.work_limited)),
+        ("attitude_known", str(predictor.attitude_known).lower()),
         ("forecast_epoch", _number(forecast.epoch) if forecast else "none"),
         ("attitude_error_estimate_rad", _estimate(forecast.attitude_error_estimate)
          if forecast else "none"),

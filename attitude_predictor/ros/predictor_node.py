@@ -1,8 +1,10 @@
 """``predictor_node`` (node name ``attitude_predictor``): rectify on every measurement, forecast.
 
-A thin adapter over :class:`attitude_predictor.core.predictor.OnlinePredictor` (the
-class the bag replay uses too): it turns messages into plain values, passes the node
-clock's now, and publishes what the predictor returns.
+A thin adapter over :class:`attitude_predictor.core.online.OnlinePredictor` (the
+class the bag replay uses too): it turns messages into the predictor's records, passes
+the node clock's now (integer ns), and publishes what the predictor returns. Every
+callback has one last-resort guard: an exception is logged and counted
+(``callback_errors`` in /diagnostics), never lets the callback fail.
 
 Topics (relative names):
 
@@ -29,7 +31,10 @@ Topics (relative names):
   (``twist.covariance[21, 28, 35]``) the square of the rate estimate (rad^2/s^2): how far
   the series may be from the exact solution (0 at the rectification and on numerical
   segments; measurement noise not included). Nothing is published before the first
-  measurement or more than ``forecast_horizon`` after the last one.
+  measurement or more than ``forecast_horizon`` after the last one, nor while the
+  attitude is unknown (after a gap too long to bridge, until a measurement carries an
+  orientation: ``~/forecast`` is withheld too, ``~/spin_rate_forecast`` continues;
+  /diagnostics says so).
 * out ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) once a second (node clock):
   ``attitude_predictor: prediction`` and ``attitude_predictor: spin rate``. The prediction
   status carries the last forecast's largest error estimates
@@ -40,7 +45,7 @@ Measurement update (``rectification``): ``reset`` restarts from each measurement
 paper); ``weighted`` blends prediction and measurement per rate component with the
 measurement's ``angular_velocity_covariance`` / ``orientation_covariance`` diagonals
 (REP-145; not provided or all zero: ``rate_measurement_stddev`` /
-``attitude_measurement_stddev``), see :mod:`attitude_predictor.core.predictor`.
+``attitude_measurement_stddev``), see :mod:`attitude_predictor.core.online.update`.
 Automatic order choice: ``attitude_tolerance_rad`` / ``rate_tolerance_rad_s`` > 0.
 
 Losses (messages that never reached a callback), counted three ways that overlap;
@@ -59,7 +64,7 @@ Losses (messages that never reached a callback), counted three ways that overlap
 
 No TF is broadcast (there is no tf2 on PyPI); the odometry carries the attitude.
 
-Parameters: :data:`attitude_predictor.core.predictor.PARAMETERS` (defaults and ranges);
+Parameters: :data:`attitude_predictor.core.online.config.PARAMETERS` (defaults and ranges);
 ``config/predictor.yaml``. Frame ids and ``qos_depth`` are read-only; any other change is
 validated as a whole configuration and refused with the reason, keeping the old one; a
 physics change (e.g. ``inertia``) re-initialises the predictor. Bad parameters at start:
@@ -74,11 +79,11 @@ import os
 import sys
 import tempfile
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray  # type: ignore[import-untyped, unused-ignore]
+from diagnostic_msgs.msg import DiagnosticArray, KeyValue  # type: ignore[import-untyped, unused-ignore]
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped  # type: ignore[import-untyped, unused-ignore]
 from nav_msgs.msg import Odometry  # type: ignore[import-untyped, unused-ignore]
 from rcl_interfaces.msg import (  # type: ignore[import-untyped, unused-ignore]
@@ -101,7 +106,7 @@ from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import Imu  # type: ignore[import-untyped, unused-ignore]
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory  # type: ignore[import-untyped, unused-ignore]
 
-from attitude_predictor.core.predictor import (
+from attitude_predictor.core.online import (
     IMU,
     PARAMETERS,
     TORQUE,
@@ -177,6 +182,7 @@ class PredictorNode(Node):
         self._last_sequence: dict[str, int | None] = {IMU: None, TORQUE: None}
         self._subscriptions_by_input: dict[str, Any] = {}
         self.message_lost_events = True  # False: the middleware does not give them
+        self.callback_errors = 0  # exceptions caught by the last-resort guard
 
         depth = config.qos_depth
         sensor_qos = QoSProfile(  # type: ignore[no-untyped-call, unused-ignore]
@@ -197,8 +203,9 @@ class PredictorNode(Node):
             self._log().info("the middleware gives no message-lost events: losses are "
                              "counted from sequence numbers and imu stamp gaps only "
                              "(lost.qos stays 0)")
-        self._publish_timer = self.create_timer(1.0 / config.publish_rate, self._on_publish)
-        self.create_timer(_DIAGNOSTICS_PERIOD_S, self._on_diagnostics)
+        self._publish_timer = self.create_timer(
+            1.0 / config.publish_rate, lambda: self._guarded(self._on_publish))
+        self.create_timer(_DIAGNOSTICS_PERIOD_S, lambda: self._guarded(self._on_diagnostics))
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -218,24 +225,44 @@ class PredictorNode(Node):
     def now_seconds(self) -> float:
         return float(self.get_clock().now().nanoseconds) * 1e-9
 
+    def now_ns(self) -> int:
+        return int(self.get_clock().now().nanoseconds)
+
+    def _guarded(self, callback: Callable[..., None], *args: Any) -> None:
+        """Run ``callback`` behind the node's one last-resort guard (module doc)."""
+        try:
+            callback(*args)
+        except Exception as exc:  # last resort: no exception may leave a callback
+            self.callback_errors += 1
+            name = getattr(callback, "__name__", "callback")
+            self._log_throttled(f"callback.{name}", (
+                f"{name} failed ({type(exc).__name__}: {_one_line(str(exc))[:300]}); "
+                f"{self.callback_errors} callback errors so far"))
+
     # --- inputs ----------------------------------------------------------------------------
 
     def _subscribe(self, msg_type: Any, topic: str, callback: Any, qos: QoSProfile,
                    source: str) -> None:
         """A subscription with a message-lost event handler where the middleware has one."""
+        def guarded(msg: Any, info: Any) -> None:  # (two parameters: with message info)
+            self._guarded(callback, msg, info)
+
+        handler: Any = guarded  # (rclpy's stubs type a callback of one parameter)
+
         if self.message_lost_events:
             def on_lost(info: QoSMessageLostInfo) -> None:
                 self._predictor.note_lost(int(info.total_count_change), source=source)
 
-            events = SubscriptionEventCallbacks(message_lost=on_lost)
+            events = SubscriptionEventCallbacks(
+                message_lost=lambda info: self._guarded(on_lost, info))
             try:
                 self._subscriptions_by_input[source] = self.create_subscription(
-                    msg_type, topic, callback, qos, event_callbacks=events)
+                    msg_type, topic, handler, qos, event_callbacks=events)
                 return
             except UnsupportedEventTypeError:
                 self.message_lost_events = False
         self._subscriptions_by_input[source] = self.create_subscription(
-            msg_type, topic, callback, qos)
+            msg_type, topic, handler, qos)
 
     def _track_sequence(self, source: str, info: Any) -> None:
         """Count a jump in the publication sequence number as lost messages.
@@ -264,19 +291,23 @@ class PredictorNode(Node):
         self._on_torque(msg)
 
     def _on_imu(self, msg: Imu) -> None:
-        outcome = conv.feed_imu(self._predictor, msg, now=self.now_seconds())
+        outcome = conv.feed_imu(self._predictor, msg, now_ns=self.now_ns())
         self._report("imu", outcome)
         if outcome.accepted and outcome.forecast_due:
             forecast = self._predictor.forecast()
             if forecast is not None:
                 self._last_forecast = forecast
                 multi, spin = self._messages.build(forecast)
-                self._forecast_pub.publish(multi)
+                if forecast.attitude_known:  # its rotations would be placeholders
+                    self._forecast_pub.publish(multi)
                 self._spin_pub.publish(spin)
         self._report_failures()
 
-    def _on_torque(self, msg: WrenchStamped) -> None:
-        outcome = conv.feed_torque(self._predictor, msg, now=self.now_seconds())
+    def _on_torque(self, msg: WrenchStamped, *, late_joiner: bool = False) -> None:
+        """A torque command; ``late_joiner``: delivered by transient-local durability
+        (a subscription of that durability) to this node after it was published."""
+        outcome = conv.feed_torque(self._predictor, msg, now_ns=self.now_ns(),
+                                   late_joiner=late_joiner)
         self._report("torque_cmd", outcome)
         self._report_failures()
 
@@ -292,9 +323,9 @@ class PredictorNode(Node):
             self._log_throttled("renormalized", "imu orientation was not a unit quaternion: "
                                 "renormalised (counted in renormalized)")
         if outcome.reset:
-            self._log_throttled("reset", f"{source} stamp " + (
-                outcome.detail or "jumped back by more than time_jump_threshold")
-                + ": predictor reset", warn=False)
+            self._log_throttled(f"reset.{outcome.reset_reason}", f"{source} stamp " + (
+                outcome.detail or "jumped back by more than time_jump_threshold, confirmed")
+                + f": predictor reset ({outcome.reset_reason})", warn=False)
 
     def _report_failures(self) -> None:
         failures = self._predictor.counters().propagation_failures
@@ -320,9 +351,13 @@ class PredictorNode(Node):
     # --- timers ----------------------------------------------------------------------------
 
     def _on_publish(self) -> None:
-        now = self.now_seconds()
-        state = self._predictor.state_at(now)
+        state = self._predictor.state_at_ns(self.now_ns())
         if state is None:
+            return
+        if not state.attitude_known:  # /diagnostics says why (attitude_known false)
+            self._log_throttled("attitude_unknown", "attitude unknown after a gap too long "
+                                "to bridge: ~/attitude, ~/odometry and ~/forecast withheld "
+                                "until a measurement carries an orientation", warn=False)
             return
         cfg = self._config
         self._attitude_pub.publish(
@@ -346,6 +381,8 @@ class PredictorNode(Node):
             conv.spin_rate_status(self._predictor, self._last_forecast,
                                   hardware_id=hardware_id),
         ]
+        statuses[0].values.append(KeyValue(key="callback_errors",
+                                           value=str(self.callback_errors)))
         self._diagnostics_pub.publish(conv.diagnostic_array(now, statuses))
 
     # --- parameters ------------------------------------------------------------------------
@@ -376,7 +413,8 @@ class PredictorNode(Node):
                 f"parameters {', '.join(sorted(changes))} changed: predictor re-initialised")
         if config.publish_rate != old.publish_rate:
             self.destroy_timer(self._publish_timer)
-            self._publish_timer = self.create_timer(1.0 / config.publish_rate, self._on_publish)
+            self._publish_timer = self.create_timer(
+                1.0 / config.publish_rate, lambda: self._guarded(self._on_publish))
 
 
 def _one_line(text: str) -> str:
