@@ -41,7 +41,7 @@ attitude_predictor:
     eps_max: 0.2
     # Forecast length, s (> 0).
     forecast_horizon: 10.0
-    # Forecast point spacing, s (> 0, <= forecast_horizon, at most 100001 points).
+    # Forecast point spacing, s (> 0, <= forecast_horizon, at most 10001 points).
     forecast_step: 0.1
     # Most forecasts per second of header-stamp time; 0 = one per accepted measurement.
     forecast_rate: 10.0
@@ -62,12 +62,22 @@ attitude_predictor:
     max_command_lead: 3600.0
     # IMU stamps further ahead of now than this are rejected (future_stamp), s.
     future_tolerance: 0.5
-    # A stamp older than the last by more than this resets the predictor (bag loop, restarted
-    # simulator); less is out_of_order; s, >= max_command_latency + future_tolerance.
+    # A stamp older than the last by more than this is a time jump (bag loop, restarted
+    # simulator): a reset once confirmed (jump_confirmations); less is out_of_order; s, >=
+    # max_command_latency + future_tolerance.
     time_jump_threshold: 1.0
+    # A time jump resets the predictor when the node clock went back with the stamps, or after
+    # this many consecutive messages in the new time base (the ones before are rejected:
+    # unconfirmed_jump).
+    jump_confirmations: 3
+    # Work bound per message, in segments (the shortest of rectify_interval, one nutation
+    # period and one rotation): a forecast, the bridge to a measurement (beyond it: gap reset)
+    # and a late command's re-propagation stay within it.
+    max_propagation_segments: 256
     # Measured rate components above this are rejected (absurd_magnitude), rad/s.
     max_abs_rate: 100.0
-    # Torque components above this are rejected (absurd_magnitude), N m.
+    # Torque components above this are rejected (absurd_magnitude), N m; so is a torque that
+    # would drive a rate beyond max_abs_rate within forecast_horizon.
     max_abs_torque: 10000.0
     # Diagnostics WARN when the last measurement is older than this, s.
     stale_warn_after: 1.0

@@ -25,8 +25,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from sensor_msgs.msg import Imu
 
-from attitude_predictor.core import predictor as pr
-from attitude_predictor.core.predictor import OnlinePredictor, PredictorConfig
+from attitude_predictor.core import online as pr
+from attitude_predictor.core.online import OnlinePredictor, PredictorConfig
 from attitude_predictor.ros import conversions as conv
 
 # Short horizons and max_abs_rate 10 rad/s keep the numerical fallback cheap (any
@@ -151,19 +151,21 @@ def run_case(config_index: int, steps: list[tuple[float, Any]]) -> None:
     sent = dict.fromkeys(pr.INPUTS, 0)
     for now, msg in steps:
         stamp = msg.header.stamp
-        raw = float(stamp.sec) + float(stamp.nanosec) * 1e-9
+        raw = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)  # exact
+        fits = -(2**31) * 1_000_000_000 <= raw < 2**31 * 1_000_000_000
+        now_ns = round(now * 1e9)
         if isinstance(msg, Imu):
             m = conv.imu_input(msg)
-            assert _same(m.stamp, raw) or (math.isnan(m.stamp) and math.floor(raw) >= 2**31)
+            assert m.stamp_ns == (raw if fits else None)
             w = msg.angular_velocity
             assert all(_same(a, b) for a, b in zip(m.rates, (w.x, w.y, w.z), strict=True))
             assert m.orientation_known == (msg.orientation_covariance[0] != -1.0)
-            out = conv.feed_imu(p, msg, now=now)
+            out = conv.feed_imu(p, msg, now_ns=now_ns)
             sent[pr.IMU] += 1
         else:
             m2 = conv.torque_input(msg)
-            assert _same(m2.stamp, raw) or (math.isnan(m2.stamp) and math.floor(raw) >= 2**31)
-            out = conv.feed_torque(p, msg, now=now)
+            assert m2.stamp_ns == (raw if fits else None)
+            out = conv.feed_torque(p, msg, now_ns=now_ns)
             sent[pr.TORQUE] += 1
         assert out.reason is None or out.reason in pr.REASONS
         _check_outputs(p, builder, now, out.forecast_due)

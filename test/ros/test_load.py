@@ -42,7 +42,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from attitude_predictor.core import predictor as pr
+from attitude_predictor.core import online as pr
 from attitude_predictor.ros.conversions import (
     PREDICTION_STATUS,
     seconds_to_stamp,

@@ -34,7 +34,7 @@ from sensor_msgs.msg import Imu
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 import attitude_predictor as ap
-from attitude_predictor.core import predictor as pr
+from attitude_predictor.core import online as pr
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.ros import conversions as conv
 from attitude_predictor.ros import predictor_node
@@ -52,6 +52,10 @@ Q0 = quat.normalize([0.1, -0.2, 0.3, 0.9]).tolist()
 TORQUE = [3.2621471191591866, -3.8876755488288133, 0.0]
 T0 = 100.0  # sim time of the first measurement
 EXACT = 1e-9  # same computation through the node: float64 stamps (ns) only
+
+
+def ns(t: float) -> int:
+    return round(t * 1e9)
 
 
 class Harness:
@@ -247,19 +251,21 @@ def test_a_planned_command_is_in_the_forecast(make: Callable[..., Harness]) -> N
 def test_a_late_command_is_re_propagated(make: Callable[..., Harness]) -> None:
     h = make(forecast_rate=0.0)
     offline = pr.OnlinePredictor(h.node.config)  # the replay's predictor, fed in time
-    offline.add_torque_command(stamp=T0 + 0.15, torque=TORQUE, now=T0 + 0.15)
+    offline.add_torque_command(pr.TorqueCommand(stamp_ns=ns(T0 + 0.15), torque=TORQUE),
+                               now_ns=ns(T0 + 0.15))
     for k in range(5):
         stamp = T0 + 0.1 * k
         h.set_clock(stamp)
         h.send_imu(stamp)
-        offline.add_imu(stamp=stamp, rates=RATES, now=stamp)
+        offline.add_imu(pr.ImuMeasurement(stamp_ns=ns(stamp), rates=RATES), now_ns=ns(stamp))
     h.send_torque(T0 + 0.15)  # 0.25 s late
     assert h.node.predictor.counters().inputs[pr.TORQUE].accepted == 1
     mine, theirs = h.node.predictor.epoch_state(), offline.epoch_state()
     assert mine is not None and theirs is not None
     np.testing.assert_allclose(mine.quaternion, theirs.quaternion, atol=EXACT)
     h.send_imu(T0 + 0.5)
-    offline.add_imu(stamp=T0 + 0.5, rates=RATES, now=T0 + 0.5)
+    offline.add_imu(pr.ImuMeasurement(stamp_ns=ns(T0 + 0.5), rates=RATES),
+                    now_ns=ns(T0 + 0.5))
     f = offline.forecast()
     assert f is not None
     _, q, w, _ = arrays(h.forecast_at(T0 + 0.5))
@@ -506,7 +512,7 @@ def test_forecast_messages_follow_the_forecast_shape() -> None:
     builder = conv.ForecastMessages(body_frame_id="base_link", inertial_frame_id="inertial")
     for horizon in (10.0, 2.0):
         p = pr.OnlinePredictor(pr.PredictorConfig(forecast_horizon=horizon))
-        p.add_imu(stamp=5.0, rates=RATES, now=5.0)
+        p.add_imu(pr.ImuMeasurement(stamp_ns=ns(5.0), rates=RATES), now_ns=ns(5.0))
         f = p.forecast()
         assert f is not None
         multi, spin = builder.build(f)
@@ -520,16 +526,18 @@ def test_forecast_messages_follow_the_forecast_shape() -> None:
 
 @pytest.mark.parametrize(("sec", "nanosec", "usable"), [
     (2**31 - 1, 999_000_000, True), (2**31 - 1, 2**32 - 1, False),  # nanosec past int32 sec
-    (2**31 - 1, 999_999_999, False),  # float64 seconds round it up to 2**31 s
+    (2**31 - 1, 999_999_999, True),  # integer ns: the last nanosecond a Time can hold
     (-(2**31), 0, True), (-(2**31), 2**32 - 1, True), (0, 2**32 - 1, True)])
 def test_an_input_stamp_no_time_can_hold_is_non_finite(sec: int, nanosec: int,
                                                        usable: bool) -> None:
     msg = Imu()
     msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
     m = conv.imu_input(msg)
-    assert math.isfinite(m.stamp) == usable
-    if usable:  # and it can stamp a forecast again
-        assert stamp_to_seconds(seconds_to_stamp(m.stamp)) == pytest.approx(m.stamp, abs=1e-6)
+    assert (m.stamp_ns is not None) == usable
+    if m.stamp_ns is not None:  # exact, and it can stamp a forecast again
+        assert m.stamp_ns == sec * 1_000_000_000 + nanosec
+        again = conv.ns_to_stamp(m.stamp_ns)
+        assert again.sec * 1_000_000_000 + again.nanosec == m.stamp_ns
     p = pr.OnlinePredictor(pr.PredictorConfig())
-    out = conv.feed_imu(p, msg, now=m.stamp if usable else 0.0)
+    out = conv.feed_imu(p, msg, now_ns=m.stamp_ns if m.stamp_ns is not None else 0)
     assert out.accepted == usable and (usable or out.reason == pr.NON_FINITE)

@@ -42,7 +42,7 @@ from rosutil import WAIT, closing_factory, parameters, process_env, spin_for, sp
 from sensor_msgs.msg import Imu
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
-from attitude_predictor.core import predictor as pr
+from attitude_predictor.core import online as pr
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.ros.conversions import (
     PREDICTION_STATUS,

@@ -124,10 +124,17 @@ def seconds_to_ns(t: float) -> int:
 
 
 def check_now(now_ns: Any) -> int:
-    """``now_ns`` as an int; ValueError (a caller bug, not bad input) if it is not one."""
-    if not _is_integer(now_ns):
-        raise ValueError(f"now_ns must be an integer time in nanoseconds, got {now_ns!r:.80}")
+    """``now_ns`` as an int; ValueError (a caller bug, not bad input) if it is not an
+    int64 (a clock's nanoseconds)."""
+    if not (_is_integer(now_ns) and -(2**63) <= now_ns < 2**63):
+        raise ValueError(f"now_ns must be an integer time in nanoseconds (int64), got "
+                         f"{now_ns!r:.80}")
     return int(now_ns)
+
+
+def _is_stamp(value: Any) -> bool:
+    """An integer stamp a Time can hold (int32 seconds)."""
+    return _is_integer(value) and _TIME_MIN_NS <= value < _TIME_END_NS
 
 
 def _is_integer(value: Any) -> bool:
@@ -217,7 +224,7 @@ def check_imu(m: ImuMeasurement, config: PredictorConfig) -> CheckedImu | Reject
     use_q = m.orientation is not None and m.orientation_known is True and (
         config.use_orientation)
     q_in = _floats(m.orientation, 4) if use_q else None
-    if w is None or (use_q and q_in is None) or not _is_integer(m.stamp_ns):
+    if w is None or (use_q and q_in is None) or not _is_stamp(m.stamp_ns):
         return Rejection(NON_FINITE)
     if not in_imu_stream(m, config):
         return Rejection(WRONG_FRAME, f"frame_id {m.frame_id!r:.80}")
@@ -256,7 +263,7 @@ def check_command(c: TorqueCommand, config: PredictorConfig,
     """The value rules of one torque command (module doc); ``min_moment``: the body's
     smallest principal moment, kg m^2."""
     t = _floats(c.torque, 3)
-    if t is None or not _is_integer(c.stamp_ns):
+    if t is None or not _is_stamp(c.stamp_ns):
         return Rejection(NON_FINITE)
     if (c.frame_id if isinstance(c.frame_id, str) else None) not in ("", config.body_frame_id):
         return Rejection(WRONG_FRAME, f"frame_id {c.frame_id!r:.80}")

@@ -178,7 +178,7 @@ class OnlinePredictor:
         tolerance_ns = intake.seconds_to_ns(cfg.future_tolerance)
         stamp = m.stamp_ns
         if (intake.in_imu_stream(m, cfg) and isinstance(stamp, int)
-                and stamp <= now_ns + tolerance_ns):  # another frame: another sensor
+                and abs(stamp) < 2**63 and stamp <= now_ns + tolerance_ns):  # another frame: another sensor
             self._monitor.track_spacing(stamp, stale_warn_after=cfg.stale_warn_after)
         checked = intake.check_imu(m, cfg)
         if isinstance(checked, Rejection):

@@ -18,11 +18,12 @@ import pytest
 import yaml
 
 import attitude_predictor as ap
-from attitude_predictor.core import predictor as pr
+from attitude_predictor.core import online as pr
 from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core.predictor import OnlinePredictor, PredictorConfig
+from attitude_predictor.core.online import OnlinePredictor, PredictorConfig
+from onlinetools import add_imu, add_torque
 
-CONFIG_FILE = Path(__file__).resolve().parents[2] / "config" / "predictor.yaml"
+CONFIG_FILE = Path(__file__).resolve().parents[3] / "config" / "predictor.yaml"
 INERTIA = (100.0, 150.0, 185.42)  # GEOS-1, major-axis spin about z
 W0 = np.array([0.01, -0.02, 1.15])
 Q0 = quat.normalize([0.1, -0.2, 0.3, 0.9])
@@ -36,7 +37,7 @@ def make(**changes: Any) -> OnlinePredictor:
 
 def imu(p: OnlinePredictor, t: float, w: Any = W0, q: Any = None, **kw: Any) -> pr.Outcome:
     kw.setdefault("now", t)
-    return p.add_imu(stamp=t, rates=w, orientation=q, **kw)
+    return add_imu(p, stamp=t, rates=w, orientation=q, **kw)
 
 
 def epoch_of(p: OnlinePredictor) -> float | None:  # a call: no stale type narrowing
@@ -45,7 +46,7 @@ def epoch_of(p: OnlinePredictor) -> float | None:  # a call: no stale type narro
 
 def cmd(p: OnlinePredictor, t: float, torque: Any = TORQUE, **kw: Any) -> pr.Outcome:
     kw.setdefault("now", t)
-    return p.add_torque_command(stamp=t, torque=torque, **kw)
+    return add_torque(p, stamp=t, torque=torque, **kw)
 
 
 # --- configuration ---------------------------------------------------------------------------
@@ -372,7 +373,7 @@ def test_a_failing_propagation_keeps_the_last_good_state() -> None:
     def broken(*_args: Any, **_kwargs: Any) -> Any:
         raise FloatingPointError("boom")
 
-    p._propagator.propagate = broken  # type: ignore[method-assign]
+    p._engine.propagator.propagate = broken  # type: ignore[method-assign]
     out = imu(p, 1.1)  # no orientation: needs a propagation
     assert out.reason == pr.PROPAGATION_FAILED
     assert p.counters().propagation_failures == 1 and "boom" in (p.last_failure or "")
@@ -382,13 +383,13 @@ def test_a_failing_propagation_keeps_the_last_good_state() -> None:
 def test_non_finite_propagation_output_is_never_returned() -> None:
     p = make()
     imu(p, 1.0)
-    real = p._propagator.propagate
+    real = p._engine.propagator.propagate
 
     def poisoned(*args: Any) -> ap.PropagationResult:
         r = real(*args)
         return dataclasses.replace(r, omega=r.omega * np.nan)
 
-    p._propagator.propagate = poisoned  # type: ignore[method-assign, assignment]
+    p._engine.propagator.propagate = poisoned  # type: ignore[method-assign, assignment]
     assert p.forecast() is None and p.state_at(1.5) is None
     assert p.counters().propagation_failures == 2
 
@@ -584,8 +585,7 @@ def test_extreme_orientations_are_renormalised_or_zero_without_overflow(q: list[
 
 
 @pytest.mark.parametrize("use_orientation", [True, False])
-def test_a_stamp_far_ahead_starts_over_instead_of_propagating_across_the_gap(
-        use_orientation: bool) -> None:
+def test_a_gap_beyond_the_work_bound_is_not_bridged(use_orientation: bool) -> None:
     # A sensor switching from boot time to epoch time: 1.7e9 s later. Continuing the
     # attitude across the gap would propagate for 1.7e9 s (hours of CPU for one message).
     p = make(use_orientation=use_orientation)
@@ -594,16 +594,36 @@ def test_a_stamp_far_ahead_starts_over_instead_of_propagating_across_the_gap(
     imu(p, 100.05, q=Q0)
     stamp = 100.0 + 1.7e9
     out = imu(p, stamp, w=[0.0, 0.0, 1.0], q=Q0)
-    assert out.accepted and out.reset and "forecast_horizon" in out.detail
+    assert out.accepted and out.reset and out.reset_reason == pr.RESET_GAP
+    assert "max_propagation_segments" in out.detail
     assert p.epoch == stamp and p.history_length == 1 and p.counters().resets == 1
+    assert p.counters().resets_by_reason == {"time_jump": 0, "gap": 1}
     state = p.epoch_state()
     assert state is not None
-    expected = Q0 if use_orientation else quat.IDENTITY  # initial_attitude without one
-    np.testing.assert_allclose(quat.angle_between(state.quaternion, expected), 0.0,
-                               atol=1e-12)
+    # with an orientation: taken from it; without: unknown (not published), rates kept
+    assert p.attitude_known is use_orientation and state.attitude_known is use_orientation
+    if use_orientation:
+        np.testing.assert_allclose(quat.angle_between(state.quaternion, Q0), 0.0,
+                                   atol=1e-12)
+    np.testing.assert_array_equal(state.omega, [0.0, 0.0, 1.0])
     np.testing.assert_array_equal(p.torque_at(stamp), TORQUE)  # commands are kept
-    assert imu(p, stamp + 10.0, w=[0.0, 0.0, 1.0]).accepted  # within the horizon: continues
+    assert imu(p, stamp + 10.0, w=[0.0, 0.0, 1.0]).accepted  # within the bound: continues
     assert p.counters().resets == 1 and p.history_length == 2
+    f = p.forecast()
+    assert f is not None and f.attitude_known is use_orientation  # rates still forecast
+    if not use_orientation:  # an orientation makes it known again
+        q = make(use_orientation=True)
+        for t, orientation in ((0.0, None), (1e6, None), (1e6 + 0.1, Q0)):
+            imu(q, t, w=[0.0, 0.0, 1.0], q=orientation)
+        assert q.attitude_known and q.counters().resets_by_reason["gap"] == 1
+
+
+def test_a_dropout_of_seconds_is_bridged() -> None:
+    p = make(use_orientation=False)
+    imu(p, 100.0, q=Q0)
+    out = imu(p, 106.0)  # 6 s: less than one segment (nutation period 12 s)
+    assert out.accepted and not out.reset and p.attitude_known
+    assert p.history_length == 2
 
 
 @pytest.mark.parametrize("spin", [0.0, 5e-324, 1e-300])

@@ -26,8 +26,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from attitude_predictor.core import predictor as pr
-from attitude_predictor.core.predictor import OnlinePredictor, PredictorConfig
+from attitude_predictor.core import online as pr
+from attitude_predictor.core.online import OnlinePredictor, PredictorConfig
+from onlinetools import add_imu, add_torque, ns
 
 # A few bodies and settings; propagators are built (and their series compiled) once.
 # Short horizons and max_abs_rate 10 rad/s keep the numerical fallback cheap (off the
@@ -128,7 +129,7 @@ _other = st.one_of(
     st.fixed_dictionaries({"kind": st.just("now"),
                            "now": st.sampled_from([math.nan, math.inf, -math.inf, None, "1.0",
                                                    b"1", object(), True, 10**400, [1.0],
-                                                   complex(1.0, 0.0)])}),
+                                                   complex(1.0, 0.0), 1.5, 2**63])}),
 )
 _case = st.tuples(st.sampled_from(range(len(CONFIGS))),
                   st.floats(-1e6, 1e9),  # the clock's start (header-stamp seconds)
@@ -170,8 +171,9 @@ def run_case(config_index: int, start: float, ops: list[dict[str, Any]]) -> None
                 assert p.counters().lost_qos >= before
                 continue
             if kind == "now":  # the one documented exception: a caller's bad now
-                with pytest.raises(ValueError, match="now must be a finite time"):
-                    p.add_imu(stamp=now, rates=[0.0, 0.0, 1.0], now=op["now"])
+                with pytest.raises(ValueError, match="now_ns must be an integer"):
+                    p.add_imu(pr.ImuMeasurement(stamp_ns=ns(now), rates=[0.0, 0.0, 1.0]),
+                              now_ns=op["now"])
                 continue
             if kind == "repeat":
                 if previous is None:
@@ -190,10 +192,10 @@ def run_case(config_index: int, start: float, ops: list[dict[str, Any]]) -> None
                               "frame_id": op["frame_id"], "now": now}
                 previous = (kind, kwargs)
             if kind == "imu":
-                out = p.add_imu(**kwargs)
+                out = add_imu(p, **kwargs)
                 sent[pr.IMU] += 1
             else:
-                out = p.add_torque_command(**kwargs)
+                out = add_torque(p, **kwargs)
                 sent[pr.TORQUE] += 1
             assert isinstance(out, pr.Outcome)
             assert out.accepted == (out.reason is None)

@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 
 import attitude_predictor as ap
-from attitude_predictor.core import predictor as pr
+from attitude_predictor.core import online as pr
 from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core.predictor import OnlinePredictor, PredictorConfig
+from attitude_predictor.core.online import OnlinePredictor, PredictorConfig
+from attitude_predictor.core.online import order
+from onlinetools import add_imu, add_torque
 from attitude_predictor.core.simulation import ImuModel, ImuNoise, RigidBodySimulator
 
 INERTIA = (100.0, 150.0, 185.42)  # GEOS-1, major-axis spin about z
@@ -50,7 +52,7 @@ def noisy_run(mode: str) -> dict[float, tuple[float, float]]:
     for k, s in enumerate(samples):
         if s.time > duration:
             break
-        assert p.add_imu(stamp=s.time, rates=s.angular_velocity, orientation=s.orientation,
+        assert add_imu(p, stamp=s.time, rates=s.angular_velocity, orientation=s.orientation,
                          now=s.time, angular_velocity_covariance=s.angular_velocity_covariance,
                          orientation_covariance=s.orientation_covariance).accepted
         if s.time < 10.0:
@@ -88,13 +90,13 @@ def test_weighted_update_is_the_scalar_kalman_blend() -> None:
              attitude_process_noise=0.0)
     r1 = np.array([1e-6, 2e-6, 3e-6])
     first = [r1[0], 0, 0, 0, r1[1], 0, 0, 0, r1[2]]
-    assert p.add_imu(stamp=0.0, rates=W0, orientation=Q0, now=0.0,
+    assert add_imu(p, stamp=0.0, rates=W0, orientation=Q0, now=0.0,
                      angular_velocity_covariance=first, orientation_covariance=cov(4e-6)).accepted
     pred = ap.propagate(INERTIA, W0, Q0, np.zeros(3), [0.1], method="numerical",
                         spin_axis="z")
     z = pred.omega[-1] + np.array([1e-3, -2e-3, 3e-3])
     q_meas = quat.multiply(pred.quaternion[-1], quat.from_rotation_vector([2e-3, 0.0, 0.0]))
-    assert p.add_imu(stamp=0.1, rates=z, orientation=q_meas, now=0.1,
+    assert add_imu(p, stamp=0.1, rates=z, orientation=q_meas, now=0.1,
                      angular_velocity_covariance=cov(2e-6),
                      orientation_covariance=cov(1e-6)).accepted
     state = p.epoch_state()
@@ -113,11 +115,11 @@ def test_weighted_update_is_the_scalar_kalman_blend() -> None:
 def test_missing_covariance_falls_back_to_the_stddev_parameter(given: Any) -> None:
     p = make(method="numerical", rectification="weighted", rate_process_noise=0.0,
              rate_measurement_stddev=2e-3)  # R = 4e-6 rad^2/s^2
-    assert p.add_imu(stamp=0.0, rates=W0, now=0.0, angular_velocity_covariance=given).accepted
+    assert add_imu(p, stamp=0.0, rates=W0, now=0.0, angular_velocity_covariance=given).accepted
     pred = ap.propagate(INERTIA, W0, quat.IDENTITY, np.zeros(3), [0.1], method="numerical",
                         spin_axis="z")
     z = pred.omega[-1] + 1e-3
-    assert p.add_imu(stamp=0.1, rates=z, now=0.1,
+    assert add_imu(p, stamp=0.1, rates=z, now=0.1,
                      angular_velocity_covariance=cov(12e-6)).accepted
     state = p.epoch_state()
     assert state is not None  # K = 4e-6 / (4e-6 + 12e-6) = 1/4
@@ -127,21 +129,21 @@ def test_missing_covariance_falls_back_to_the_stddev_parameter(given: Any) -> No
 def test_reset_stays_the_default_and_takes_the_measurement() -> None:
     p = make()
     assert p.config.rectification == "reset"
-    assert p.add_imu(stamp=0.0, rates=W0, now=0.0, angular_velocity_covariance=cov(1.0)).accepted
+    assert add_imu(p, stamp=0.0, rates=W0, now=0.0, angular_velocity_covariance=cov(1.0)).accepted
     z = W0 + 1e-3
-    assert p.add_imu(stamp=0.1, rates=z, now=0.1, angular_velocity_covariance=cov(1.0)).accepted
+    assert add_imu(p, stamp=0.1, rates=z, now=0.1, angular_velocity_covariance=cov(1.0)).accepted
     state = p.epoch_state()
     assert state is not None and np.array_equal(state.omega, z)
 
 
 def test_a_late_command_re_blends_every_weighted_state() -> None:
     late, on_time = make(rectification="weighted"), make(rectification="weighted")
-    assert on_time.add_torque_command(stamp=0.0, torque=TORQUE, now=0.0).accepted
+    assert add_torque(on_time, stamp=0.0, torque=TORQUE, now=0.0).accepted
     for k in range(5):
         t = 0.1 * k
         for p in (late, on_time):
-            assert p.add_imu(stamp=t, rates=W0, orientation=Q0, now=t).accepted
-    outcome = late.add_torque_command(stamp=0.0, torque=TORQUE, now=0.4)
+            assert add_imu(p, stamp=t, rates=W0, orientation=Q0, now=t).accepted
+    outcome = add_torque(late, stamp=0.0, torque=TORQUE, now=0.4)
     assert outcome.accepted and outcome.repropagated == 4  # all, orientation or not
     a, b = late.epoch_state(), on_time.epoch_state()
     assert a is not None and b is not None
@@ -168,8 +170,8 @@ def test_new_parameters_are_refused_with_the_rule(name: str, value: Any, rule: s
 
 def test_forecast_and_state_carry_the_propagation_estimate() -> None:
     p = make(attitude_order=1)
-    assert p.add_torque_command(stamp=0.0, torque=TORQUE, now=0.0).accepted
-    assert p.add_imu(stamp=0.0, rates=W0, orientation=Q0, now=0.0).accepted
+    assert add_torque(p, stamp=0.0, torque=TORQUE, now=0.0).accepted
+    assert add_imu(p, stamp=0.0, rates=W0, orientation=Q0, now=0.0).accepted
     f = p.forecast()
     assert f is not None and f.rate_error_estimate is not None
     assert f.attitude_error_estimate is not None
@@ -198,7 +200,7 @@ def test_forecast_and_state_carry_the_propagation_estimate() -> None:
 def auto_forecast(**tolerances: float) -> pr.Forecast:
     p = make(**tolerances)
     assert p.automatic_orders
-    assert p.add_imu(stamp=0.0, rates=W0, orientation=Q0, now=0.0).accepted
+    assert add_imu(p, stamp=0.0, rates=W0, orientation=Q0, now=0.0).accepted
     f = p.forecast()
     assert f is not None and f.attitude_error_estimate is not None
     return f
@@ -214,7 +216,7 @@ def max_estimates(orders: tuple[int, int], interval: float | None) -> tuple[floa
 
 def nutation_period() -> float:
     p = make()
-    assert p.add_imu(stamp=0.0, rates=W0, now=0.0).accepted
+    assert add_imu(p, stamp=0.0, rates=W0, now=0.0).accepted
     f = p.forecast()
     assert f is not None
     return f.rectify_interval  # the default interval: one nutation period
@@ -222,18 +224,18 @@ def nutation_period() -> float:
 
 @pytest.mark.parametrize("index", [0, 1, 2])
 def test_automatic_choice_takes_the_lowest_order_that_meets_the_tolerance(index: int) -> None:
-    estimates = [max_estimates(o, None)[1] for o in pr.AUTO_ORDERS]
+    estimates = [max_estimates(o, None)[1] for o in order.AUTO_ORDERS]
     tolerance = estimates[index] * 1.01  # just above the estimate of that order
     expected = next(i for i, e in enumerate(estimates) if e <= tolerance)
     f = auto_forecast(attitude_tolerance_rad=tolerance)
-    assert (f.rate_order, f.attitude_order) == pr.AUTO_ORDERS[expected]
+    assert (f.rate_order, f.attitude_order) == order.AUTO_ORDERS[expected]
     assert f.attitude_error_estimate is not None
     assert float(np.max(f.attitude_error_estimate)) <= tolerance
     assert float(np.max(f.attitude_error_estimate)) == pytest.approx(estimates[expected])
 
 
 def test_rate_tolerance_alone_chooses_too() -> None:
-    first = max_estimates(pr.AUTO_ORDERS[0], None)[0]
+    first = max_estimates(order.AUTO_ORDERS[0], None)[0]
     assert first > 0.0
     f = auto_forecast(rate_tolerance_rad_s=first * 0.5)
     assert f.rate_order == 2 and f.rate_error_estimate is not None
@@ -241,9 +243,9 @@ def test_rate_tolerance_alone_chooses_too() -> None:
 
 
 def test_rectifies_more_often_when_no_order_meets_the_tolerance() -> None:
-    top = pr.AUTO_ORDERS[-1]
+    top = order.AUTO_ORDERS[-1]
     nutation = nutation_period()
-    intervals = [nutation / 2.0 ** k for k in range(1, pr.AUTO_HALVINGS + 1)]
+    intervals = [nutation / 2.0 ** k for k in range(1, order.AUTO_HALVINGS + 1)]
     halved = [max_estimates(top, i)[1] for i in intervals]
     assert min(halved) < max_estimates(top, None)[1]  # restarting more often helps here
     tolerance = halved[2] * 1.01  # met at nutation / 8 at the latest
@@ -257,8 +259,8 @@ def test_rectifies_more_often_when_no_order_meets_the_tolerance() -> None:
 
 def test_an_unreachable_tolerance_takes_the_smallest_estimate_tried() -> None:
     nutation = nutation_period()
-    tried = [(o, None) for o in pr.AUTO_ORDERS] + [
-        (pr.AUTO_ORDERS[-1], nutation / 2.0 ** k) for k in range(1, pr.AUTO_HALVINGS + 1)]
+    tried = [(o, None) for o in order.AUTO_ORDERS] + [
+        (order.AUTO_ORDERS[-1], nutation / 2.0 ** k) for k in range(1, order.AUTO_HALVINGS + 1)]
     estimates = [max_estimates(o, i)[1] for o, i in tried]
     orders, interval = tried[int(np.argmin(estimates))]
     f = auto_forecast(attitude_tolerance_rad=1e-300)
@@ -271,7 +273,7 @@ def test_an_unreachable_tolerance_takes_the_smallest_estimate_tried() -> None:
 
 def test_state_at_uses_the_chosen_orders() -> None:
     p = make(attitude_tolerance_rad=1e-300)
-    assert p.add_imu(stamp=0.0, rates=W0, orientation=Q0, now=0.0).accepted
+    assert add_imu(p, stamp=0.0, rates=W0, orientation=Q0, now=0.0).accepted
     f = p.forecast()
     state = p.state_at(5.0)
     assert f is not None and state is not None
@@ -281,7 +283,7 @@ def test_state_at_uses_the_chosen_orders() -> None:
 
 def test_the_nutation_period_is_the_one_the_propagator_uses() -> None:
     p = make()
-    assert p.add_imu(stamp=0.0, rates=W0, now=0.0).accepted
+    assert add_imu(p, stamp=0.0, rates=W0, now=0.0).accepted
     f = p.forecast()
     ref = ap.propagate(INERTIA, W0, quat.IDENTITY, np.zeros(3), [20.0], spin_axis="z")
     assert f is not None
