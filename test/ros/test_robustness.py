@@ -380,8 +380,9 @@ BURST = 5000
 def test_a_burst_of_torque_commands_is_bounded_and_the_node_responsive(
         make: Callable[..., InProcess], qos_depth: int) -> None:
     # 5000 planned commands stamped over one second, published back to back (the node
-    # does not spin meanwhile). With a subscription deep enough for all of them,
-    # max_commands (4096) holds and the rest are refused as queue_full; with the default
+    # does not spin meanwhile). With a subscription deep enough for all of them, the
+    # bound on commands within one forecast_horizon (max_propagation_segments, 256; all
+    # of them are within one) holds and the rest are refused as queue_full; with the default
     # depth (10) the reliable middleware keeps the last 10 only, silently (no QoS
     # event): the jump in the publication sequence numbers counts the others lost.
     # Either way the schedule stays bounded and the node answers the next measurement.
@@ -397,7 +398,8 @@ def test_a_burst_of_torque_commands_is_bounded_and_the_node_responsive(
         h.spin_for(0.5)
     c = h.predictor.counters()
     torque = c.inputs[pr.TORQUE]
-    cap = h.predictor.config.max_commands
+    cfg = h.predictor.config
+    cap = min(cfg.max_commands, cfg.max_propagation_segments)  # all within one horizon
     assert h.predictor.command_count <= cap
     assert torque.count + torque.lost == BURST  # each one arrived, or is counted lost
     if qos_depth == BURST:

@@ -50,6 +50,13 @@ class Engine:
         # such propagations use the numerical reference, flagged not valid.
         self._fallback = (config.make_propagator("numerical")
                           if config.method == "perturbation" else None)
+        # the largest nutation ratio K over the principal axes (at least 1): a segment is
+        # never shorter than 2 pi / (k_max |omega|) (or rectify_interval), a cheap bound
+        moments = sorted(float(m) for m in self.propagator.body.moments)
+        ratios = [math.sqrt(abs((iz - ix) * (iz - iy) / (ix * iy)))
+                  for iz, ix, iy in ((moments[k], *(moments[:k] + moments[k + 1:]))
+                                     for k in range(3))]
+        self._k_max = max(1.0, *ratios)
 
     def fail(self, message: str) -> None:
         self.monitor.propagation_failures += 1
@@ -104,6 +111,18 @@ class Engine:
         """How many segments a propagation over ``span_s`` from this state costs."""
         length = self.segment_length(omega)
         return 0.0 if math.isinf(length) else span_s / length
+
+    def within(self, omega: FloatArray, span_s: float, bound: int) -> bool:
+        """Whether a propagation over ``span_s`` takes at most ``bound`` segments (a cheap
+        lower bound on the segment length first: the common case costs no frame)."""
+        x, y, z = (float(v) for v in omega)
+        rate = math.sqrt(x * x + y * y + z * z)
+        interval = self.config.rectify_interval
+        shortest = min(interval if interval > 0.0 else math.inf,
+                       2.0 * math.pi / (self._k_max * rate) if rate > 0.0 else math.inf)
+        if math.isinf(shortest) or span_s <= bound * shortest:
+            return True
+        return self.segments(omega, span_s) <= bound
 
     def warm_up(self) -> None:
         """Compile the solution for every principal axis now, not at the first measurement.

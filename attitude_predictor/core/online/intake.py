@@ -243,8 +243,8 @@ def check_imu(m: ImuMeasurement, config: PredictorConfig) -> CheckedImu | Reject
             renormalized = True
         q_in = q_in / norm
     rate_noise = _variances(m.angular_velocity_covariance, config.rate_measurement_stddev)
-    attitude_noise = float(np.mean(_variances(m.orientation_covariance,
-                                              config.attitude_measurement_stddev)))
+    attitude_noise = sum(_variances(m.orientation_covariance,
+                                    config.attitude_measurement_stddev).tolist()) / 3.0
     if rotate:
         w = quat.rotate(config.imu_to_body, w)
         matrix = quat.to_matrix(config.imu_to_body)
@@ -304,7 +304,8 @@ def _variances(covariance: Sequence[float] | FloatArray | None, stddev: float) -
     """The diagonal of a row-major 3x3 covariance; ``stddev**2`` where it is not
     provided (REP-145: ``[0] == -1``), all zero, not 9 finite numbers, not positive, or
     so large that it carries no information (its square root overflows a rotation)."""
-    fallback = np.full(3, stddev * stddev)
+    variance = stddev * stddev
+    fallback = np.array([variance, variance, variance])
     values = _floats(covariance, 9) if covariance is not None and len(covariance) else None
     if values is None or values[0] == -1.0 or not np.any(values):
         return fallback

@@ -205,8 +205,8 @@ class OnlinePredictor:
             else:
                 self._guard.clear()  # a message in the current time base
                 gap = (stamp - last) / 1e9
-                segments = self._engine.segments(previous.omega, gap)
-                if segments > cfg.max_propagation_segments:
+                if not self._engine.within(previous.omega, gap, cfg.max_propagation_segments):
+                    segments = self._engine.segments(previous.omega, gap)
                     reset_reason, previous = RESET_GAP, None
                     self._monitor.resets[RESET_GAP] += 1
                     self._clear(keep_commands=True)
