@@ -541,3 +541,95 @@ def test_an_input_stamp_no_time_can_hold_is_non_finite(sec: int, nanosec: int,
     p = pr.OnlinePredictor(pr.PredictorConfig())
     out = conv.feed_imu(p, msg, now_ns=m.stamp_ns if m.stamp_ns is not None else 0)
     assert out.accepted == usable and (usable or out.reason == pr.NON_FINITE)
+
+
+# --- stamps near Unix time, unconfirmed jumps, attitude unknown -------------------------------
+
+WALL = 1_700_000_000_123_456_789  # ns: an ordinary wall-clock stamp
+
+
+def set_clock_ns(h: Harness, t_ns: int) -> None:
+    h.now = t_ns / 1e9
+    h.clock_pub.publish(Clock(clock=conv.ns_to_stamp(t_ns)))
+    h.spin_until(lambda: h.node.now_ns() == t_ns, f"clock {t_ns} ns")
+
+
+def imu_ns(t_ns: int, orientation: Any = None, rates: Any = RATES) -> Imu:
+    msg = Imu()
+    msg.header.stamp = conv.ns_to_stamp(t_ns)
+    msg.header.frame_id = "base_link"
+    msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = (
+        float(v) for v in rates)
+    if orientation is None:
+        msg.orientation.w = 1.0
+        msg.orientation_covariance[0] = -1.0
+    else:
+        o = msg.orientation
+        o.x, o.y, o.z, o.w = (float(v) for v in orientation)
+    return msg
+
+
+def stamped_ns(h: Harness, messages: list[Any], t_ns: int) -> Any:
+    """Wait for the message of ``messages`` stamped exactly ``t_ns``."""
+    def find() -> Any:
+        return next((m for m in reversed(messages)
+                     if conv.stamp_to_ns(m.header.stamp) == t_ns), None)
+    h.spin_until(lambda: find() is not None, f"a message stamped {t_ns} ns")
+    return find()
+
+
+def publish_imu(h: Harness, msg: Imu) -> None:
+    before = h.counts()
+    h.imu_pub.publish(msg)
+    h._await_processing(before)
+
+
+@pytest.mark.parametrize(("bad", "reason"), [
+    (0, "unconfirmed_jump"), (WALL - 3600 * 10**9, "unconfirmed_jump"),
+    (WALL + 365 * 86400 * 10**9, "future_stamp")])
+def test_one_bad_stamp_in_a_wall_clock_stream_costs_no_forecast(
+        make: Callable[..., Harness], bad: int, reason: str) -> None:
+    h = make(forecast_rate=10.0)
+    clean = pr.OnlinePredictor(h.node.config)  # the same stream without the bad message
+    epochs = [WALL + k * 10**8 for k in range(8)]  # exactly 10 Hz
+    for k, t in enumerate(epochs):
+        set_clock_ns(h, t)
+        if k == 4:
+            publish_imu(h, imu_ns(bad, rates=[0.0, 0.3, 2.0]))
+        msg = imu_ns(t, orientation=Q0 if k == 0 else None)
+        publish_imu(h, msg)
+        assert conv.feed_imu(clean, msg, now_ns=t).forecast_due
+        mine = stamped_ns(h, h.forecasts, t)  # one forecast per message
+        clean_forecast = clean.forecast()
+        assert clean_forecast is not None
+        assert conv.stamp_to_ns(mine.header.stamp) == t
+        _, q, w, _ = arrays(mine)
+        np.testing.assert_allclose(q, clean_forecast.quaternion, rtol=0.0, atol=1e-12)
+        np.testing.assert_allclose(w, clean_forecast.omega, rtol=0.0, atol=1e-12)
+    v = values(h.next_diagnostics()[PREDICTION_STATUS])
+    assert v[f"rejected.{reason}"] == "1" and v["resets"] == "0" and v["accepted"] == "8"
+
+
+def test_attitude_outputs_wait_for_an_orientation_after_a_gap(
+        make: Callable[..., Harness]) -> None:
+    h = make(use_orientation=True, stale_warn_after=5.0, stale_error_after=10.0)
+    set_clock_ns(h, WALL)
+    publish_imu(h, imu_ns(WALL, orientation=Q0))
+    later = WALL + 10**6 * 10**9  # far beyond max_propagation_segments: not bridged
+    set_clock_ns(h, later)
+    publish_imu(h, imu_ns(later))  # no orientation: attitude unknown
+    assert not h.node.predictor.attitude_known
+    stamped_ns(h, h.spins, later)  # the rates are still forecast
+    n_forecasts, n_attitudes = len(h.forecasts), len(h.attitudes)
+    status = h.next_diagnostics()[PREDICTION_STATUS]
+    v = values(status)
+    assert v["attitude_known"] == "false" and v["resets.gap"] == "1"
+    assert status.level == DiagnosticStatus.WARN and "attitude unknown" in status.message
+    assert len(h.forecasts) == n_forecasts and len(h.attitudes) == n_attitudes  # withheld
+    assert all(conv.stamp_to_ns(m.header.stamp) != later for m in h.forecasts)
+    fixed = later + 10**8
+    set_clock_ns(h, fixed)
+    publish_imu(h, imu_ns(fixed, orientation=Q0))  # an orientation: known again
+    stamped_ns(h, h.forecasts, fixed)
+    set_clock_ns(h, fixed + 10**8)
+    h.spin_until(lambda: len(h.attitudes) > n_attitudes, "~/attitude again")

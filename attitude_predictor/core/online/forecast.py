@@ -6,8 +6,10 @@ returns a non-finite number in a state.
 
 **Throttle** (:class:`Throttle`): at most ``forecast_rate`` forecasts per second of
 header-stamp time, decided on integer-ns stamps: a measurement at least
-``round(1e9 / forecast_rate)`` ns after the last forecast's is due (an IMU at exactly
-``forecast_rate`` gives one forecast per message, at any stamp magnitude).
+``round(1e9 / forecast_rate)`` ns, less :data:`THROTTLE_SLACK_NS`, after the last
+forecast's is due (an IMU at exactly ``forecast_rate`` gives one forecast per message, at
+any stamp magnitude, also when its sender computed the stamps in float seconds: those
+resolve Unix time to ~0.24 us, so their spacing wanders by that much).
 """
 
 from __future__ import annotations
@@ -21,9 +23,10 @@ from numpy.typing import NDArray
 from attitude_predictor.core.online.config import PredictorConfig
 from attitude_predictor.core.online.order import Choice
 
-__all__ = ["Forecast", "State", "Throttle", "assemble", "finite_state"]
+__all__ = ["THROTTLE_SLACK_NS", "Forecast", "State", "Throttle", "assemble", "finite_state"]
 
 FloatArray = NDArray[np.float64]
+THROTTLE_SLACK_NS = 1_000  # 1 us: above the float-second resolution at Unix time (module doc)
 
 
 @dataclass(frozen=True)
@@ -126,7 +129,7 @@ class Throttle:
         last = self.last_ns
         if forecast_rate == 0.0 or last is None or stamp_ns < last:
             return True
-        return stamp_ns - last >= round(1e9 / forecast_rate)
+        return stamp_ns - last >= round(1e9 / forecast_rate) - THROTTLE_SLACK_NS
 
 
 def finite_state(state: State) -> bool:

@@ -16,12 +16,12 @@ from typing import Any, Literal
 import numpy as np
 import pytest
 import yaml
+from onlinetools import add_imu, add_torque
 
 import attitude_predictor as ap
 from attitude_predictor.core import online as pr
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.online import OnlinePredictor, PredictorConfig
-from onlinetools import add_imu, add_torque
 
 CONFIG_FILE = Path(__file__).resolve().parents[3] / "config" / "predictor.yaml"
 INERTIA = (100.0, 150.0, 185.42)  # GEOS-1, major-axis spin about z

@@ -25,10 +25,10 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from onlinetools import add_imu, add_torque, ns
 
 from attitude_predictor.core import online as pr
 from attitude_predictor.core.online import OnlinePredictor, PredictorConfig
-from onlinetools import add_imu, add_torque, ns
 
 # A few bodies and settings; propagators are built (and their series compiled) once.
 # Short horizons and max_abs_rate 10 rad/s keep the numerical fallback cheap (off the

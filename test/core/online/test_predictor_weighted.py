@@ -7,13 +7,12 @@ from typing import Any
 
 import numpy as np
 import pytest
+from onlinetools import add_imu, add_torque
 
 import attitude_predictor as ap
 from attitude_predictor.core import online as pr
 from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core.online import OnlinePredictor, PredictorConfig
-from attitude_predictor.core.online import order
-from onlinetools import add_imu, add_torque
+from attitude_predictor.core.online import OnlinePredictor, PredictorConfig, order
 from attitude_predictor.core.simulation import ImuModel, ImuNoise, RigidBodySimulator
 
 INERTIA = (100.0, 150.0, 185.42)  # GEOS-1, major-axis spin about z

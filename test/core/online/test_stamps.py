@@ -110,7 +110,7 @@ def stream(bad: int | None, *, at: int = 5, count: int = 12,
     (T0 + YEAR, pr.FUTURE_STAMP),
 ])
 def test_one_bad_stamp_costs_neither_the_state_nor_the_service(bad: int, reason: str) -> None:
-    clean_p, clean, _ = stream(None)
+    _, clean, _ = stream(None)
     p, forecasts, outcomes = stream(bad)
     assert outcomes[5].reason == reason
     assert p.counters().resets == 0 and p.counters().rejected[reason] == 1
@@ -177,3 +177,11 @@ def test_a_zero_stamp_then_wall_clock_does_not_propagate_across_the_gap() -> Non
     assert out.accepted and out.reset_reason == pr.RESET_GAP and not p.attitude_known
     assert p.forecast() is not None  # the rates are forecast
     assert imu(p, T0 + NS // 10, q=Q0).accepted and p.attitude_known
+
+
+def test_stamps_wandering_by_float_second_resolution_give_one_forecast_each() -> None:
+    # a sender computing stamps in float seconds near 1.7e9 s resolves them to ~0.24 us:
+    # its 10 Hz spacing wanders by that much around 0.1 s
+    p = make(forecast_rate=10.0)
+    stamps = [T0 + k * NS // 10 + (120 if k % 2 else -120) for k in range(200)]
+    assert all(imu(p, t).forecast_due for t in stamps)
