@@ -22,8 +22,11 @@ from numpy.typing import NDArray
 
 from attitude_predictor.core.online.config import PredictorConfig
 from attitude_predictor.core.online.order import Choice
+from attitude_predictor.core.online.update import Rectification
+from attitude_predictor.core.propagation import PropagationResult
 
-__all__ = ["THROTTLE_SLACK_NS", "Forecast", "State", "Throttle", "assemble", "finite_state"]
+__all__ = ["THROTTLE_SLACK_NS", "Forecast", "State", "Throttle", "assemble", "epoch_state",
+           "finite_state", "predicted_state"]
 
 FloatArray = NDArray[np.float64]
 THROTTLE_SLACK_NS = 1_000  # 1 us: above the float-second resolution at Unix time (module doc)
@@ -130,6 +133,23 @@ class Throttle:
         if forecast_rate == 0.0 or last is None or stamp_ns < last:
             return True
         return stamp_ns - last >= round(1e9 / forecast_rate) - THROTTLE_SLACK_NS
+
+
+def epoch_state(entry: Rectification, t_ns: int, acceleration: FloatArray) -> State:
+    """The rectified state itself, stamped ``t_ns`` (at or just before the epoch)."""
+    return State(stamp=t_ns / 1e9, quaternion=entry.q.copy(), omega=entry.omega.copy(),
+                 angular_acceleration=acceleration, stamp_ns=t_ns,
+                 attitude_known=entry.attitude_known)
+
+
+def predicted_state(result: PropagationResult, t_ns: int, *, attitude_known: bool) -> State:
+    """The last point of a propagation as a :class:`State` stamped ``t_ns``."""
+    rate_est, att_est = result.rate_error_estimate, result.attitude_error_estimate
+    return State(stamp=t_ns / 1e9, quaternion=result.quaternion[-1], omega=result.omega[-1],
+                 angular_acceleration=result.angular_acceleration[-1],
+                 rate_error_estimate=0.0 if rate_est is None else float(rate_est[-1]),
+                 attitude_error_estimate=0.0 if att_est is None else float(att_est[-1]),
+                 stamp_ns=t_ns, attitude_known=attitude_known)
 
 
 def finite_state(state: State) -> bool:

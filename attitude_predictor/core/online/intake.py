@@ -59,6 +59,7 @@ __all__ = [
     "CheckedImu",
     "ImuMeasurement",
     "JumpGuard",
+    "Outcome",
     "Rejection",
     "TorqueCommand",
     "check_command",
@@ -204,6 +205,31 @@ class CheckedCommand:
 
     stamp_ns: int
     torque: FloatArray
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What became of one input: accepted, or the rejection ``reason`` (one of REASONS).
+
+    ``renormalized``: a non-unit orientation was scaled to unit norm (warn, throttled).
+    ``reset``: the predictor started over with this message (a confirmed time jump, or
+    a gap too long to bridge: ``reset_reason``; ``detail`` says).
+    ``forecast_due``: a forecast should be published now (throttled by header stamps).
+    ``repropagated``: rectifications recomputed because of a late command.
+    ``changed``: the state or schedule changed (false for an identical repeat).
+    ``duplicate``: an identical repeat of a kept command (not counted as accepted again).
+    """
+
+    accepted: bool
+    reason: str | None = None
+    renormalized: bool = False
+    reset: bool = False
+    forecast_due: bool = False
+    repropagated: int = 0
+    changed: bool = False
+    detail: str = ""
+    reset_reason: str | None = None
+    duplicate: bool = False
 
 
 # --- value rules -------------------------------------------------------------------------------

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -49,13 +48,16 @@ from attitude_predictor.core.online.forecast import (
     State,
     Throttle,
     assemble,
+    epoch_state,
     finite_state,
+    predicted_state,
 )
 from attitude_predictor.core.online.intake import (
     IMU,
     TORQUE,
     ImuMeasurement,
     JumpGuard,
+    Outcome,
     Rejection,
     TorqueCommand,
 )
@@ -69,31 +71,6 @@ __all__ = ["MeasurementStatus", "OnlinePredictor", "Outcome"]
 
 FloatArray = NDArray[np.float64]
 MeasurementStatus = Literal["none", "ok", "stale", "lost"]
-
-
-@dataclass(frozen=True)
-class Outcome:
-    """What became of one input: accepted, or the rejection ``reason`` (one of REASONS).
-
-    ``renormalized``: a non-unit orientation was scaled to unit norm (warn, throttled).
-    ``reset``: the predictor started over with this message (a confirmed time jump, or
-    a gap too long to bridge: ``reset_reason``; ``detail`` says).
-    ``forecast_due``: a forecast should be published now (throttled by header stamps).
-    ``repropagated``: rectifications recomputed because of a late command.
-    ``changed``: the state or schedule changed (false for an identical repeat).
-    ``duplicate``: an identical repeat of a kept command (not counted as accepted again).
-    """
-
-    accepted: bool
-    reason: str | None = None
-    renormalized: bool = False
-    reset: bool = False
-    forecast_due: bool = False
-    repropagated: int = 0
-    changed: bool = False
-    detail: str = ""
-    reset_reason: str | None = None
-    duplicate: bool = False
 
 
 class OnlinePredictor:
@@ -177,8 +154,9 @@ class OnlinePredictor:
         cfg, m = self._config, measurement
         tolerance_ns = intake.seconds_to_ns(cfg.future_tolerance)
         stamp = m.stamp_ns
+        # (a message in another frame may be another sensor: not part of this stream)
         if (intake.in_imu_stream(m, cfg) and isinstance(stamp, int)
-                and abs(stamp) < 2**63 and stamp <= now_ns + tolerance_ns):  # another frame: another sensor
+                and abs(stamp) < 2**63 and stamp <= now_ns + tolerance_ns):
             self._monitor.track_spacing(stamp, stale_warn_after=cfg.stale_warn_after)
         checked = intake.check_imu(m, cfg)
         if isinstance(checked, Rejection):
@@ -247,13 +225,10 @@ class OnlinePredictor:
         if stamp > now_ns + intake.seconds_to_ns(cfg.max_command_lead):
             return self._reject(TORQUE, Rejection(
                 intake.FUTURE_STAMP, f"{(stamp - now_ns) / 1e9:g} s ahead of now"))
-        joiner = False  # a late joiner in effect now: applied from the epoch on
-        if now_ns - stamp > intake.seconds_to_ns(cfg.max_command_latency):
-            in_effect = self._schedule.in_effect_stamp(now_ns)
-            joiner = command.late_joiner is True and (in_effect is None or stamp >= in_effect)
-            if not joiner:
-                return self._reject(TORQUE, Rejection(
-                    intake.STALE_COMMAND, f"{(now_ns - stamp) / 1e9:g} s old"))
+        joiner = self._schedule.late_joiner(stamp, now_ns, command.late_joiner, cfg)
+        if joiner is None:
+            return self._reject(TORQUE, Rejection(
+                intake.STALE_COMMAND, f"{(now_ns - stamp) / 1e9:g} s old"))
         reset_reason = None
         last = self._history.last
         threshold = intake.seconds_to_ns(cfg.time_jump_threshold)
@@ -270,15 +245,9 @@ class OnlinePredictor:
         if kept is None:
             if len(self._schedule) >= cfg.max_commands:
                 self._history.prune(cfg, self._schedule)
-            if len(self._schedule) >= cfg.max_commands:
-                return self._reject(TORQUE, Rejection(
-                    intake.QUEUE_FULL, f"{cfg.max_commands} commands kept"))
-            horizon_ns = intake.seconds_to_ns(cfg.forecast_horizon)
-            if self._schedule.density(stamp, horizon_ns) >= cfg.max_propagation_segments:
-                return self._reject(TORQUE, Rejection(
-                    intake.QUEUE_FULL, f"{cfg.max_propagation_segments} commands within "
-                    f"forecast_horizon {cfg.forecast_horizon:g} s of this one "
-                    "(max_propagation_segments)"))
+            full = self._schedule.full(stamp, cfg)
+            if full is not None:
+                return self._reject(TORQUE, Rejection(intake.QUEUE_FULL, full))
         self._schedule.put(stamp, torque)
         repropagated = 0 if joiner else self._history.repropagate_after(
             stamp, budget=cfg.max_propagation_segments,
@@ -362,31 +331,19 @@ class OnlinePredictor:
         if (dt_ns < -intake.seconds_to_ns(cfg.future_tolerance)
                 or dt_ns > intake.seconds_to_ns(cfg.forecast_horizon)):
             return None
-        dt = max(dt_ns, 0) / 1e9
-        if dt == 0.0:
+        if dt_ns <= 0:
             torque = self._schedule.torque_at(last.stamp_ns)
             acc = self._engine.propagator.body.angular_acceleration(last.omega, torque)
-            state = State(stamp=t_ns / 1e9, quaternion=last.q.copy(), omega=last.omega.copy(),
-                          angular_acceleration=np.asarray(acc, dtype=np.float64),
-                          stamp_ns=t_ns, attitude_known=last.attitude_known)
+            state = epoch_state(last, t_ns, np.asarray(acc, dtype=np.float64))
         else:
             schedule = self._relative(last.stamp_ns)
             propagator = self._orders.state_propagator(last.stamp_ns, last.omega, last.q,
                                                        schedule, self._times)
-            if propagator is None:
-                return None
-            result = self._engine.propagate(last.omega, last.q, schedule, np.array([dt]),
-                                            propagator=propagator)
+            result = None if propagator is None else self._engine.propagate(
+                last.omega, last.q, schedule, np.array([dt_ns / 1e9]), propagator=propagator)
             if result is None:
                 return None
-            rate_est, att_est = result.rate_error_estimate, result.attitude_error_estimate
-            state = State(stamp=t_ns / 1e9, quaternion=result.quaternion[-1],
-                          omega=result.omega[-1],
-                          angular_acceleration=result.angular_acceleration[-1],
-                          rate_error_estimate=0.0 if rate_est is None else float(rate_est[-1]),
-                          attitude_error_estimate=(0.0 if att_est is None
-                                                   else float(att_est[-1])),
-                          stamp_ns=t_ns, attitude_known=last.attitude_known)
+            state = predicted_state(result, t_ns, attitude_known=last.attitude_known)
         if not finite_state(state):
             self._engine.fail("non-finite state")
             return None

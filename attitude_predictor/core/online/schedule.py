@@ -96,6 +96,28 @@ class TorqueSchedule:
         hi = bisect.bisect_left(self._stamps, stamp_ns + span_ns)
         return hi - lo
 
+    def late_joiner(self, stamp_ns: int, now_ns: int, late_joiner: bool,
+                    config: PredictorConfig) -> bool | None:
+        """The latency rule (module doc): False for a command within
+        ``max_command_latency`` of now, True for an older late joiner in effect now,
+        None for a stale command."""
+        if now_ns - stamp_ns <= seconds_to_ns(config.max_command_latency):
+            return False
+        in_effect = self.in_effect_stamp(now_ns)
+        if late_joiner is True and (in_effect is None or stamp_ns >= in_effect):
+            return True
+        return None
+
+    def full(self, stamp_ns: int, config: PredictorConfig) -> str | None:
+        """Why a new command at ``stamp_ns`` cannot be kept (``queue_full``), or None."""
+        if len(self) >= config.max_commands:
+            return f"{config.max_commands} commands kept"
+        bound = config.max_propagation_segments
+        if self.density(stamp_ns, seconds_to_ns(config.forecast_horizon)) >= bound:
+            return (f"{bound} commands within forecast_horizon {config.forecast_horizon:g} s "
+                    "of this one (max_propagation_segments)")
+        return None
+
     def put(self, stamp_ns: int, torque: FloatArray) -> None:
         """Insert, or replace the torque at an existing stamp."""
         i = bisect.bisect_left(self._stamps, stamp_ns)
