@@ -115,7 +115,7 @@ class Engine:
     def within(self, omega: FloatArray, span_s: float, bound: int) -> bool:
         """Whether a propagation over ``span_s`` takes at most ``bound`` segments (a cheap
         lower bound on the segment length first: the common case costs no frame)."""
-        x, y, z = (float(v) for v in omega)
+        x, y, z = omega.tolist()
         rate = math.sqrt(x * x + y * y + z * z)
         interval = self.config.rectify_interval
         shortest = min(interval if interval > 0.0 else math.inf,
