@@ -10,10 +10,10 @@
   filter's estimate) is never taken for the truth; a note names it and says how to
   use it. Only CDR serialization is read; every message of the topics read must
   arrive (a shortfall against the bag's own counts is a corrupt bag).
-* **Predictor**: :class:`attitude_predictor.core.predictor.OnlinePredictor`, the class
+* **Predictor**: :class:`attitude_predictor.core.online.OnlinePredictor`, the class
   ``predictor_node`` runs, fed through the same message adapters
   (:func:`attitude_predictor.ros.conversions.feed_imu` / ``feed_torque``) in record order
-  with "now" = the record time, so the stamp, rejection and forecast-throttling rules
+  with "now" = the record time (integer ns), so the stamp, rejection and forecast-throttling rules
   are the node's. Parameters: the built-in defaults (= ``config/predictor.yaml``), then
   the bag's own ``custom_data`` (inertia and frame ids written by ``record``), then
   ``--params``, then ``--inertia``; ``forecast_horizon`` is extended to the largest
@@ -47,7 +47,7 @@ from attitude_predictor.bag import messages as m
 from attitude_predictor.bag.bagwriter import BagWriter
 from attitude_predictor.bag.staging import CUSTOM_PREFIX, StagedOutputs, StagingError
 from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core.predictor import (
+from attitude_predictor.core.online import (
     IMU,
     NON_FINITE,
     TORQUE,
@@ -529,7 +529,8 @@ def imu_body_rates(msg: Any, config: PredictorConfig) -> tuple[float, list[float
     rates = np.asarray(values.rates, dtype=np.float64)
     if config.imu_frame_id and values.frame_id == config.imu_frame_id:
         rates = quat.rotate(config.imu_to_body, rates)
-    return values.stamp, [float(v) for v in rates]
+    stamp = math.nan if values.stamp_ns is None else values.stamp_ns / 1e9
+    return stamp, [float(v) for v in rates]
 
 
 def forecast_record(forecast: Forecast) -> ForecastRecord:
@@ -700,7 +701,7 @@ class OfflineOutputs:
         while self._next_tick < timestamp:
             tick = self._next_tick
             self._next_tick += self._period_ns
-            state = predictor.state_at(tick * 1e-9)
+            state = predictor.state_at_ns(tick)
             if state is None:
                 continue
             self._bag.write_output(topics[2], tick, self._serialize(
@@ -784,13 +785,12 @@ def replay_offline(
             origin = timestamp * 1e-9
         if output is not None:
             output.copy(connection, timestamp, data)
-        now = timestamp * 1e-9
         topic = connection.topic
         if outputs is not None:
             outputs.advance(predictor, timestamp)  # timer ticks before this message
         if topic == topics.imu:
             msg = decode_message(data, m.IMU, topic, timestamp)
-            outcome = conv.feed_imu(predictor, msg, now=now)
+            outcome = conv.feed_imu(predictor, msg, now_ns=timestamp)
             if outcome.accepted:
                 stamp, rates = imu_body_rates(msg, config)
                 imu_times.append(stamp)
@@ -810,7 +810,7 @@ def replay_offline(
                             outputs.forecast(forecast, timestamp)
         elif topic == topics.torque:
             conv.feed_torque(predictor, decode_message(data, m.WRENCH_STAMPED, topic, timestamp),
-                             now=now)
+                             now_ns=timestamp)
         elif topic == topics.truth:
             truth.add(decode_message(data, m.ODOMETRY, topic, timestamp))
     if progress is not None:
