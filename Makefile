@@ -39,7 +39,7 @@ test-slow: venv
 	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/python -m pytest -q -m slow
 
 demo: venv
-	$(ROS_ENV) ROS_DOMAIN_ID=$(DEMO_DOMAIN_ID) $(BIN)/attitude-predictor paper
+	$(ROS_ENV) ROS_DOMAIN_ID=$(DEMO_DOMAIN_ID) $(BIN)/attitude-predictor paper --table 1
 	$(ROS_ENV) ROS_DOMAIN_ID=$(DEMO_DOMAIN_ID) $(BIN)/attitude-predictor demo
 
 bench: venv

@@ -1,7 +1,7 @@
 """``attitude-predictor``: command-line front end over the core library.
 
 Subcommands: ``propagate`` (one propagation, a table or JSON), ``paper`` (the
-paper's Table 1 for GEOS-1), and the ones other modules register (``demo``,
+paper's Table 1 for GEOS-1 and Table 2 for HIPPARCOS), and the ones other modules register (``demo``,
 ``bench``, ``record``, ``replay``). Errors in the input print one line and exit 2.
 """
 
@@ -11,6 +11,7 @@ import argparse
 import importlib
 import json
 import math
+import os
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -122,10 +123,19 @@ def _run_propagate(args: argparse.Namespace) -> int:
 
 
 def _add_paper(sub: Any) -> None:
-    p = sub.add_parser("paper", help="reproduce the paper's Table 1 (GEOS-1 spin-down)")
+    p = sub.add_parser("paper", help="reproduce the paper's Table 1 (GEOS-1 spin-down) and "
+                                     "Table 2 (HIPPARCOS field-of-view shift)")
+    p.add_argument("--table", type=int, choices=(1, 2), default=None,
+                   help="1: GEOS-1 spin change; 2: HIPPARCOS shift, with the inertia fitted "
+                        "to the printed table (default: both)")
     p.add_argument("--scenario", default=None,
-                   help="scenario file (default config/scenarios/geos1_manoeuvre.yaml)")
-    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+                   help="scenario file (default config/scenarios/geos1_manoeuvre.yaml for "
+                        "Table 1, config/scenarios/hipparcos_init.yaml for --table 2; "
+                        "without --table it is Table 1's)")
+    p.add_argument("--method", choices=("numerical", "perturbation"), default="numerical",
+                   help="propagator of every Table 2 entry in the fit (default numerical)")
+    p.add_argument("--json", action="store_true",
+                   help="print JSON instead of a table (without --table: Table 1's rows)")
     p.set_defaults(func=_run_paper)
 
 
@@ -136,12 +146,29 @@ def _run_paper(args: argparse.Namespace) -> int:
     from attitude_predictor.evaluation.paper import format_table, spin_change_table
     from attitude_predictor.resources import config_path
 
-    path = args.scenario or config_path("scenarios/geos1_manoeuvre.yaml")
-    rows = spin_change_table(load_scenario(path))
-    if args.json:
-        print(json.dumps([asdict(r) for r in rows], indent=2))
-    else:
-        print(format_table(rows))
+    one = args.table in (None, 1)
+    two = args.table == 2 or (args.table is None and not args.json)
+    if one:
+        path = args.scenario or config_path("scenarios/geos1_manoeuvre.yaml")
+        rows = spin_change_table(load_scenario(path))
+        if args.json:
+            print(json.dumps([asdict(r) for r in rows], indent=2))
+        else:
+            print(format_table(rows))
+    if two:
+        from attitude_predictor.evaluation.paper_table2 import (
+            format_table2,
+            table2,
+            table2_json,
+        )
+
+        custom = args.scenario if args.table == 2 else None
+        result = table2(load_scenario(custom or config_path("scenarios/hipparcos_init.yaml")),
+                        method=args.method)
+        if args.json:
+            print(json.dumps(table2_json(result), indent=2))
+        else:
+            print(("\n" if one else "") + format_table2(result))
     return 0
 
 
@@ -159,6 +186,35 @@ def _run_accuracy(args: argparse.Namespace) -> int:
         raise _CliError("--chained-periods must be >= 1")
     print(format_accuracy(accuracy_table(chained_periods=args.chained_periods)))
     return 0
+
+
+# The highest DDS domain id: RTPS ports are 7400 + 250 * domain + offsets (up to 11 + 2 per
+# participant), and 7400 + 250 * 233 > 65535 (the ROS 2 "About Domain ID" page: 0..232;
+# 0..101 avoids Linux's ephemeral ports).
+MAX_DOMAIN_ID = 232
+
+
+def _check_demo(args: argparse.Namespace) -> None:
+    """The demo's domain id (``--domain-id``, else ``ROS_DOMAIN_ID``), before DDS sees it."""
+    domain = getattr(args, "domain_id", None)
+    source = "--domain-id"
+    if domain is None:
+        text = os.environ.get("ROS_DOMAIN_ID", "").strip()
+        if not text:
+            return
+        source = "ROS_DOMAIN_ID (the demo's domain when --domain-id is not given)"
+        try:
+            domain = int(text)
+        except ValueError:
+            raise _CliError(f"{source} must be an integer 0..{MAX_DOMAIN_ID}, "
+                            f"got {text!r}") from None
+    if not 0 <= domain <= MAX_DOMAIN_ID:
+        raise _CliError(f"{source} must be 0..{MAX_DOMAIN_ID} (DDS maps a domain to UDP ports "
+                        f"7400 + 250 x domain; 0..101 is safe on Linux), got {domain}")
+
+
+# Checks of a subcommand's arguments before it runs (plugins parse their own flags).
+_CHECKS: dict[str, Callable[[argparse.Namespace], None]] = {"demo": _check_demo}
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -188,6 +244,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser(argv[0] if argv else None).parse_args(argv)
     try:
+        check = _CHECKS.get(args.command)
+        if check is not None:
+            check(args)
         return int(args.func(args))
     except (_CliError, ValueError, FileNotFoundError) as exc:
         print(f"attitude-predictor {args.command}: error: {exc}", file=sys.stderr)

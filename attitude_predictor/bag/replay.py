@@ -37,11 +37,11 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
-import yaml
 
 from attitude_predictor.bag import messages as m
 from attitude_predictor.bag.record import CUSTOM_PREFIX
 from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core.yamlio import YamlError, load_ros_params_yaml, load_yaml
 from attitude_predictor.core.predictor import (
     IMU,
     NON_FINITE,
@@ -157,12 +157,10 @@ def load_params(path: str | Path) -> dict[str, Any]:
         raise ReplayError(f"cannot read params file {p}: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise ReplayError(f"params file {p} is not a text file") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        where = getattr(exc, "problem_mark", None)
-        at = f" (line {where.line + 1})" if where is not None else ""
-        raise ReplayError(f"params file {p} is not valid YAML{at}") from None
+    try:  # typed as rcl types a params file; bounded size, nesting, no aliases
+        data = load_ros_params_yaml(text, source=f"params file {p}")
+    except YamlError as exc:
+        raise ReplayError(str(exc)) from None
     if not isinstance(data, dict):
         raise ReplayError(f"params file {p}: expected 'attitude_predictor: ros__parameters: "
                           "{...}'")
@@ -191,9 +189,9 @@ def build_config(*, params: Mapping[str, Any] | None, inertia: Sequence[float] |
     values: dict[str, Any] = {}
     custom = dict(bag_custom or {})
     if CUSTOM_PREFIX + "inertia" in custom:
-        with suppress(yaml.YAMLError, TypeError, ValueError):
-            values["inertia"] = [float(v) for v in yaml.safe_load(custom[CUSTOM_PREFIX
-                                                                          + "inertia"])]
+        with suppress(TypeError, ValueError):  # YamlError is a ValueError
+            values["inertia"] = [float(v) for v in load_yaml(custom[CUSTOM_PREFIX
+                                                                    + "inertia"])]
     for frame in ("body_frame_id", "inertial_frame_id"):
         if CUSTOM_PREFIX + frame in custom:
             values[frame] = custom[CUSTOM_PREFIX + frame]
@@ -261,9 +259,9 @@ def _storage_of(path: Path) -> str:
         if not meta.is_file():
             raise ReplayError(f"{path} is not a rosbag2 bag: it has no metadata.yaml")
         try:
-            data = yaml.safe_load(meta.read_text(encoding="utf-8"))
+            data = load_yaml(meta.read_text(encoding="utf-8"), source=str(meta))
             storage = str(data["rosbag2_bagfile_information"]["storage_identifier"])
-        except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError) as exc:
+        except (OSError, UnicodeDecodeError, YamlError, KeyError, TypeError) as exc:
             raise ReplayError(f"bag {path}: metadata.yaml is unreadable or incomplete "
                               f"({type(exc).__name__})") from None
         if storage not in ("mcap", "sqlite3"):

@@ -67,7 +67,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", metavar="OUT", help="write the figures as JSON to OUT")
 
 
+def _check_output(path: str) -> None:
+    """Refuse an unwritable ``--json`` path before the run, not after it."""
+    out = os.path.abspath(path)
+    parent = os.path.dirname(out)
+    if os.path.isdir(out):
+        raise ValueError(f"--json {path}: is a folder; give a file name, e.g. {path}/bench.json")
+    if not os.path.isdir(parent):
+        raise ValueError(f"--json {path}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK) or (os.path.exists(out) and not os.access(out, os.W_OK)):
+        raise ValueError(f"--json {path}: not writable")
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.json:
+        _check_output(args.json)
     config = QUICK if args.quick else FULL
     started = time.perf_counter()
     results = run_bench(config, log=lambda text: print(text, file=sys.stderr, flush=True))

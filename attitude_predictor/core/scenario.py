@@ -16,7 +16,9 @@ Used by ``attitude-predictor paper``, the torque profile node, the simulator and
     variants:                           # optional: named overrides of the fields above
       manoeuvre_1: {duration: 82.0, initial_rates: [0, 0, 1.1488]}
 
-Every error is a :class:`ScenarioError` naming the file and the field.
+The file is read by :func:`attitude_predictor.core.yamlio.load_yaml` (bounded size,
+nesting and alias expansion). Every error is a :class:`ScenarioError` naming the file
+and the field.
 """
 
 from __future__ import annotations
@@ -29,9 +31,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from attitude_predictor.core.rigid_body import InertiaError, RigidBody
+from attitude_predictor.core.yamlio import YamlError, load_yaml, read_text
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "parse_scenario"]
 
@@ -160,11 +162,8 @@ def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScenarioError(f"cannot read scenario file {p}: {exc.strerror or exc}") from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{p}: not valid YAML: {exc}") from exc
+        # bounded size, nesting and alias expansion (core.yamlio)
+        data = load_yaml(read_text(p, what="scenario file"), source=str(p))
+    except YamlError as exc:
+        raise ScenarioError(str(exc)) from None
     return parse_scenario(data, source=str(p), default_name=p.stem)

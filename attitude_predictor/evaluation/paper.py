@@ -1,4 +1,5 @@
-"""Reproduce the paper's Table 1 (GEOS-1 spin-down by rate coupling).
+"""Reproduce the paper's Table 1 (GEOS-1 spin-down by rate coupling); Table 2 (HIPPARCOS)
+lives in :mod:`.paper_table2`, whose :func:`table2_optimum` is re-exported here.
 
 For each manoeuvre of the scenario's ``variants``: the spin change of eq. (45),
 ``Delta w_z = J Tx Ty t / Omega^2`` with ``J = (Iy-Ix)/(Iz (Iz-Ix)(Iz-Iy))`` (ERRATA),
@@ -15,10 +16,16 @@ from dataclasses import dataclass
 
 from attitude_predictor.core.propagation import Propagator
 from attitude_predictor.core.scenario import Scenario
+from attitude_predictor.evaluation.paper_table2 import Table2Optimum, table2_optimum
 
-__all__ = ["PAPER_TABLE_1", "SpinChange", "format_table", "spin_change", "spin_change_table"]
+__all__ = ["PAPER_TABLE_1", "SpinChange", "Table2Optimum", "format_table", "spin_change",
+           "spin_change_table", "table2_optimum"]
 
 RPM = 60.0 / (2.0 * math.pi)
+# A spin change below this fraction of the spin rate is zero: the numerical reference
+# integrates to rtol 1e-11 (core.reference), so 1e-9 of the spin is far above its noise
+# (a torque-free burn without nutation gives 1e-15) and far below any real change.
+ZERO_CHANGE_RELATIVE = 1e-9
 
 # Table 1 of the paper: (duration s, initial spin rpm) -> printed columns, rpm.
 PAPER_TABLE_1 = {
@@ -40,8 +47,12 @@ class SpinChange:
     method_used: str
 
     @property
-    def relative_difference(self) -> float:
-        """(perturbation - numerical) / numerical."""
+    def relative_difference(self) -> float | None:
+        """(perturbation - numerical) / numerical; None where the numerical spin change is
+        zero to the integration's tolerance (a torque-free burn without nutation), so that
+        no relative difference means anything."""
+        if abs(self.numerical_rpm) <= ZERO_CHANGE_RELATIVE * abs(self.initial_spin_rpm):
+            return None
         return (self.perturbation_rpm - self.numerical_rpm) / self.numerical_rpm
 
 
@@ -85,6 +96,10 @@ def spin_change_table(scenario: Scenario) -> list[SpinChange]:
     return [spin_change(case) for case in cases]
 
 
+def _percent(value: float | None) -> str:
+    return "n/a" if value is None else f"{100 * value:.2f}"
+
+
 def format_table(rows: list[SpinChange]) -> str:
     lines = [
         "GEOS-1 spin change during axial thrust (van der Ha 1985, Table 1), rpm",
@@ -98,7 +113,10 @@ def format_table(rows: list[SpinChange]) -> str:
         lines.append(
             f"{r.name:<13} {r.duration_s:>10.1f} {r.initial_spin_rpm:>9.2f} {r.eq45_rpm:>7.2f} "
             f"{r.perturbation_rpm:>8.3f} {r.numerical_rpm:>8.3f} "
-            f"{100 * r.relative_difference:>7.2f} {r.eps:>6.3f} |       {ref}")
+            f"{_percent(r.relative_difference):>7} {r.eps:>6.3f} |       {ref}")
+    if any(r.relative_difference is None for r in rows):
+        lines.append("diff % n/a: the numerical spin change is zero (to 1e-9 of the spin "
+                     "rate), so there is no relative difference; compare the columns.")
     if rows:
         lines.append(f"J = {rows[0].inertia_parameter_j:.4e} (kg m^2)^-2; spin change = mean "
                      "spin rate over the last nutation period of the burn minus the initial.")
