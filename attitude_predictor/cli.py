@@ -1,8 +1,9 @@
 """``attitude-predictor``: command-line front end over the core library.
 
 Subcommands: ``propagate`` (one propagation, a table or JSON), ``paper`` (the
-paper's Table 1 for GEOS-1 and Table 2 for HIPPARCOS), and the ones other modules register (``demo``,
-``bench``, ``record``, ``replay``). Errors in the input print one line and exit 2.
+paper's Table 1 for GEOS-1 and Table 2 for HIPPARCOS), and the ones other modules
+register (``demo``, ``bench``, ``record``, ``replay``). Errors in the input print one
+line and exit 2.
 """
 
 from __future__ import annotations

@@ -41,7 +41,6 @@ import numpy as np
 from attitude_predictor.bag import messages as m
 from attitude_predictor.bag.record import CUSTOM_PREFIX
 from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core.yamlio import YamlError, load_ros_params_yaml, load_yaml
 from attitude_predictor.core.predictor import (
     IMU,
     NON_FINITE,
@@ -54,6 +53,7 @@ from attitude_predictor.core.predictor import (
     OnlinePredictor,
     PredictorConfig,
 )
+from attitude_predictor.core.yamlio import YamlError, load_ros_params_yaml, load_yaml
 from attitude_predictor.evaluation.scoring import ForecastRecord, Reference, Scorer
 
 __all__ = [

@@ -76,13 +76,13 @@ class _BoundedLoader(yaml.SafeLoader):
 
     def compose_node(self, parent: Node | None, index: Any) -> Node | None:
         if self.check_event(yaml.AliasEvent) and not self.allow_aliases:
-            event = self.peek_event()
+            event = self.peek_event()  # type: ignore[no-untyped-call]
             raise YamlError(f"{self.source}: aliases (*{event.anchor}) are not supported "
                             f"in a ROS parameters file, as in rcl (line "
                             f"{event.start_mark.line + 1})")
         self._depth += 1
         if self._depth > self.max_depth:
-            event = self.peek_event()
+            event = self.peek_event()  # type: ignore[no-untyped-call]
             raise YamlError(f"{self.source}: nesting deeper than {self.max_depth} levels "
                             f"(line {event.start_mark.line + 1})")
         try:
@@ -95,7 +95,7 @@ class _BoundedLoader(yaml.SafeLoader):
         if measured is None:
             measured = self._size(node)
             self._measure[id(node)] = measured
-        size, height = measured
+        _, height = measured
         if self._depth + height > self.max_depth:  # an alias to a deep node, placed deep
             raise YamlError(f"{self.source}: nesting deeper than {self.max_depth} levels "
                             f"through an alias{_line(node)}")

@@ -206,7 +206,8 @@ _INVALID_RESIDUAL = 1e3  # arcmin: a body the fit may not enter (not a minor-axi
 def _residuals(inertia: Sequence[float], *, setup: HipparcosSetup, method: Method,
                conventions: Conventions) -> FloatArray:
     table = shift_table(inertia, setup=setup, method=method, conventions=conventions)
-    return (table - np.array(PAPER_TABLE_2)).ravel()
+    residual: FloatArray = (table - np.array(PAPER_TABLE_2)).ravel()
+    return residual
 
 
 def _inertia(p: FloatArray) -> FloatArray:
@@ -400,7 +401,7 @@ def convention_residuals(*, setup: HipparcosSetup, method: Method = "numerical",
     for euler in ("hamilton", "conjugate", "scalar_last"):
         for scan in (1, -1):
             for sign in (1, -1):
-                conv = Conventions(scan_sign=scan, alpha_sign=sign, euler=euler)  # type: ignore[arg-type]
+                conv = Conventions(scan_sign=scan, alpha_sign=sign, euler=euler)
                 out.append((conv, fit_inertia(setup=setup, starts=starts, method=method,
                                               conventions=conv)))
     return out

@@ -56,3 +56,28 @@ def test_missing_fields_and_files(tmp_path: Path) -> None:
     bad.write_text("inertia: [1, 2\n")
     with pytest.raises(ScenarioError, match="not valid YAML"):
         load_scenario(bad)
+
+
+def _bomb(levels: int = 9, width: int = 9) -> str:
+    lines = [f"l0: &l0 [{', '.join(['1.0'] * width)}]"]
+    lines += [f"l{k}: &l{k} [{', '.join([f'*l{k - 1}'] * width)}]" for k in range(1, levels)]
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize(("text", "match"), [
+    # 9 levels of 9 anchors: 3.9e8 nodes once expanded (minutes, gigabytes unbounded)
+    (_bomb() + "inertia: *l8\ninitial_rates: [0, 0, 1]\nduration: 1\n", "expands to more"),
+    # a 20,000-deep list: a RecursionError traceback unbounded
+    ("inertia: " + "[" * 20_000 + "]" * 20_000 + "\n", "deeper than"),
+])
+def test_hostile_yaml_is_a_scenario_error(tmp_path: Path, text: str, match: str) -> None:
+    path = tmp_path / "hostile.yaml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario(path)
+
+
+def test_hipparcos_scenario_carries_the_fitted_inertia() -> None:
+    """The inertia fitted to the paper's Table 2 (evaluation/paper_table2.py)."""
+    s = load_scenario(CONFIG / "hipparcos_init.yaml")
+    assert s.inertia == pytest.approx((383.2, 403.5, 343.04), abs=0.05)

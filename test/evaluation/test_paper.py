@@ -34,3 +34,22 @@ def test_perturbation_within_five_percent_of_numerical(rows) -> None:  # type: i
 def test_table_text(rows) -> None:  # type: ignore[no-untyped-def]
     text = format_table(list(rows.values()))
     assert "-0.67" in text and "-1.47" in text
+
+
+def test_torque_free_scenario_has_no_relative_difference(tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]
+                                                         ) -> None:
+    """No torque, no nutation: both spin changes are zero (the numerical one to its
+    rtol, ~1e-15 of the spin), so a relative difference (once printed as -100.00 %) has
+    no meaning: n/a."""
+    from attitude_predictor.cli import main
+
+    path = tmp_path / "free.yaml"
+    path.write_text("inertia: [100.0, 150.0, 185.42]\ninitial_rates: [0.0, 0.0, 1.15]\n"
+                    "duration: 50.0\nspin_axis: z\n"
+                    "torque_schedule:\n  - {t: 0.0, torque: [0.0, 0.0, 0.0]}\n")
+    [row] = spin_change_table(load_scenario(path))
+    assert row.relative_difference is None
+    assert main(["paper", "--table", "1", "--scenario", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "n/a" in out and "-100.00" not in out
