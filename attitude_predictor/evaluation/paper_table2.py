@@ -286,10 +286,12 @@ def fit_inertia(*, setup: HipparcosSetup, starts: Sequence[Sequence[float]] | No
     began = time.perf_counter()
     ends = [_fit_one(p, setup=setup, method=method, conventions=conventions) for p in points]
     best = min(ends, key=lambda e: e.residual_rms_arcmin)
-    jac = _jacobian(best.inertia, setup=setup, method=method, conventions=conventions)
     try:
+        jac = _jacobian(best.inertia, setup=setup, method=method, conventions=conventions)
         sd = np.sqrt(np.diag(np.linalg.inv(jac.T @ jac))) * ROUNDING_RMS_ARCMIN
-    except np.linalg.LinAlgError:
+    except (np.linalg.LinAlgError, InertiaError):
+        # singular, or a minimum on the triangle-inequality wall (a wrong convention's
+        # fit): no finite 1-sigma
         sd = np.full(3, math.inf)
     ref = np.array(best.inertia)
     same = all(float(np.max(np.abs(np.array(e.inertia) / ref - 1.0))) <= same_tolerance

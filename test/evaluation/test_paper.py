@@ -40,7 +40,7 @@ def test_torque_free_scenario_has_no_relative_difference(tmp_path: Path,
                                                          capsys: pytest.CaptureFixture[str]
                                                          ) -> None:
     """No torque, no nutation: both spin changes are zero (the numerical one to its
-    rtol, ~1e-15 of the spin), so a relative difference (once printed as -100.00 %) has
+    rtol, ~1e-15 of the spin), so a relative difference (a naive ratio gives -100 %) has
     no meaning: n/a."""
     from attitude_predictor.cli import main
 

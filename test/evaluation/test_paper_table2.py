@@ -155,3 +155,20 @@ def test_every_start_reaches_the_same_minimum(setup, scenario) -> None:  # type:
     for end in fit.starts:
         assert end.inertia == pytest.approx(scenario.inertia, abs=0.1)
         assert end.residual_rms_arcmin < RMS_BOUND
+
+
+
+def test_a_minimum_on_the_triangle_wall_has_infinite_stddev(
+        setup, monkeypatch: pytest.MonkeyPatch) -> None:  # type: ignore[no-untyped-def]
+    """A wrong convention's fit can end on the triangle-inequality wall (Ix = Iy + Iz),
+    where the central-difference Jacobian steps outside the physical bodies: the 1-sigma
+    is infinite, not an InertiaError."""
+    wall = (1000.0, 600.0, 400.0)
+
+    def on_the_wall(start, **_kwargs):  # type: ignore[no-untyped-def]
+        return t2.StartResult(start=tuple(start), inertia=wall, residual_rms_arcmin=30.0,
+                              evaluations=1, seconds=0.0)
+
+    monkeypatch.setattr(t2, "_fit_one", on_the_wall)
+    fit = t2.fit_inertia(setup=setup, starts=[(900.0, 600.0, 400.0)])
+    assert fit.inertia == wall and all(math.isinf(v) for v in fit.stddev)
