@@ -288,7 +288,10 @@ def fit_inertia(*, setup: HipparcosSetup, starts: Sequence[Sequence[float]] | No
     best = min(ends, key=lambda e: e.residual_rms_arcmin)
     try:
         jac = _jacobian(best.inertia, setup=setup, method=method, conventions=conventions)
-        sd = np.sqrt(np.diag(np.linalg.inv(jac.T @ jac))) * ROUNDING_RMS_ARCMIN
+        variance = np.diag(np.linalg.inv(jac.T @ jac))
+        if not np.all(np.isfinite(variance) & (variance > 0)):  # numerically singular
+            raise np.linalg.LinAlgError("J^T J is not positive definite")
+        sd = np.sqrt(variance) * ROUNDING_RMS_ARCMIN
     except (np.linalg.LinAlgError, InertiaError):
         # singular, or a minimum on the triangle-inequality wall (a wrong convention's
         # fit): no finite 1-sigma
@@ -398,7 +401,7 @@ def table2_json(result: Table2) -> dict[str, object]:
 def convention_residuals(*, setup: HipparcosSetup, method: Method = "numerical",
                          starts: Sequence[Sequence[float]] | None = None
                          ) -> list[tuple[Conventions, InertiaFit]]:
-    """The best fit under each combination of the three conventions (8 + 4 fits)."""
+    """The best fit under each combination of the three conventions (3 x 2 x 2 = 12 fits)."""
     out = []
     for euler in ("hamilton", "conjugate", "scalar_last"):
         for scan in (1, -1):
