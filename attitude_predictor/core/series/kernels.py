@@ -14,7 +14,7 @@ state is a batch of one, so there is one path):
   variables turned into rates and a unit quaternion (eqs. 5, 30). The points go in
   blocks, every step a loop over a block's points that the compiler vectorises (cos and
   sin included: :func:`_sincos`);
-- :func:`zeroth_order_transverse`: the validity measure of eq. (17);
+- :func:`max_zeroth_order_transverse`: the validity measure of eq. (17);
 - :func:`body_frame`: paper-frame states to the user's body frame, with Euler's
   equations for the angular acceleration.
 
@@ -55,7 +55,6 @@ __all__ = [
     "ROW_SPIN",
     "ROW_STATE",
     "Plan",
-    "basis",
     "body_frame",
     "check_times",
     "evaluate",
@@ -63,7 +62,6 @@ __all__ = [
     "pack_frame",
     "pack_plan",
     "rectify",
-    "zeroth_order_transverse",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -159,17 +157,6 @@ def _unpack(ints: IntArray) -> tuple[IntArray, IntArray, IntArray, IntArray, Int
     return time_table, state_table, counts, support, exponents, indptr, columns
 
 
-@_inline
-def _fill(out: ComplexArray, low: int, base: complex) -> None:
-    """``out[j] = base**(low + j)`` for ``low <= 0`` (``|base| = 1``: inverse = conjugate)."""
-    out[-low] = 1.0
-    for j in range(-low + 1, out.shape[0]):
-        out[j] = out[j - 1] * base
-    inverse = base.conjugate()
-    for j in range(-low - 1, -1, -1):
-        out[j] = out[j + 1] * inverse
-
-
 # cos and sin by Cody-Waite reduction modulo pi/4 and the Cephes polynomials (about 1 ulp
 # for |x| < _SINCOS_LIMIT; libm beyond): a loop of them vectorises, unlike libm calls.
 _PI4_1, _PI4_2, _PI4_3 = 7.85398125648498535156e-1, 3.77489470793079817668e-8, \
@@ -221,21 +208,6 @@ def _sincos_block(x: FloatArray, scale: float, cos_out: FloatArray, sin_out: Flo
 def _span(row: IntArray) -> tuple[int, int]:
     """``(low, high)`` of an exponent row, widened to include 0."""
     return min(0, row.min()), max(0, row.max())
-
-
-@_jit
-def basis(tau: FloatArray, w: float, table: IntArray, out: ComplexArray) -> None:
-    """``out[i, k] = tau[i]**n_k exp(i (a_k + b_k w) tau[i])`` for a table ``(3, n)``."""
-    a_low, a_high = _span(table[1])
-    b_low, b_high = _span(table[2])
-    e1 = np.empty(a_high - a_low + 1, dtype=np.complex128)  # exp(i tau)**a
-    e2 = np.empty(b_high - b_low + 1, dtype=np.complex128)  # exp(i w tau)**b
-    for i in range(tau.shape[0]):
-        x = tau[i]
-        _fill(e1, a_low, complex(math.cos(x), math.sin(x)))
-        _fill(e2, b_low, complex(math.cos(w * x), math.sin(w * x)))
-        for k in range(table.shape[1]):
-            out[i, k] = x ** table[0, k] * e1[table[1, k] - a_low] * e2[table[2, k] - b_low]
 
 
 @_jit
@@ -469,25 +441,10 @@ def evaluate(times: FloatArray, time_offset: float, angle_offset: float, angle_d
 
 
 @_jit
-def zeroth_order_transverse(tau: FloatArray, rows: ComplexArray, floats: FloatArray,
-                            out: FloatArray) -> None:
-    """``|w_transverse|`` (rad/s) of the zeroth-order circle, eq. (17), of ``M`` segments.
-
-    ``tau`` is ``(1, N)`` (shared) or ``(M, N)``; writes ``out (M, N)``.
-    """
-    sign = floats[_SIGN]
-    shared = tau.shape[0] == 1
-    er, ei = np.empty(tau.shape[1]), np.empty(tau.shape[1])
-    for m in range(rows.shape[0]):
-        _sincos_block(tau[0 if shared else m], sign, er, ei, tau.shape[1])
-        _transverse(rows, m, floats, er, ei, out[m], tau.shape[1])
-
-
-@_jit
 def max_zeroth_order_transverse(tau_max: float, samples: int, rows: ComplexArray,
                                 floats: FloatArray, out: FloatArray) -> None:
-    """``out[m]``: the largest :func:`zeroth_order_transverse` of segment ``m`` on the grid
-    ``numpy.linspace(0, tau_max, samples)`` (the same numbers: ``j * (tau_max / (samples -
+    """``out[m]``: the largest zeroth-order transverse rate (rad/s, eq. 17) of segment ``m``
+    on the grid ``numpy.linspace(0, tau_max, samples)`` (the same numbers: ``j * (tau_max / (samples -
     1))``, the last ``tau_max``); NaN if any is."""
     step = tau_max / (samples - 1) if samples > 1 else 0.0
     grid = np.empty(samples)

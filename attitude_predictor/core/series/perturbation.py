@@ -33,8 +33,10 @@ single state is a batch of one.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -51,6 +53,7 @@ __all__ = [
     "Segment",
     "SegmentBatch",
     "body_constants",
+    "compile_by_derivation",
     "compile_solution",
     "derive_series",
 ]
@@ -129,7 +132,25 @@ def derive_series(bc: BodyConstants, rate_order: int, attitude_order: int) -> di
     (orders 0..attitude_order). Orders are per eq. (15): a term of order n has
     perturbation degree n+1 in ``u`` and n in ``z``, ``t`` and the Euler parameters.
     """
-    s, w = bc.sign, bc.w
+    return _derive(bc.sign, bc.w, bc.kappa, bc.k, _factor(bc.w, bc.k), rate_order,
+                   attitude_order)
+
+
+def _factor(w: float, k: float) -> complex:
+    """``i w / sqrt k``, the factor of eq. (36) in ``p = rho + sigma``, ``q = rho - sigma``."""
+    return 1j * w / math.sqrt(k)
+
+
+def _number(value: Any) -> ep.Poly:
+    """A body number as a coefficient (a float, or a traced number: see ``tape``)."""
+    return {(0,) * len(ep.SYMBOLS): value}
+
+
+def _derive(s: int, w: Any, kappa: Any, k: Any, factor: Any, rate_order: int,
+            attitude_order: int) -> dict[str, ep.ExpPoly]:
+    """:func:`derive_series` for the sign ``s`` and the body numbers ``w``, ``kappa``,
+    ``k`` and ``factor`` (floats, or :class:`~attitude_predictor.core.series.tape.Traced`:
+    the same arithmetic either way)."""
     sym = _symbols()
     c, zeta = sym["c"], sym["zeta"]
     n_max = max(rate_order, attitude_order)
@@ -143,7 +164,7 @@ def derive_series(bc: BodyConstants, rate_order: int, attitude_order: int) -> di
         x = ep.scale(ep.add(u_total, ep.conj(u_total)), 0.5)
         y = ep.scale(ep.add(u_total, ep.scale(ep.conj(u_total), -1.0)), -0.5j)
         xy = ep.mul(ep.mul(x, y, n), inv_z, n)
-        z_rhs = ep.add(ep.mul(zeta, inv_z, n), ep.scale(xy, -bc.kappa))
+        z_rhs = ep.add(ep.mul(zeta, inv_z, n), ep.scale(xy, _number(-kappa)))
         z_n = ep.integrate0(ep.degree_part(z_rhs, n), w)  # eqs. (19), (21): z_n(0) = 0
         z_parts.append(z_n)
         excess = ep.add(excess, z_n)
@@ -166,9 +187,10 @@ def derive_series(bc: BodyConstants, rate_order: int, attitude_order: int) -> di
     y = ep.scale(ep.add(u_att, ep.scale(ep.conj(u_att), -1.0)), -0.5j)
     inv_z_att = _inverse(ep.add(*z_parts[1:attitude_order]) if attitude_order > 1 else {},
                          max(attitude_order - 1, 0))
-    factor = 1j * w / math.sqrt(bc.k)
-    g_minus = ep.scale(ep.mul(inv_z_att, ep.add(ep.scale(x, bc.k), ep.scale(y, -1j))), factor)
-    g_plus = ep.scale(ep.mul(inv_z_att, ep.add(ep.scale(x, bc.k), ep.scale(y, 1j))), factor)
+    g_minus = ep.scale(ep.mul(inv_z_att, ep.add(ep.scale(x, _number(k)), ep.scale(y, -1j))),
+                       _number(factor))
+    g_plus = ep.scale(ep.mul(inv_z_att, ep.add(ep.scale(x, _number(k)), ep.scale(y, 1j))),
+                      _number(factor))
     a, b = sym["A"][(0, 0, 0)], sym["B"][(0, 0, 0)]
     p_total: ep.ExpPoly = {(0, 0, 1): ep.poly_combine(a, b, 1.0)}  # eq. (37)
     q_total: ep.ExpPoly = {(0, 0, -1): ep.poly_combine(a, b, -1.0)}
@@ -181,45 +203,20 @@ def derive_series(bc: BodyConstants, rate_order: int, attitude_order: int) -> di
     return series
 
 
-@dataclass(frozen=True)
-class _Group:
-    """Outputs sharing one basis tau**n exp(i f tau): coefficients = matrix @ monomials.
-
-    ``f = a + b w``; ``table`` holds the integer rows ``n``, ``a``, ``b``, from which the
-    compiled loops build the basis with two complex exponentials per point.
-    """
-
-    powers: NDArray[np.int64]  # (n_basis,)
-    frequencies: FloatArray  # (n_basis,)
-    matrix: ComplexArray  # (n_out * n_basis, n_mono)
-    n_out: int
-    table: NDArray[np.int64]  # (3, n_basis): n, a, b
-    w: float
-
-    def basis(self, tau: FloatArray) -> ComplexArray:
-        """``(N, n_basis)``: every basis function at every tau."""
-        grid = np.ascontiguousarray(tau, dtype=np.float64).reshape(-1)
-        out = np.empty((len(grid), self.table.shape[1]), dtype=np.complex128)
-        kernels.basis(grid, self.w, self.table, out)
-        return out
-
-
-def _group(series: list[ep.ExpPoly], monomials: dict[ep.Monomial, int], w: float) -> _Group:
+def _group(series: list[ep.ExpPoly], monomials: dict[ep.Monomial, int],
+           coefficient: Callable[[Any], complex]) -> tuple[NDArray[np.int64], ComplexArray]:
+    """Outputs sharing one basis ``tau**n exp(i (a + b w) tau)``: the basis table ``(3,
+    n_basis)`` (rows ``n``, ``a``, ``b``) and the matrix ``(n_out * n_basis, n_mono)``
+    from monomials to coefficients."""
     keys = sorted({k for e in series for k in e})
     index = {k: i for i, k in enumerate(keys)}
     matrix = np.zeros((len(series), len(keys), len(monomials)), dtype=np.complex128)
     for o, e in enumerate(series):
         for k, poly in e.items():
             for m, v in poly.items():
-                matrix[o, index[k], monomials[m]] += v
-    return _Group(
-        powers=np.array([k[0] for k in keys], dtype=np.int64),
-        frequencies=np.array([k[1] + k[2] * w for k in keys], dtype=np.float64),
-        matrix=matrix.reshape(len(series) * len(keys), len(monomials)),
-        n_out=len(series),
-        table=np.array(keys, dtype=np.int64).reshape(len(keys), 3).T.copy(),
-        w=w,
-    )
+                matrix[o, index[k], monomials[m]] += coefficient(v)
+    table = np.array(keys, dtype=np.int64).reshape(len(keys), 3).T.copy()
+    return table, matrix.reshape(len(series) * len(keys), len(monomials))
 
 
 def _rows(values: ArrayLike, width: int, count: int, name: str) -> FloatArray:
@@ -241,9 +238,7 @@ class CompiledSolution:
     rate_order: int
     attitude_order: int
     exponents: NDArray[np.int64]  # (n_mono, n_symbols)
-    state_group: _Group  # u, z, rho, sigma
-    time_group: _Group  # T, dT
-    plan: kernels.Plan  # all of the above, packed for the compiled loops
+    plan: kernels.Plan  # basis tables, monomial-to-coefficient matrix, body constants
 
     def rectify(self, omega: FloatArray, quaternion: FloatArray, torque: FloatArray) -> Segment:
         """Coefficients for a state in the paper frame (``omega[2] > 0``; q as x, y, z, w)."""
@@ -329,10 +324,6 @@ class Segment:
         """2 pi / (K Omega), s (tau = 2 pi is one nutation period, eq. 17)."""
         return 2.0 * math.pi / (self.solution.constants.big_k * self.spin)
 
-    def tau(self, t: FloatArray) -> FloatArray:
-        """Invert t(tau) by Newton iteration on the truncated series, eqs. (28)-(29)."""
-        return self.evaluate(t)[2]
-
     def evaluate(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Rates (N, 3), unit quaternions (N, 4; x y z w) and tau (N,) at times t after epoch.
 
@@ -357,16 +348,9 @@ class Segment:
         kernels.evaluate(times[None], time_offset, angle_offset, divisor, self._row(),
                          plan.ints, plan.floats, out[None])
 
-    def zeroth_order_transverse(self, tau: FloatArray) -> FloatArray:
-        """Magnitude of the zeroth-order transverse rate (rad/s) at tau, eq. (17)."""
-        grid = np.ascontiguousarray(tau, dtype=np.float64)
-        out = np.empty(grid.shape)
-        kernels.zeroth_order_transverse(grid.reshape(1, -1), self._row(),
-                                        self.solution.plan.floats, out.reshape(1, -1))
-        return out
-
     def max_zeroth_order_transverse(self, tau_max: float, samples: int) -> float:
-        """The largest :meth:`zeroth_order_transverse` on ``linspace(0, tau_max, samples)``."""
+        """The largest zeroth-order transverse rate (rad/s, eq. 17) on ``linspace(0, tau_max,
+        samples)``."""
         out = np.empty(1)
         kernels.max_zeroth_order_transverse(tau_max, samples, self._row(),
                                             self.solution.plan.floats, out)
@@ -445,10 +429,7 @@ class SegmentBatch:
         return times
 
 
-@lru_cache(maxsize=64)
-def compile_solution(ix: float, iy: float, iz: float, rate_order: int,
-                     attitude_order: int) -> CompiledSolution:
-    """Derive and compile the series for a body (paper-frame moments) and orders (cached)."""
+def _check_orders(rate_order: int, attitude_order: int) -> None:
     # Orders above the public ones are compiled for the truncation-error estimate (rates
     # two above: without axial torque every odd order of the rates vanishes).
     if rate_order not in range(MAX_RATE_ORDER + 3):
@@ -456,26 +437,54 @@ def compile_solution(ix: float, iy: float, iz: float, rate_order: int,
     if attitude_order not in range(MAX_ATTITUDE_ORDER + 2):
         raise ValueError(
             f"attitude_order must be 0..{MAX_ATTITUDE_ORDER + 1}, got {attitude_order}")
-    bc = body_constants(ix, iy, iz)
-    series = derive_series(bc, rate_order, attitude_order)
+
+
+def _constants(bc: BodyConstants) -> FloatArray:
+    """The plan's ``floats`` (layout: :mod:`attitude_predictor.core.series.kernels`)."""
+    return np.array([bc.big_k, bc.k, bc.w, bc.sign, bc.ix, bc.iy, bc.iz])
+
+
+def _pack(series: dict[str, ep.ExpPoly], constants: FloatArray,
+          coefficient: Callable[[Any], complex]) -> tuple[NDArray[np.int64], kernels.Plan]:
+    """The monomial exponents and the plan of a derived series; each matrix entry is
+    ``coefficient(c)`` of the series coefficient ``c``."""
     monomials: dict[ep.Monomial, int] = {}
     for e in series.values():
         for poly in e.values():
             for m in poly:
                 monomials.setdefault(m, len(monomials))
     exponents = np.array(list(monomials), dtype=np.int64).reshape(len(monomials), len(ep.SYMBOLS))
-    state = _group([series[k] for k in ("u", "z", "rho", "sigma")], monomials, bc.w)
-    time = _group([series["T"], series["dT"]], monomials, bc.w)
-    return CompiledSolution(
-        constants=bc,
-        rate_order=rate_order,
-        attitude_order=attitude_order,
-        exponents=exponents,
-        state_group=state,
-        time_group=time,
-        plan=kernels.pack_plan(
-            time_table=time.table, state_table=state.table, time_matrix=time.matrix,
-            state_matrix=state.matrix, exponents=exponents,
-            constants=np.array([bc.big_k, bc.k, bc.w, bc.sign, bc.ix, bc.iy, bc.iz]),
-            newton_iterations=_NEWTON_ITERATIONS),
-    )
+    state_table, state_matrix = _group([series[k] for k in ("u", "z", "rho", "sigma")],
+                                       monomials, coefficient)
+    time_table, time_matrix = _group([series["T"], series["dT"]], monomials, coefficient)
+    return exponents, kernels.pack_plan(
+        time_table=time_table, state_table=state_table, time_matrix=time_matrix,
+        state_matrix=state_matrix, exponents=exponents, constants=constants,
+        newton_iterations=_NEWTON_ITERATIONS)
+
+
+def compile_by_derivation(ix: float, iy: float, iz: float, rate_order: int,
+                          attitude_order: int) -> CompiledSolution:
+    """Derive the series for this body with numbers and compile it (not cached): the
+    readable path, the oracle of :func:`compile_solution`."""
+    _check_orders(rate_order, attitude_order)
+    bc = body_constants(ix, iy, iz)
+    exponents, plan = _pack(derive_series(bc, rate_order, attitude_order), _constants(bc),
+                            complex)
+    return CompiledSolution(constants=bc, rate_order=rate_order,
+                            attitude_order=attitude_order, exponents=exponents, plan=plan)
+
+
+@lru_cache(maxsize=256)
+def compile_solution(ix: float, iy: float, iz: float, rate_order: int,
+                     attitude_order: int) -> CompiledSolution:
+    """The compiled series for a body (paper-frame moments) and orders (cached).
+
+    The same numbers as :func:`compile_by_derivation`, from the derivation's recorded
+    arithmetic (:mod:`attitude_predictor.core.series.structure`): microseconds for a new
+    body once the structure of its orders, sign and resonance class is known.
+    """
+    from attitude_predictor.core.series import structure  # (it builds on this module)
+
+    _check_orders(rate_order, attitude_order)
+    return structure.fill([body_constants(ix, iy, iz)], rate_order, attitude_order)[0]
