@@ -444,8 +444,8 @@ def evaluate(times: FloatArray, time_offset: float, angle_offset: float, angle_d
 def max_zeroth_order_transverse(tau_max: float, samples: int, rows: ComplexArray,
                                 floats: FloatArray, out: FloatArray) -> None:
     """``out[m]``: the largest zeroth-order transverse rate (rad/s, eq. 17) of segment ``m``
-    on the grid ``numpy.linspace(0, tau_max, samples)`` (the same numbers: ``j * (tau_max / (samples -
-    1))``, the last ``tau_max``); NaN if any is."""
+    on the grid ``numpy.linspace(0, tau_max, samples)`` (the same numbers: ``j * (tau_max /
+    (samples - 1))``, the last ``tau_max``); NaN if any is."""
     step = tau_max / (samples - 1) if samples > 1 else 0.0
     grid = np.empty(samples)
     for j in range(samples):
