@@ -32,7 +32,7 @@ from attitude_predictor.core.rigid_body import (
     PaperFrame,
     RigidBody,
 )
-from attitude_predictor.core.series import kernels
+from attitude_predictor.core.series import chain, kernels
 from attitude_predictor.core.series.perturbation import (
     MAX_ATTITUDE_ORDER,
     MAX_RATE_ORDER,
@@ -61,6 +61,7 @@ TorqueSchedule = list[tuple[float, FloatArray]]
 MIN_NUTATION_RATIO = 0.01
 _EPS_SAMPLES = 65
 _MAX_SEGMENTS = 1_000_000
+_LOG_ROWS = 256  # segments per compiled call
 
 
 @dataclass(frozen=True)
@@ -361,7 +362,11 @@ class Propagator:
         t: FloatArray,
     ) -> tuple[FloatArray, list[SegmentReport], FloatArray | None]:
         """Paper-frame states ``(N, 8)``: rates, quaternion, spin angle; the segments; and
-        the error estimate ``(N, 2)`` (rates rad/s, attitude rad) or None."""
+        the error estimate ``(N, 2)`` (rates rad/s, attitude rad) or None.
+
+        Each constant-torque piece is one compiled call (:func:`chain.run`) over its
+        perturbation segments; a segment outside validity is integrated numerically to
+        the end of its piece."""
         n = len(t)
         paper = np.empty((n, 8))
         higher = self._higher(compiled) if self.error_estimate else None
@@ -370,71 +375,66 @@ class Propagator:
         t_end = float(t[-1])
         segments: list[SegmentReport] = []
         budget = self.max_steps
-        start, angle, piece, lower = 0.0, 0.0, 0, 0
+        state = np.empty(8)
+        state[:3], state[3:7], state[7] = w, q, 0.0
+        progress = np.zeros(5)
+        interval = math.nan if self.rectify_interval is None else self.rectify_interval
+        log = np.empty((_LOG_ROWS, 4))
+        piece = 0
         while True:
+            start = float(progress[0])
             while piece + 1 < len(schedule) and schedule[piece + 1][0] <= start:
                 piece += 1
             torque = schedule[piece][1]
             piece_end = schedule[piece + 1][0] if piece + 1 < len(schedule) else math.inf
             limit = min(piece_end, t_end)
-            segment = None
             eps = axial = math.inf
-            stop = limit
-            if compiled is not None and w[2] > 0.0 and (
-                    compiled.constants.big_k >= MIN_NUTATION_RATIO):
-                segment = compiled.rectify(w, q, torque)
-                interval = (segment.nutation_period if self.rectify_interval is None
-                            else self.rectify_interval)
-                stop = min(start + interval, limit)
-                tau_end = compiled.constants.big_k * segment.spin * (stop - start)
-                eps = segment.max_zeroth_order_transverse(
-                    min(tau_end, 2.0 * math.pi), _EPS_SAMPLES) / segment.spin
-                # The axial torque's relative spin change over the segment, |Tz| dt/(Iz Omega)
-                # = |zeta| tau_end of eqs. (11), (20): the other small quantity of the
-                # expansion; eps (transverse) does not see it.
-                axial = abs(float(torque[2])) * (stop - start) / (
-                    compiled.constants.iz * segment.spin)
-                if not (eps <= self.eps_max and axial <= self.eps_max and segment.finite):
-                    segment, stop = None, limit
-            final = stop >= t_end
-            # rows [lower, upper) lie in [start, stop) (the last segment: [start, stop])
-            upper = n if final else int(np.searchsorted(t, stop, side="left"))
+            if compiled is not None:
+                plan = compiled.plan
+                h_plan = plan if higher is None else higher.plan
+                done = chain.run(t, t_end, limit, interval, self.eps_max, MIN_NUTATION_RATIO,
+                                 _EPS_SAMPLES, torque, plan.ints, plan.floats, plan.values,
+                                 h_plan.ints, h_plan.floats, h_plan.values, higher is not None,
+                                 state, progress, paper,
+                                 paper[:, :2] if estimate is None else estimate, inherited,
+                                 log)
+                segments.extend(SegmentReport(start=a, end=b, method="perturbation", eps=e,
+                                              axial_spin_change=x)
+                                for a, b, e, x in log[:done].tolist())
+                self._check_segments(segments)
+                status = int(progress[2])
+                if status == chain.DONE:
+                    return paper, segments, estimate
+                if status != chain.INVALID:
+                    continue
+                eps, axial = float(progress[3]), float(progress[4])
+            start, lower = float(progress[0]), int(progress[1])
+            # numerical: rows [lower, upper) lie in [start, limit) (the last: [start, limit])
+            final = limit >= t_end
+            upper = n if final else int(np.searchsorted(t, limit, side="left"))
             rows = paper[lower:upper]
-            if segment is not None:
-                start_w, start_q = w, q
-                segment.evaluate_into(t[lower:upper], rows, time_offset=start,
-                                      spin_angle_offset=angle)
-                end = np.empty((1, 8))
-                if not final or estimate is not None:
-                    segment.evaluate_into(np.array([stop]), end, time_offset=start,
-                                          spin_angle_offset=angle)
-                if estimate is not None and higher is not None:
-                    inherited = self._estimate(higher, start_w, start_q, torque, start,
-                                               t[lower:upper], rows, stop, end,
-                                               estimate[lower:upper], inherited)
-                if not final:
-                    w, q, angle = end[0, :3], end[0, 3:7], float(end[0, 7])
-                method: Method = "perturbation"
-            else:
-                local = np.append(t[lower:upper] - start, stop - start)
-                sol = reference.integrate_segment(np.diag(frame.moments), w, q, torque,
-                                                  stop - start, local, max_steps=budget)
-                budget -= sol.steps
-                rows[:, :3], rows[:, 3:7] = sol.omega[:-1], sol.quaternion[:-1]
-                rows[:, 7] = angle + sol.rate_integral[:-1, 2]
-                w, q = sol.omega[-1], sol.quaternion[-1]
-                angle += float(sol.rate_integral[-1, 2])
-                if estimate is not None:
-                    estimate[lower:upper] = inherited  # the reference adds ~rtol only
-                method = "numerical"
-            segments.append(SegmentReport(start=start, end=stop, method=method, eps=eps,
+            local = np.append(t[lower:upper] - start, limit - start)
+            sol = reference.integrate_segment(np.diag(frame.moments), state[:3], state[3:7],
+                                              torque, limit - start, local, max_steps=budget)
+            budget -= sol.steps
+            rows[:, :3], rows[:, 3:7] = sol.omega[:-1], sol.quaternion[:-1]
+            rows[:, 7] = state[7] + sol.rate_integral[:-1, 2]
+            state[:3], state[3:7] = sol.omega[-1], sol.quaternion[-1]
+            state[7] += float(sol.rate_integral[-1, 2])
+            if estimate is not None:
+                estimate[lower:upper] = inherited  # the reference adds ~rtol only
+            segments.append(SegmentReport(start=start, end=limit, method="numerical", eps=eps,
                                           axial_spin_change=axial))
-            if len(segments) > _MAX_SEGMENTS:
-                raise ValueError(f"propagation needs more than {_MAX_SEGMENTS} segments: "
-                                 "horizon too long for the rectify_interval")
-            start, lower = stop, upper
+            self._check_segments(segments)
+            progress[0], progress[1] = limit, upper
             if final:
                 return paper, segments, estimate
+
+    @staticmethod
+    def _check_segments(segments: list[SegmentReport]) -> None:
+        if len(segments) > _MAX_SEGMENTS:
+            raise ValueError(f"propagation needs more than {_MAX_SEGMENTS} segments: "
+                             "horizon too long for the rectify_interval")
 
     def _higher(self, compiled: CompiledSolution | None) -> CompiledSolution | None:
         """The estimate's reference: two orders higher in rates (with no axial torque the
@@ -445,23 +445,6 @@ class Propagator:
         bc = compiled.constants
         return compile_solution(bc.ix, bc.iy, bc.iz, compiled.rate_order + 2,
                                 compiled.attitude_order + 1)
-
-    @staticmethod
-    def _estimate(higher: CompiledSolution, w: FloatArray, q: FloatArray, torque: FloatArray,
-                  start: float, times: FloatArray, rows: FloatArray, stop: float,
-                  end: FloatArray, out: FloatArray, inherited: FloatArray) -> FloatArray:
-        """Fill ``out`` (rows, 2) with the estimate on one segment; return it at the end."""
-        segment = higher.rectify(w, q, torque)
-        both = np.empty((len(times) + 1, 8))
-        segment.evaluate_into(np.ascontiguousarray(np.append(times, stop)), both,
-                              time_offset=start)
-        lower_order = np.vstack([rows[:, :7], end[:, :7]])
-        local = np.column_stack([
-            np.linalg.norm(both[:, :3] - lower_order[:, :3], axis=1),
-            quat.angle_between(both[:, 3:7], lower_order[:, 3:7]),
-        ])
-        out[:] = inherited + local[:-1]
-        return np.asarray(inherited + local[-1], dtype=np.float64)
 
     def _numerical(self, entry: _Frame, w0: FloatArray, q0: FloatArray,
                    schedule: TorqueSchedule, t: FloatArray,

@@ -10,7 +10,11 @@ All functions accept a single quaternion ``(4,)`` or a stack ``(..., 4)``.
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 import numpy as np
+from numba.extending import register_jitable
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
@@ -23,7 +27,9 @@ __all__ = [
     "from_rotation_vector",
     "multiply",
     "normalize",
+    "product",
     "rotate",
+    "rotation_angle",
     "slerp",
     "to_matrix",
 ]
@@ -75,21 +81,32 @@ def conjugate(q: ArrayLike) -> FloatArray:
     return arr
 
 
+@register_jitable(inline="always")
+def product(px: Any, py: Any, pz: Any, pw: Any, qx: Any, qy: Any, qz: Any,
+            qw: Any) -> tuple[Any, Any, Any, Any]:
+    """Hamilton product ``p (x) q`` by components (x, y, z, w): the one definition, for
+    numbers or arrays, in Python and in compiled loops."""
+    return (pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+            pw * qw - px * qx - py * qy - pz * qz)
+
+
+@register_jitable(inline="always")
+def rotation_angle(px: float, py: float, pz: float, pw: float, qx: float, qy: float,
+                   qz: float, qw: float) -> float:
+    """Rotation angle (rad, in [0, pi]) of ``p^-1 (x) q`` for unit ``p``, ``q`` (as
+    :func:`angle_between`)."""
+    dx, dy, dz, dw = product(-px, -py, -pz, pw, qx, qy, qz, qw)
+    return 2.0 * math.atan2(math.sqrt(dx * dx + dy * dy + dz * dz), abs(dw))
+
+
 def multiply(p: ArrayLike, q: ArrayLike) -> FloatArray:
     """Hamilton product ``p (x) q`` (apply ``q`` first, then ``p``)."""
     a = np.asarray(p, dtype=np.float64)
     b = np.asarray(q, dtype=np.float64)
-    px, py, pz, pw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    qx, qy, qz, qw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return np.stack(
-        [
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-            pw * qw - px * qx - py * qy - pz * qz,
-        ],
-        axis=-1,
-    )
+    return np.stack(product(a[..., 0], a[..., 1], a[..., 2], a[..., 3],
+                            b[..., 0], b[..., 1], b[..., 2], b[..., 3]), axis=-1)
 
 
 def to_matrix(q: ArrayLike) -> FloatArray:

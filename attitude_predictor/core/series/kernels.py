@@ -48,6 +48,8 @@ import numpy as np
 from numba.extending import register_jitable
 from numpy.typing import NDArray
 
+from attitude_predictor.core.quaternion import product
+
 __all__ = [
     "NEWTON_TOLERANCE",
     "ROW_CENTRE",
@@ -528,10 +530,7 @@ def body_frame(paper: FloatArray, times: FloatArray, starts: FloatArray, torques
             omega[i, r] = frame[3 * r] * wx + frame[3 * r + 1] * wy + frame[3 * r + 2] * wz
             acceleration[i, r] = frame[3 * r] * ax + frame[3 * r + 1] * ay + frame[3 * r + 2] * az
         px, py, pz, pw = paper[i, 3], paper[i, 4], paper[i, 5], paper[i, 6]
-        qx = pw * cx + px * cw + py * cz - pz * cy  # q_body = q_paper (x) conj(frame)
-        qy = pw * cy - px * cz + py * cw + pz * cx
-        qz = pw * cz + px * cy - py * cx + pz * cw
-        qw = pw * cw - px * cx - py * cy - pz * cz
+        qx, qy, qz, qw = product(px, py, pz, pw, cx, cy, cz, cw)  # q_paper (x) conj(frame)
         norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
         ok = ok and norm > 0.0 and math.isfinite(norm)
         quaternion[i, 0] = qx / norm
