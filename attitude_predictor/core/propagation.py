@@ -342,7 +342,19 @@ class Propagator:
         if index is None:
             magnitudes = [abs(v) for v in principal]
             index = magnitudes.index(max(magnitudes))
-        positive = principal[index] >= 0.0
+        return self._frame_entry(index, principal[index] >= 0.0)
+
+    def _frame_keys(self, w0: FloatArray) -> NDArray[np.int64]:
+        """``(N, 2)``: :meth:`_frame`'s spin index and sign (1: positive) of states
+        ``(N, 3)``."""
+        principal = w0 @ self.body.axes
+        index = (np.full(len(w0), self._fixed_spin_index, dtype=np.int64)
+                 if self._fixed_spin_index is not None
+                 else np.argmax(np.abs(principal), axis=1))
+        positive = principal[np.arange(len(w0)), index] >= 0.0
+        return np.column_stack([index, positive.astype(np.int64)])
+
+    def _frame_entry(self, index: int, positive: bool) -> _Frame:
         key = (index, positive, self.method, self.rate_order, self.attitude_order)
         entry = self._frames.get(key)
         if entry is None:
@@ -536,15 +548,24 @@ def propagate(
     return _propagator(inertia, settings).propagate(omega0, q0, torque, times)
 
 
+# The settings of propagate() (and of propagate_batch), with their defaults above.
+SETTING_NAMES = ("method", "rate_order", "attitude_order", "rectify_interval", "spin_axis",
+                 "eps_max")
+
+
+_DEFAULTS: dict[str, Any] = {"method": "perturbation", "rate_order": 2, "attitude_order": 2,
+                             "rectify_interval": None, "spin_axis": None, "eps_max": 0.2}
 _PROPAGATORS: OrderedDict[tuple[object, ...], Propagator] = OrderedDict()
 _PROPAGATORS_KEPT = 32
 _PROPAGATORS_LOCK = threading.Lock()
 
 
-def _propagator(inertia: ArrayLike, settings: dict[str, Any]) -> Propagator:
+def _propagator(inertia: ArrayLike, given: dict[str, Any]) -> Propagator:
     """A :class:`Propagator` for these arguments: the last few are kept (building one,
     and its frames, costs more than a propagation). Keyed by value and type, so that
-    anything the constructor would refuse is refused again."""
+    anything the constructor would refuse is refused again. Settings not given take
+    :func:`propagate`'s defaults."""
+    settings = {**_DEFAULTS, **given}
     try:
         tensor = np.asarray(inertia, dtype=np.float64)
         key: tuple[object, ...] | None = (tensor.shape, tensor.tobytes(), *(

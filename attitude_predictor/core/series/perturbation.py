@@ -33,9 +33,10 @@ single state is a batch of one.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -55,6 +56,7 @@ __all__ = [
     "body_constants",
     "compile_by_derivation",
     "compile_solution",
+    "compile_solutions",
     "derive_series",
 ]
 
@@ -475,16 +477,44 @@ def compile_by_derivation(ix: float, iy: float, iz: float, rate_order: int,
                             attitude_order=attitude_order, exponents=exponents, plan=plan)
 
 
-@lru_cache(maxsize=256)
+_SOLUTIONS: OrderedDict[tuple[float, float, float, int, int], CompiledSolution] = OrderedDict()
+_SOLUTIONS_KEPT = 1024
+_SOLUTIONS_LOCK = threading.Lock()
+
+
 def compile_solution(ix: float, iy: float, iz: float, rate_order: int,
                      attitude_order: int) -> CompiledSolution:
-    """The compiled series for a body (paper-frame moments) and orders (cached).
+    """The compiled series for a body (paper-frame moments) and orders (the last
+    ``1024`` kept).
 
     The same numbers as :func:`compile_by_derivation`, from the derivation's recorded
     arithmetic (:mod:`attitude_predictor.core.series.structure`): microseconds for a new
     body once the structure of its orders, sign and resonance class is known.
     """
+    return compile_solutions([(ix, iy, iz)], rate_order, attitude_order)[0]
+
+
+def compile_solutions(moments: Sequence[tuple[float, float, float]], rate_order: int,
+                      attitude_order: int) -> list[CompiledSolution]:
+    """:func:`compile_solution` for many bodies, the new ones filled together."""
     from attitude_predictor.core.series import structure  # (it builds on this module)
 
     _check_orders(rate_order, attitude_order)
-    return structure.fill([body_constants(ix, iy, iz)], rate_order, attitude_order)[0]
+    keys = [(float(ix), float(iy), float(iz), rate_order, attitude_order)
+            for ix, iy, iz in moments]
+    with _SOLUTIONS_LOCK:
+        found = [_SOLUTIONS.get(key) for key in keys]
+    missing = [i for i, f in enumerate(found) if f is None]
+    if missing:
+        constants = [body_constants(*keys[i][:3]) for i in missing]
+        for i, solution in zip(missing, structure.fill(constants, rate_order, attitude_order),
+                               strict=True):
+            found[i] = solution
+    solutions = [f for f in found if f is not None]
+    with _SOLUTIONS_LOCK:
+        for key, solution in zip(keys, solutions, strict=True):
+            _SOLUTIONS[key] = solution
+            _SOLUTIONS.move_to_end(key)
+        while len(_SOLUTIONS) > _SOLUTIONS_KEPT:
+            _SOLUTIONS.popitem(last=False)
+    return solutions

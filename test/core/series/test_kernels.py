@@ -93,7 +93,7 @@ def test_recorded_fill_equals_the_derivation_for_random_bodies(body: str) -> Non
         if iy < ix or (iz - iy) * (iz - ix) <= 0.0:
             continue
         for order in ((2, 2), (4, 3)):
-            fast = compile_solution.__wrapped__(ix, iy, iz, *order)
+            fast = compile_solution(ix, iy, iz, *order)
             slow = compile_by_derivation(ix, iy, iz, *order)
             omega, q, torque = _state(1.5)
             a = fast.rectify(omega, q, torque).evaluate(np.linspace(0.0, 30.0, 25))

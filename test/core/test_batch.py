@@ -1,0 +1,109 @@
+"""propagate_batch: every sample equals its own propagate(), fallbacks per sample.
+
+Both paths run the same compiled chain on the same numbers (the batch maps frames with
+array products instead of vector products), so a sample agrees with its single
+propagation to rounding; 1e-12 relative to the magnitude is the contract.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import attitude_predictor as ap
+
+RNG = np.random.default_rng(2126)
+TIMES = np.linspace(0.0, 40.0, 31)
+
+
+def _states(count: int, spin: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    w = np.column_stack([RNG.normal(0.0, 0.02 * spin, count), RNG.normal(0.0, 0.02 * spin, count),
+                         spin * RNG.uniform(0.9, 1.1, count)])
+    q = RNG.normal(size=(count, 4))
+    return w, q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def _assert_samples_equal(batch: ap.BatchResult, inertia: np.ndarray, omega0: np.ndarray,
+                          q0: np.ndarray, torque: object, **settings: object) -> None:
+    for i in range(len(omega0)):
+        single = ap.propagate(inertia[i] if inertia.ndim > 1 and len(inertia) == len(omega0)
+                              else inertia, omega0[i], q0[i],
+                              torque[i] if isinstance(torque, np.ndarray) and torque.ndim == 2
+                              else torque, batch.times, **settings)  # type: ignore[arg-type]
+        size = float(np.max(np.abs(single.omega)))
+        np.testing.assert_allclose(batch.omega[i], single.omega, rtol=0, atol=1e-12 * size)
+        np.testing.assert_allclose(batch.quaternion[i], single.quaternion, rtol=0, atol=1e-12)
+        assert single.rate_error_estimate is not None
+        assert single.attitude_error_estimate is not None
+        np.testing.assert_allclose(batch.rate_error_estimate[i], single.rate_error_estimate,
+                                   rtol=1e-12, atol=1e-15 * size)
+        np.testing.assert_allclose(batch.attitude_error_estimate[i],
+                                   single.attitude_error_estimate, rtol=1e-12, atol=1e-15)
+        assert batch.eps[i] == pytest.approx(single.eps, rel=1e-12)
+        assert batch.valid[i] == single.valid
+        assert batch.method_used[i] == single.method_used
+
+
+def test_shared_body_and_torque() -> None:
+    w, q = _states(40)
+    w[::7] *= -1.0  # both spin signs
+    torque = np.array([0.1, -0.05, 0.02])
+    batch = ap.propagate_batch((100.0, 120.0, 150.0), w, q, torque, TIMES)
+    assert batch.omega.shape == (40, 31, 3) and batch.quaternion.shape == (40, 31, 4)
+    assert batch.eps.shape == batch.valid.shape == batch.method_used.shape == (40,)
+    assert batch.rate_error_estimate.shape == batch.attitude_error_estimate.shape == (40, 31)
+    _assert_samples_equal(batch, np.array([100.0, 120.0, 150.0]), w, q, torque)
+
+
+def test_per_sample_inertia_torque_and_both_axes() -> None:
+    count = 24
+    w, q = _states(count)
+    inertia = np.column_stack([RNG.uniform(90, 110, count), RNG.uniform(115, 125, count),
+                               RNG.uniform(140, 160, count)])
+    inertia[1::2] = inertia[1::2][:, ::-1] * [1.0, 1.0, 0.6]  # minor-axis spinners (z least)
+    torque = RNG.normal(size=(count, 3)) * 0.05
+    batch = ap.propagate_batch(inertia, w, q, torque, TIMES, attitude_order=1)
+    _assert_samples_equal(batch, inertia, w, q, torque, attitude_order=1)
+
+
+def test_shared_schedule_and_fallback_per_sample() -> None:
+    w, q = _states(6)
+    w[2] = (0.5, 0.4, 1.0)  # eps far above eps_max: integrated numerically
+    schedule = [(0.0, (0.1, 0.0, 0.0)), (12.5, (0.0, 0.05, 0.02)), (30.0, (0.0, 0.0, 0.0))]
+    inertia = np.array([[100.0, 2.0, 0.0], [2.0, 120.0, 0.0], [0.0, 0.0, 150.0]])
+    batch = ap.propagate_batch(inertia, w, q, schedule, TIMES)
+    assert not batch.valid[2] and batch.method_used[2] != "perturbation"
+    assert batch.valid[[0, 1, 3, 4, 5]].all()
+    _assert_samples_equal(batch, inertia, w, q, schedule)
+
+
+def test_numerical_method_and_shared_q0() -> None:
+    w, _ = _states(3)
+    batch = ap.propagate_batch((100.0, 120.0, 150.0), w, (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0),
+                               TIMES[:5], method="numerical")
+    assert list(batch.method_used) == ["numerical"] * 3
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (3, 1))
+    _assert_samples_equal(batch, np.array([100.0, 120.0, 150.0]), w, q, (0.0, 0.0, 0.0),
+                          method="numerical")
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"omega0": np.zeros((2, 2))}, "omega0 must have shape"),
+    ({"q0": np.ones((2, 4))}, "q0 must be unit quaternions.*sample 0"),
+    ({"inertia": np.ones((3, 3, 3))}, "inertia must have shape"),
+    ({"times": [1.0, 0.5]}, "non-decreasing"),
+    ({"omega0": [[0.0, 0.0, 1.0], [0.0, math.nan, 1.0]]}, "omega0 must be finite; sample 1"),
+    ({"order": 3}, "unknown setting"),
+])
+def test_bad_input_names_the_argument(kwargs: dict[str, object], match: str) -> None:
+    args: dict[str, object] = {"inertia": (100.0, 120.0, 150.0),
+                               "omega0": [[0.0, 0.0, 1.0], [0.01, 0.0, 1.0]],
+                               "q0": (0.0, 0.0, 0.0, 1.0), "torque": (0.0, 0.0, 0.0),
+                               "times": [0.0, 1.0]}
+    settings = {k: v for k, v in kwargs.items() if k not in args}
+    args.update({k: v for k, v in kwargs.items() if k in args})
+    with pytest.raises(ValueError, match=match):
+        ap.propagate_batch(args.pop("inertia"), args.pop("omega0"), args.pop("q0"),  # type: ignore[arg-type]
+                           args.pop("torque"), args.pop("times"), **settings)  # type: ignore[arg-type]
