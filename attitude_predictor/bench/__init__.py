@@ -22,7 +22,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["FULL", "KEYS", "QUICK", "BenchConfig", "add_arguments", "run", "run_bench"]
+__all__ = ["FULL", "KEYS", "QUICK", "SECTIONS", "BenchConfig", "add_arguments", "run",
+           "run_bench"]
 
 KEYS = (
     "single_forecast_speedup_vs_dop853",
@@ -59,6 +60,17 @@ QUICK = BenchConfig(repeats=5, min_time=0.02, batch_states=2_000, batch_subsampl
                     node_runs=(("perturbation", 100.0, 1.0), ("perturbation", 1000.0, 2.0),
                                ("numerical", 100.0, 1.0), ("numerical", 1000.0, 1.0)),
                     order_variant=False)
+
+
+def _speed(config: BenchConfig) -> dict[str, Any]:
+    from attitude_predictor.bench import speed
+
+    return speed.speed_section(quick=config is QUICK)
+
+
+# Further sections: each a callable taking the config and returning JSON-ready figures
+# (``<key>`` floats and ``<key>_detail`` objects), merged into the results in order.
+SECTIONS: list[Callable[[BenchConfig], dict[str, Any]]] = [_speed]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -166,6 +178,14 @@ def run_bench(config: BenchConfig, *, log: Callable[[str], None] | None = None
             "to the middleware, forecasts of 101 points at forecast_rate 10 Hz",
             "environment": environment},
     }
+    for section in SECTIONS:
+        say(f"bench: {getattr(section, '__name__', 'section').strip('_')}")
+        results.update(section(config))
+    if "batch_points_per_s_propagate_batch" in results:  # the public batch API, one core
+        results["batch_points_per_s_detail"]["forecast_batch_points_per_s"] = results[
+            "batch_points_per_s"]
+        results["batch_points_per_s"] = results.pop("batch_points_per_s_propagate_batch")
+        results.pop("batch_points_per_s_propagate_batch_detail")
     return {key: _floats(value) for key, value in results.items()}
 
 
@@ -231,8 +251,10 @@ def _print_table(results: dict[str, Any], *, command: str) -> None:
               f"{c['dop853']['time']['median_s'] * 1e6:7.0f} {c['speedup_vs_dop853']:6.1f} "
               f"{c['rk4']['steps']:9d} {c['rk4']['median_s'] * 1e6:7.0f} "
               f"{c['speedup_vs_rk4']:6.1f}")
-    for key in KEYS:
-        print(f"{key:36s} {results[key]:.4g}")
+    for key in KEYS + tuple(k for k in results if k not in KEYS and not k.endswith("_detail")):
+        value = results[key]
+        print(f"{key:48s} {value:.4g}" if isinstance(value, (int, float)) else
+              f"{key:48s} {value}")
     growth = single["cost_growth"]
     print("points:  " + "  ".join(f"{r['points']}: {r['perturbation_s'] * 1e6:.0f} us "
                                    f"(x{r['speedup_vs_dop853']:.0f})" for r in growth["points"]))

@@ -1,0 +1,291 @@
+"""(e) Where users feel the speed: a new body, the default forecast, long horizons, the
+public batch API, the numerical fallback, against a compiled integrator.
+
+The compiled peer is what a performance-minded user writes: fixed-step fourth-order
+Runge-Kutta in numba with a scalar right-hand side (Euler's equations, eq. 2, and
+``q' = q (x) w / 2``), the steps landing on the output times (the largest step that
+is the output interval divided by an integer and matches the accuracy), the
+quaternion renormalised at each output. Matched accuracy: its largest attitude error
+over the outputs against the tight DOP853 reference is no larger than the
+perturbation solution's; DOP853 (scipy, plain numpy RHS) at the loosest matching rtol
+of :data:`common.DOP853_RTOLS`.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from typing import Any
+
+import numba
+import numpy as np
+
+from attitude_predictor.bench import common
+from attitude_predictor.core.batch import propagate_batch
+from attitude_predictor.core.propagation import Propagator, propagate
+
+__all__ = ["KEYS", "compiled_rk4", "compiled_rk4_batch", "speed_section"]
+
+KEYS = (
+    "new_body_ms",
+    "batch_new_body_us",
+    "single_forecast_speedup_vs_compiled_rk4",
+    "single_forecast_default_speedup_vs_compiled_rk4",
+    "single_forecast_default_speedup_vs_dop853",
+    "propagate_call_speedup_vs_dop853",
+    "long_horizon_speedup_vs_compiled_rk4",
+    "error_estimate_overhead",
+    "batch_points_per_s_all_cores",
+    "batch_speedup_vs_compiled_rk4",
+    "fallback_forecast_ms",
+)
+FloatArray = common.FloatArray
+
+
+@numba.njit(cache=True, inline="always")
+def _rhs(y: FloatArray, inertia: FloatArray, torque: FloatArray, out: FloatArray) -> None:
+    ix, iy, iz = inertia[0], inertia[1], inertia[2]
+    wx, wy, wz, qx, qy, qz, qw = y[0], y[1], y[2], y[3], y[4], y[5], y[6]
+    out[0] = (torque[0] - (iz - iy) * wy * wz) / ix
+    out[1] = (torque[1] - (ix - iz) * wz * wx) / iy
+    out[2] = (torque[2] - (iy - ix) * wx * wy) / iz
+    out[3] = 0.5 * (qw * wx + qy * wz - qz * wy)
+    out[4] = 0.5 * (qw * wy + qz * wx - qx * wz)
+    out[5] = 0.5 * (qw * wz + qx * wy - qy * wx)
+    out[6] = -0.5 * (qx * wx + qy * wy + qz * wz)
+
+
+@numba.njit(cache=True)
+def _rk4_one(inertia: FloatArray, torque: FloatArray, y0: FloatArray, t: FloatArray,
+             substeps: int, out: FloatArray) -> None:
+    y = y0.copy()
+    k1, k2, k3, k4, tmp = (np.empty(7), np.empty(7), np.empty(7), np.empty(7), np.empty(7))
+    out[0] = y
+    for n in range(1, t.shape[0]):
+        h = (t[n] - t[n - 1]) / substeps
+        for _ in range(substeps):
+            _rhs(y, inertia, torque, k1)
+            for j in range(7):
+                tmp[j] = y[j] + 0.5 * h * k1[j]
+            _rhs(tmp, inertia, torque, k2)
+            for j in range(7):
+                tmp[j] = y[j] + 0.5 * h * k2[j]
+            _rhs(tmp, inertia, torque, k3)
+            for j in range(7):
+                tmp[j] = y[j] + h * k3[j]
+            _rhs(tmp, inertia, torque, k4)
+            for j in range(7):
+                y[j] += (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        norm = math.sqrt(y[3] ** 2 + y[4] ** 2 + y[5] ** 2 + y[6] ** 2)
+        for j in range(3, 7):
+            y[j] /= norm
+        out[n] = y
+
+
+@numba.njit(cache=True)
+def compiled_rk4(inertia: FloatArray, torque: FloatArray, y0: FloatArray, t: FloatArray,
+                 substeps: int) -> FloatArray:
+    """States ``(N, 7)`` at ``t`` (``t[0] = 0``), ``substeps`` RK4 steps per interval."""
+    out = np.empty((t.shape[0], 7))
+    _rk4_one(inertia, torque, y0, t, substeps, out)
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def compiled_rk4_batch(inertia: FloatArray, torque: FloatArray, y0: FloatArray,
+                       t: FloatArray, substeps: int) -> FloatArray:
+    """:func:`compiled_rk4` for states ``(M, 7)`` in parallel: ``(M, N, 7)``."""
+    out = np.empty((y0.shape[0], t.shape[0], 7))
+    for m in numba.prange(y0.shape[0]):
+        _rk4_one(inertia, torque, y0[m], t, substeps, out[m])
+    return out
+
+
+def _matched_substeps(run: Any, q_true: FloatArray, target: float, limit: int = 1 << 16
+                      ) -> tuple[int, float]:
+    """The fewest substeps per output interval whose attitude error is <= target
+    (doubling, then bisection; the error falls with the step)."""
+    high = 1
+    while not common.attitude_error(q_true, run(high)[..., 3:]) <= target and high < limit:
+        high *= 2
+    low = high // 2
+    while high - low > 1:
+        middle = (low + high) // 2
+        if common.attitude_error(q_true, run(middle)[..., 3:]) <= target:
+            high = middle
+        else:
+            low = middle
+    return high, common.attitude_error(q_true, run(high)[..., 3:])
+
+
+def _forecast_case(case: common.Case, periods: float, points: int, repeats: int,
+                   min_time: float) -> dict[str, Any]:
+    period = common.nutation_period(case)
+    t = np.linspace(0.0, periods * period, points)
+    w0, q0, torque = np.array(case.omega0), np.array(case.q0), np.array(case.torque)
+    bare = Propagator(case.inertia, error_estimate=False)
+    default = Propagator(case.inertia)
+    result = bare.propagate(w0, q0, torque, t)
+    rhs = common.user_rhs(case)
+    y0 = common.initial_vector(w0, q0)
+    q_true = common.reference(rhs, y0, t)[:, 3:]
+    error = common.attitude_error(q_true, result.quaternion)
+    inertia, torque_a = np.array(case.inertia), np.array(case.torque)
+    substeps, rk_error = _matched_substeps(
+        lambda m: compiled_rk4(inertia, torque_a, y0, t, m), q_true, error)
+    timing = {
+        "bare": common.measure(lambda: bare.propagate(w0, q0, torque, t), repeats=repeats,
+                               min_time=min_time).median,
+        "default": common.measure(lambda: default.propagate(w0, q0, torque, t),
+                                  repeats=repeats, min_time=min_time).median,
+        "propagate_call": common.measure(lambda: propagate(case.inertia, w0, q0, torque, t),
+                                         repeats=repeats, min_time=min_time).median,
+        "compiled_rk4": common.measure(lambda: compiled_rk4(inertia, torque_a, y0, t,
+                                                            substeps),
+                                       repeats=repeats, min_time=min_time).median,
+    }
+    out: dict[str, Any] = {"nutation_periods": periods, "points": points,
+                           "perturbation_attitude_error_rad": error,
+                           "segments": len(result.segments),
+                           "compiled_rk4": {"steps_per_interval": substeps,
+                                            "steps": substeps * (points - 1),
+                                            "attitude_error_rad": rk_error},
+                           "time_s": timing}
+    if periods <= 1.0:
+        dop = common.matched_dop853(rhs, y0, t, q_true, error)
+        timing["dop853"] = common.measure(lambda: common.dop853(rhs, y0, t, dop["rtol"]),
+                                          repeats=repeats, min_time=min_time).median
+        out["dop853"] = dop
+    return out
+
+
+def _new_body_ms(count: int = 20, *, seed: int | None = None) -> dict[str, Any]:
+    """First propagate() of a body never seen minus a repeat call, ms (median)."""
+    rng = np.random.default_rng(seed if seed is not None else time.time_ns() % 2**32)
+    bodies = []
+    for i in range(count - 2):
+        a = rng.uniform(80.0, 120.0)
+        b = a * rng.uniform(1.05, 1.5)
+        spin = (rng.uniform(b * 1.05, (a + b) * 0.99) if i % 2 == 0  # major, minor axis
+                else rng.uniform(max(b - a, 0.3 * a) * 1.02, a * 0.95))
+        bodies.append((a, b, spin))
+    bodies.append((100.0, 100.0 * (1 + 1e-3 * rng.uniform()), 150.0 + rng.uniform()))  # K~1/2
+    bodies.append((100.0, 150.0, 249.9 + 0.05 * rng.uniform()))  # near-disc
+    w0, q0, torque = np.array([0.02, -0.01, 1.0]), np.array(common.CASES[0].q0), \
+        np.array([0.1, -0.05, 0.02])
+    t = np.linspace(0.0, 30.0, 100)
+    costs, firsts = [], []
+    for body in bodies:
+        start = time.perf_counter()
+        propagate(body, w0, q0, torque, t)
+        first = time.perf_counter() - start
+        def again(body: tuple[float, float, float] = body) -> object:
+            return propagate(body, w0, q0, torque, t)
+
+        repeat = common.measure(again, repeats=3, number=5, warm=False).median
+        costs.append(first - repeat)
+        firsts.append(first)
+    return {"median_ms": statistics.median(costs) * 1e3,
+            "max_ms": max(costs) * 1e3, "first_call_median_ms": statistics.median(firsts) * 1e3,
+            "bodies": [list(b) for b in bodies]}
+
+
+def _batch(states: int, repeats: int) -> dict[str, Any]:
+    case = common.CASES[0]
+    period = common.nutation_period(case)
+    t = np.linspace(0.0, period, 100)
+    rng = np.random.default_rng(7)
+    spin = rng.uniform(0.95, 1.05, states)
+    transverse = 0.03 * spin * np.sqrt(rng.uniform(0.0, 1.0, states))
+    angle = rng.uniform(0.0, 2.0 * math.pi, states)
+    w0 = np.column_stack([transverse * np.cos(angle), transverse * np.sin(angle), spin])
+    q0 = rng.normal(size=(states, 4))
+    q0 /= np.linalg.norm(q0, axis=1, keepdims=True)
+    torque = np.array(case.torque)
+    threads = numba.get_num_threads()
+    propagate_batch(case.inertia, w0, q0, torque, t)  # warm
+    timing: dict[str, float] = {}
+    for label, count in (("one_core", 1), ("all_cores", threads)):
+        numba.set_num_threads(count)
+        timing[label] = common.measure(
+            lambda: propagate_batch(case.inertia, w0, q0, torque, t), repeats=repeats,
+            number=1, warm=False).median
+    numba.set_num_threads(threads)
+    result = propagate_batch(case.inertia, w0, q0, torque, t)
+    picks = np.linspace(0, states - 1, 10).astype(int)
+    y0 = np.column_stack([w0, q0])
+    rhs = common.user_rhs(case)
+    q_true = np.array([common.reference(rhs, y0[i], t)[:, 3:] for i in picks])
+    error = common.attitude_error(q_true, result.quaternion[picks])
+    inertia = np.array(case.inertia)
+    substeps, rk_error = _matched_substeps(
+        lambda m: compiled_rk4_batch(inertia, torque, y0[picks], t, m), q_true, error)
+    rk = common.measure(lambda: compiled_rk4_batch(inertia, torque, y0, t, substeps),
+                        repeats=repeats, number=1).median
+    # new bodies: every sample its own inertia, minus the shared-inertia time
+    moments = np.array(case.inertia) * (1.0 + 0.02 * rng.uniform(-1.0, 1.0, (states, 3)))
+    start = time.perf_counter()
+    propagate_batch(moments, w0, q0, torque, t)
+    per_body = time.perf_counter() - start
+    return {"states": states, "points": 100, "threads": threads,
+            "time_s": {**timing, "compiled_rk4_all_cores": rk, "new_bodies": per_body},
+            "points_per_s": states * 100 / timing["one_core"],
+            "points_per_s_all_cores": states * 100 / timing["all_cores"],
+            "attitude_error_rad": error,
+            "compiled_rk4": {"steps_per_interval": substeps, "attitude_error_rad": rk_error},
+            "speedup_vs_compiled_rk4": rk / timing["all_cores"],
+            "new_body_us": (per_body - timing["all_cores"]) / states * 1e6}
+
+
+def _fallback(repeats: int) -> dict[str, Any]:
+    case = common.CASES[0]
+    w0 = np.array([4.0, 3.0, 10.0])  # a 10 rad/s tumble, eps = 0.5 > eps_max
+    t = np.linspace(0.0, common.nutation_period(case) / 10.0, 100)
+    result = propagate(case.inertia, w0, case.q0, case.torque, t)
+    timing = common.measure(lambda: propagate(case.inertia, w0, case.q0, case.torque, t),
+                            repeats=repeats, number=1)
+    return {"eps": result.eps, "method_used": result.method_used,
+            "median_ms": timing.median * 1e3}
+
+
+def speed_section(*, quick: bool) -> dict[str, Any]:
+    """The figures of this section (:data:`KEYS`, with ``_detail`` objects)."""
+    repeats, min_time = (3, 0.02) if quick else (7, 0.05)
+    single = {case.name: _forecast_case(case, 1.0, 100, repeats, min_time)
+              for case in common.CASES}
+    long = {case.name: _forecast_case(case, 100.0, 10, max(3, repeats // 2), min_time)
+            for case in common.CASES}
+    new_body = _new_body_ms()
+    batch = _batch(2_000 if quick else 10_000, 2 if quick else 3)
+    fallback = _fallback(repeats)
+
+    def ratio(cases: dict[str, Any], num: str, den: str) -> float:
+        return float(min(c["time_s"][num] / c["time_s"][den] for c in cases.values()))
+
+    detail = {"single": single, "long_horizon": long, "new_body": new_body, "batch": batch,
+              "fallback": fallback}
+    figures = {
+        "new_body_ms": new_body["median_ms"],
+        "batch_new_body_us": batch["new_body_us"],
+        "single_forecast_speedup_vs_compiled_rk4": ratio(single, "compiled_rk4", "bare"),
+        "single_forecast_default_speedup_vs_compiled_rk4": ratio(single, "compiled_rk4",
+                                                                 "default"),
+        "single_forecast_default_speedup_vs_dop853": ratio(single, "dop853", "default"),
+        "propagate_call_speedup_vs_dop853": ratio(single, "dop853", "propagate_call"),
+        "long_horizon_speedup_vs_compiled_rk4": ratio(long, "compiled_rk4", "bare"),
+        "error_estimate_overhead": max(c["time_s"]["default"] / c["time_s"]["bare"] - 1.0
+                                       for c in single.values()),
+        "batch_points_per_s_all_cores": batch["points_per_s_all_cores"],
+        "batch_speedup_vs_compiled_rk4": batch["speedup_vs_compiled_rk4"],
+        "fallback_forecast_ms": fallback["median_ms"],
+        "batch_points_per_s_propagate_batch": batch["points_per_s"],
+    }
+    part = {"new_body_ms": "new_body", "batch_new_body_us": "batch",
+            "long_horizon_speedup_vs_compiled_rk4": "long_horizon",
+            "batch_points_per_s_all_cores": "batch", "batch_speedup_vs_compiled_rk4": "batch",
+            "fallback_forecast_ms": "fallback", "batch_points_per_s_propagate_batch": "batch"}
+    out: dict[str, Any] = dict(figures)
+    for key in figures:
+        out[f"{key}_detail"] = detail[part.get(key, "single")]
+    return out
