@@ -32,6 +32,18 @@ KEYS = (
     "batch_speedup_vs_rk4",
     "node_p99_rectify_ms_1khz",
     "node_p99_forecast_ms_1khz",
+    # the speed section (attitude_predictor.bench.speed)
+    "new_body_ms",
+    "batch_new_body_us",
+    "single_forecast_speedup_vs_compiled_rk4",
+    "single_forecast_default_speedup_vs_compiled_rk4",
+    "single_forecast_default_speedup_vs_dop853",
+    "propagate_call_speedup_vs_dop853",
+    "long_horizon_speedup_vs_compiled_rk4",
+    "error_estimate_overhead",
+    "batch_points_per_s_all_cores",
+    "batch_speedup_vs_compiled_rk4",
+    "fallback_forecast_ms",
 )
 
 
@@ -65,7 +77,9 @@ QUICK = BenchConfig(repeats=5, min_time=0.02, batch_states=2_000, batch_subsampl
 def _speed(config: BenchConfig) -> dict[str, Any]:
     from attitude_predictor.bench import speed
 
-    return speed.speed_section(quick=config is QUICK)
+    return speed.speed_section(quick=config is not FULL, states=config.batch_states,
+                               repeats=max(1, min(config.repeats, 7)),
+                               min_time=config.min_time)
 
 
 # Further sections: each a callable taking the config and returning JSON-ready figures

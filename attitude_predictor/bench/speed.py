@@ -249,15 +249,16 @@ def _fallback(repeats: int) -> dict[str, Any]:
             "median_ms": timing.median * 1e3}
 
 
-def speed_section(*, quick: bool) -> dict[str, Any]:
-    """The figures of this section (:data:`KEYS`, with ``_detail`` objects)."""
-    repeats, min_time = (3, 0.02) if quick else (7, 0.05)
+def speed_section(*, quick: bool, states: int = 10_000, repeats: int = 7,
+                  min_time: float = 0.05) -> dict[str, Any]:
+    """The figures of this section (:data:`KEYS`, with ``_detail`` objects): ``states``
+    samples in the batch, ``repeats`` timings of at least ``min_time`` s each."""
     single = {case.name: _forecast_case(case, 1.0, 100, repeats, min_time)
               for case in common.CASES}
-    long = {case.name: _forecast_case(case, 100.0, 10, max(3, repeats // 2), min_time)
+    long = {case.name: _forecast_case(case, 100.0, 10, max(1, repeats // 2), min_time)
             for case in common.CASES}
-    new_body = _new_body_ms()
-    batch = _batch(2_000 if quick else 10_000, 2 if quick else 3)
+    new_body = _new_body_ms(20 if not quick or states >= 1000 else 4)
+    batch = _batch(states, 2 if quick else 3)
     fallback = _fallback(repeats)
 
     def ratio(cases: dict[str, Any], num: str, den: str) -> float:
