@@ -24,6 +24,7 @@ import numpy as np
 from attitude_predictor.bench import common
 from attitude_predictor.core.batch import propagate_batch
 from attitude_predictor.core.propagation import Propagator, propagate
+from attitude_predictor.core.series import structure
 
 __all__ = ["KEYS", "compiled_rk4", "compiled_rk4_batch", "speed_section"]
 
@@ -176,6 +177,7 @@ def _new_body_ms(count: int = 20, *, seed: int | None = None) -> dict[str, Any]:
         np.array([0.1, -0.05, 0.02])
     t = np.linspace(0.0, 30.0, 100)
     costs, firsts = [], []
+    traced = structure.TRACED[0]
     for body in bodies:
         start = time.perf_counter()
         propagate(body, w0, q0, torque, t)
@@ -188,6 +190,7 @@ def _new_body_ms(count: int = 20, *, seed: int | None = None) -> dict[str, Any]:
         firsts.append(first)
     return {"median_ms": statistics.median(costs) * 1e3,
             "max_ms": max(costs) * 1e3, "first_call_median_ms": statistics.median(firsts) * 1e3,
+            "structures_traced": structure.TRACED[0] - traced,
             "bodies": [list(b) for b in bodies]}
 
 
@@ -224,10 +227,16 @@ def _batch(states: int, repeats: int) -> dict[str, Any]:
     rk = common.measure(lambda: compiled_rk4_batch(inertia, torque, y0, t, substeps),
                         repeats=repeats, number=1).median
     # new bodies: every sample its own inertia, minus the shared-inertia time
-    moments = np.array(case.inertia) * (1.0 + 0.02 * rng.uniform(-1.0, 1.0, (states, 3)))
-    start = time.perf_counter()
-    propagate_batch(moments, w0, q0, torque, t)
-    per_body = time.perf_counter() - start
+    # (twice: a new resonance class met in the first is derived once per machine)
+    runs = []
+    for _ in range(2):
+        moments = np.array(case.inertia) * (1.0 + 0.02 * rng.uniform(-1.0, 1.0, (states, 3)))
+        traced = structure.TRACED[0]
+        start = time.perf_counter()
+        propagate_batch(moments, w0, q0, torque, t)
+        runs.append({"s": time.perf_counter() - start,
+                     "structures_traced": structure.TRACED[0] - traced})
+    per_body = runs[-1]["s"]
     return {"states": states, "points": 100, "threads": threads,
             "time_s": {**timing, "compiled_rk4_all_cores": rk, "new_bodies": per_body},
             "points_per_s": states * 100 / timing["one_core"],
@@ -235,7 +244,8 @@ def _batch(states: int, repeats: int) -> dict[str, Any]:
             "attitude_error_rad": error,
             "compiled_rk4": {"steps_per_interval": substeps, "attitude_error_rad": rk_error},
             "speedup_vs_compiled_rk4": rk / timing["all_cores"],
-            "new_body_us": (per_body - timing["all_cores"]) / states * 1e6}
+            "new_body_us": (per_body - timing["all_cores"]) / states * 1e6,
+            "new_body_runs": runs}
 
 
 def _fallback(repeats: int) -> dict[str, Any]:

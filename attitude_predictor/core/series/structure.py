@@ -35,7 +35,7 @@ from attitude_predictor.core.series import exppoly as ep
 from attitude_predictor.core.series import kernels, tape
 from attitude_predictor.core.series import perturbation as pt
 
-__all__ = ["Structure", "cache_directory", "fill", "structure_for", "trace"]
+__all__ = ["TRACED", "Structure", "cache_directory", "fill", "structure_for", "trace"]
 
 IntArray = NDArray[np.int64]
 ComplexArray = NDArray[np.complex128]
@@ -123,6 +123,7 @@ def cache_directory() -> Path | None:
 
 
 _LOCK = threading.Lock()
+TRACED = [0]  # structures traced in this process (the rest came from memory or disk)
 _KNOWN: dict[tuple[int, int, int], list[Structure]] = {}
 _DIRECTORY: list[Path | None] = []
 
@@ -166,6 +167,7 @@ def structure_for(rate_order: int, attitude_order: int, sign: int, w: float) -> 
         if not found.tape.serves(w):  # a class boundary, or an exact resonance
             found = trace(rate_order, attitude_order, sign, w)
         known.append(found)
+        TRACED[0] += 1
         directory = _directory()
         if directory is not None:
             label = hashlib.sha256(found.tape.frequencies.tobytes()
