@@ -15,6 +15,8 @@ Used by ``attitude-predictor paper``, the torque profile node, the simulator and
       - {t: 82.0, torque: [0, 0, 0]}
     variants:                           # optional: named overrides of the fields above
       manoeuvre_1: {duration: 82.0, initial_rates: [0, 0, 1.1488]}
+    dispersions: {...}                  # optional: Monte Carlo dispersions and
+    spin_rate_limit: {min: 1.0}         # limit, see attitude_predictor.dispersion.schema
 
 Every error is a :class:`ScenarioError` naming the file and the field.
 """
@@ -36,7 +38,7 @@ from attitude_predictor.core.rigid_body import InertiaError, RigidBody
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "parse_scenario"]
 
 _FIELDS = {"name", "description", "inertia", "initial_rates", "initial_attitude", "duration",
-           "spin_axis", "torque_schedule", "variants"}
+           "spin_axis", "torque_schedule", "variants", "dispersions", "spin_rate_limit"}
 
 
 class ScenarioError(ValueError):
@@ -54,6 +56,9 @@ class Scenario:
     spin_axis: str = "auto"
     description: str = ""
     variants: Mapping[str, Scenario] = field(default_factory=dict)
+    # raw mappings, validated by attitude_predictor.dispersion.schema
+    dispersions: Mapping[str, Any] | None = None
+    spin_rate_limit: Mapping[str, Any] | None = None
 
     def torque_at(self, t: float) -> tuple[float, float, float]:
         """The commanded torque in effect at ``t`` s (zero before the first entry)."""
@@ -126,6 +131,9 @@ def _build(data: Mapping[str, Any], where: str, base: Scenario | None) -> Scenar
         if any(b[0] < a[0] for a, b in itertools.pairwise(schedule)):
             raise ScenarioError(f"{where}: torque_schedule must be sorted by t")
         values["torque_schedule"] = tuple(schedule)
+    for key in ("dispersions", "spin_rate_limit"):
+        if key in data:
+            values[key] = data[key]
     for key in ("name", "description"):
         if key in data:
             values[key] = str(data[key])
