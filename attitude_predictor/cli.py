@@ -26,6 +26,8 @@ _PLUGINS = {
     "bench": ("attitude_predictor.bench", "benchmark against numerical integration"),
     "record": ("attitude_predictor.bag.record_cli", "record a simulated rosbag2 bag"),
     "replay": ("attitude_predictor.bag.replay_cli", "replay a bag through the predictor"),
+    "dispersion": ("attitude_predictor.dispersion.cli",
+                   "Monte Carlo dispersion of a scenario on a Dask cluster"),
 }
 
 
