@@ -30,7 +30,7 @@ setup(
         ("share/" + PACKAGE_NAME, ["package.xml"]),
         *config_data_files(),
     ],
-    install_requires=["numpy", "scipy", "pyyaml", "numba"],
+    install_requires=["numpy", "scipy", "pyyaml", "numba", "dask", "distributed"],
     python_requires=">=3.11",
     zip_safe=True,
     maintainer="attitude_predictor maintainers",

@@ -166,6 +166,10 @@ def run_bench(config: BenchConfig, *, log: Callable[[str], None] | None = None
             "to the middleware, forecasts of 101 points at forecast_rate 10 Hz",
             "environment": environment},
     }
+    say("bench: (e) Monte Carlo dispersion")
+    from attitude_predictor.bench import dispersion
+    results.update(dispersion.dispersion_bench(**dispersion.sizes(quick=config == QUICK),
+                                               log=say))
     return {key: _floats(value) for key, value in results.items()}
 
 
@@ -231,7 +235,8 @@ def _print_table(results: dict[str, Any], *, command: str) -> None:
               f"{c['dop853']['time']['median_s'] * 1e6:7.0f} {c['speedup_vs_dop853']:6.1f} "
               f"{c['rk4']['steps']:9d} {c['rk4']['median_s'] * 1e6:7.0f} "
               f"{c['speedup_vs_rk4']:6.1f}")
-    for key in KEYS:
+    for key in (*KEYS, *(k for k in results if k.startswith("dispersion_")
+                          and not k.endswith("_detail"))):
         print(f"{key:36s} {results[key]:.4g}")
     growth = single["cost_growth"]
     print("points:  " + "  ".join(f"{r['points']}: {r['perturbation_s'] * 1e6:.0f} us "

@@ -72,10 +72,10 @@ def run(args: argparse.Namespace) -> int:
     cluster = None
     try:
         if args.scheduler:
-            client = Client(args.scheduler)
+            client = Client(args.scheduler)  # type: ignore[no-untyped-call]
         else:
             cluster = local_cluster(args.workers)
-            client = Client(cluster)
+            client = Client(cluster)  # type: ignore[no-untyped-call]
         with client:
             result = run_dispersion(scenario, client=client, samples=args.samples,
                                     seed=args.seed, method=args.method,

@@ -131,8 +131,9 @@ def write_report(run: DispersionRun, directory: str | Path, *, main_outcome: str
     with open(out / "report.json", "w", encoding="utf-8") as f:
         json.dump(report, f, indent=2)
         f.write("\n")
-    np.savez_compressed(out / "samples.npz", **run.inputs, **run.outcomes,
-                        method_used=run.method_used, eps=run.eps)
+    arrays: dict[str, Any] = {**run.inputs, **run.outcomes, "method_used": run.method_used,
+                              "eps": run.eps}
+    np.savez_compressed(out / "samples.npz", **arrays)
     if plots:
         _plots(run, out, main_outcome, top)
     return report

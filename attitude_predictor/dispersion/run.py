@@ -14,14 +14,14 @@ import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from distributed.diagnostics.plugin import SchedulerPlugin
 from numpy.typing import NDArray
 
 from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core.propagation import METHODS, Propagator
+from attitude_predictor.core.propagation import METHODS, Method, Propagator
 from attitude_predictor.core.rigid_body import RigidBody
 from attitude_predictor.core.scenario import Scenario
 from attitude_predictor.dispersion.chunk import ChunkResult, ChunkTask, run_chunk
@@ -41,7 +41,7 @@ FloatArray = NDArray[np.float64]
 _PLUGIN = "attitude-predictor-recompute-counter"
 
 
-class RecomputeCounter(SchedulerPlugin):  # type: ignore[misc]
+class RecomputeCounter(SchedulerPlugin):
     """Scheduler plugin: per task key, how many times it went to ``processing``."""
 
     name = _PLUGIN
@@ -97,7 +97,7 @@ def plan(scenario: Scenario, *, method: str, seed: int, samples: int, chunk_size
     frame = RigidBody.from_inertia(scenario.inertia).frame_for(scenario.initial_rates,
                                                                 spin_axis)
     spin_index, _ = spin_reference(scenario)
-    nominal = Propagator(scenario.inertia, method=method, spin_axis=spin_axis,
+    nominal = Propagator(scenario.inertia, method=cast(Method, method), spin_axis=spin_axis,
                          error_estimate=False)
     schedule = list(scenario.torque_schedule) or (0.0, 0.0, 0.0)
     end = nominal.propagate(scenario.initial_rates, scenario.initial_attitude, schedule,
@@ -131,13 +131,14 @@ def local_cluster(workers: int | None = None) -> Any:
     from distributed import LocalCluster
 
     count = workers or os.cpu_count() or 1
-    return LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
+    return LocalCluster(  # type: ignore[no-untyped-call]
+        n_workers=count, threads_per_worker=1, processes=True,
                         host="127.0.0.1", dashboard_address=None, silence_logs=40)
 
 
 def _warm(scenario: Scenario, method: str) -> int:
     """Load the compiled kernels in a worker (part of start-up, not of the run)."""
-    Propagator(scenario.inertia, method=method, error_estimate=False).propagate(
+    Propagator(scenario.inertia, method=cast(Method, method), error_estimate=False).propagate(
         scenario.initial_rates, scenario.initial_attitude,
         list(scenario.torque_schedule) or (0.0, 0.0, 0.0), [0.0, 1.0])
     return 0
@@ -161,7 +162,8 @@ def run_dispersion(scenario: Scenario, *, client: Any, samples: int, seed: int =
     futures = client.map(run_chunk, tasks, key=[f"{prefix}{i}" for i in range(len(tasks))],
                          pure=False)
     results: list[ChunkResult] = []
-    for done, future in enumerate(as_completed(futures), start=1):
+    arrivals = as_completed(futures)  # type: ignore[no-untyped-call]
+    for done, future in enumerate(arrivals, start=1):
         results.append(future.result())
         future.release()
         if progress is not None:

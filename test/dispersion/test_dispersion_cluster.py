@@ -1,0 +1,122 @@
+"""Dispersion runs on a local Dask cluster of worker processes (127.0.0.1 only):
+bit-identical outcomes whatever the workers and chunking, no sample lost when a
+worker process is killed mid-run (its chunks recomputed and counted), the report."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+
+from attitude_predictor.core.scenario import load_scenario
+from attitude_predictor.dispersion.chunk import run_chunk
+from attitude_predictor.dispersion.outcomes import OUTCOMES
+from attitude_predictor.dispersion.report import PERCENTILES, wilson_interval, write_report
+from attitude_predictor.dispersion.run import local_cluster, plan, run_dispersion
+from attitude_predictor.resources import config_path
+
+distributed = pytest.importorskip("distributed")
+
+SAMPLES = 48
+
+
+@pytest.fixture(scope="module")
+def client() -> Iterator[Any]:
+    with local_cluster(2) as cluster, distributed.Client(cluster) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def scenario() -> Any:
+    return load_scenario(config_path("scenarios/hipparcos_dispersion.yaml"))
+
+
+@pytest.fixture(scope="module")
+def serial(scenario: Any) -> dict[str, np.ndarray]:
+    """All samples in this process, one chunk: the one-worker answer."""
+    tasks, _, _ = plan(scenario, method="perturbation", seed=11, samples=SAMPLES,
+                       chunk_size=SAMPLES)
+    (task,) = tasks
+    return run_chunk(task).outcomes
+
+
+def _same(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> None:
+    for name in OUTCOMES:
+        assert np.array_equal(a[name], b[name], equal_nan=True), name
+
+
+def test_same_seed_same_bits_any_workers_and_chunking(client: Any, scenario: Any,
+                                                      serial: dict[str, np.ndarray]) -> None:
+    for chunk in (20,):  # and the serial fixture: one chunk
+        run = run_dispersion(scenario, client=client, samples=SAMPLES, seed=11,
+                             chunk_size=chunk)
+        assert run.workers == 2 and run.recomputed_chunks == 0
+        assert np.array_equal(run.inputs["index"], np.arange(SAMPLES))
+        _same(run.outcomes, serial)
+
+
+def test_killed_worker_loses_no_sample(client: Any, scenario: Any,
+                                       serial: dict[str, np.ndarray]) -> None:
+    killed: list[int] = []
+    lock = threading.Lock()
+
+    def kill_one(done: int, total: int) -> None:
+        with lock:
+            if killed or done == total:
+                return
+            # a worker holding a chunk it has not returned yet
+            busy = [w for w, keys in client.processing().items() if keys]
+            if not busy:
+                return
+            pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+
+    run = run_dispersion(scenario, client=client, samples=SAMPLES, seed=11, chunk_size=6,
+                         progress=kill_one)
+    assert killed, "no worker was busy after the first chunk"
+    assert run.recomputed_chunks >= 1
+    assert np.array_equal(run.inputs["index"], np.arange(SAMPLES))
+    _same(run.outcomes, serial)
+    client.wait_for_workers(2, timeout=60)  # the nanny restarts the worker
+
+
+def test_report_files_and_keys(client: Any, tmp_path: Any) -> None:
+    scenario = load_scenario(config_path("scenarios/hipparcos_dispersion.yaml"))
+    run = run_dispersion(scenario, client=client, samples=32, seed=2)
+    report = write_report(run, tmp_path, main_outcome="spin_rate_end_rad_s")
+    on_disk = json.loads((tmp_path / "report.json").read_text())
+    assert on_disk == json.loads(json.dumps(report))
+    for key in ("scenario", "samples", "seed", "workers", "method", "samples_per_s",
+                "fallbacks", "rejected_draws", "recomputed_chunks", "outcomes",
+                "limit_crossing"):
+        assert key in on_disk, key
+    assert set(on_disk["outcomes"]) == set(OUTCOMES)
+    for name in OUTCOMES[:-1]:
+        assert list(on_disk["outcomes"][name]["percentiles"]) == list(PERCENTILES)
+        assert on_disk["outcomes"][name]["mean"] is not None
+    crossed = int(np.isfinite(run.outcomes["limit_crossing_time_s"]).sum())
+    lc = on_disk["limit_crossing"]
+    assert lc["probability"] == crossed / 32
+    assert (lc["ci_low"], lc["ci_high"]) == pytest.approx(wilson_interval(crossed, 32))
+    assert on_disk["fallbacks"] == 0  # eps ~ 0.05: inside validity
+    data = np.load(tmp_path / "samples.npz")
+    for key in (*OUTCOMES, "omega0", "q0", "inertia", "schedule_torque", "method_used"):
+        assert data[key].shape[0] == 32, key
+    pngs = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert pngs == sorted([*(f"hist_{o}.png" for o in OUTCOMES),
+                           "scatter_spin_rate_end_rad_s.png"])
+    # the spin rate at the end follows the initial spin rate and the axial torque
+    assert "omega0_z_rad_s" in report["rank_correlations"]
+
+
+def test_wilson_interval_known_values() -> None:
+    # 0 of 100: upper bound z^2/(n+z^2) = 0.0370; 50 of 100: 0.4038 .. 0.5962
+    assert wilson_interval(0, 100) == pytest.approx((0.0, 0.036994), abs=1e-6)
+    assert wilson_interval(50, 100) == pytest.approx((0.403832, 0.596168), abs=1e-6)
