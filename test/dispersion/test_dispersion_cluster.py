@@ -51,14 +51,45 @@ def _same(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> None:
         assert np.array_equal(a[name], b[name], equal_nan=True), name
 
 
-def test_same_seed_same_bits_any_workers_and_chunking(client: Any, scenario: Any,
+@pytest.fixture(scope="module")
+def chunked(client: Any, scenario: Any) -> Any:
+    """The cluster run: 2 worker processes, chunks of 20 (and a last one of 8)."""
+    return run_dispersion(scenario, client=client, samples=SAMPLES, seed=11, chunk_size=20)
+
+
+def test_same_seed_same_bits_any_workers_and_chunking(chunked: Any,
                                                       serial: dict[str, np.ndarray]) -> None:
-    for chunk in (20,):  # and the serial fixture: one chunk
-        run = run_dispersion(scenario, client=client, samples=SAMPLES, seed=11,
-                             chunk_size=chunk)
-        assert run.workers == 2 and run.recomputed_chunks == 0
-        assert np.array_equal(run.inputs["index"], np.arange(SAMPLES))
-        _same(run.outcomes, serial)
+    assert chunked.workers == 2 and chunked.chunks == 3 and chunked.recomputed_chunks == 0
+    assert np.array_equal(chunked.inputs["index"], np.arange(SAMPLES))
+    _same(chunked.outcomes, serial)
+
+
+def test_report_files_and_keys(chunked: Any, tmp_path: Any) -> None:
+    run = chunked
+    report = write_report(run, tmp_path, main_outcome="spin_rate_end_rad_s")
+    on_disk = json.loads((tmp_path / "report.json").read_text())
+    assert on_disk == json.loads(json.dumps(report))
+    for key in ("scenario", "samples", "seed", "workers", "method", "samples_per_s",
+                "fallbacks", "rejected_draws", "recomputed_chunks", "outcomes",
+                "limit_crossing"):
+        assert key in on_disk, key
+    assert set(on_disk["outcomes"]) == set(OUTCOMES)
+    for name in OUTCOMES[:-1]:
+        assert list(on_disk["outcomes"][name]["percentiles"]) == list(PERCENTILES)
+        assert on_disk["outcomes"][name]["mean"] is not None
+    crossed = int(np.isfinite(run.outcomes["limit_crossing_time_s"]).sum())
+    lc = on_disk["limit_crossing"]
+    assert lc["probability"] == crossed / SAMPLES
+    assert (lc["ci_low"], lc["ci_high"]) == pytest.approx(wilson_interval(crossed, SAMPLES))
+    assert on_disk["fallbacks"] == 0  # eps ~ 0.05: inside validity
+    data = np.load(tmp_path / "samples.npz")
+    for key in (*OUTCOMES, "omega0", "q0", "inertia", "schedule_torque", "method_used"):
+        assert data[key].shape[0] == SAMPLES, key
+    pngs = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert pngs == sorted([*(f"hist_{o}.png" for o in OUTCOMES),
+                           "scatter_spin_rate_end_rad_s.png"])
+    # the spin rate at the end follows the initial spin rate and the axial torque
+    assert "omega0_z_rad_s" in report["rank_correlations"]
 
 
 def test_killed_worker_loses_no_sample(client: Any, scenario: Any,
@@ -84,36 +115,6 @@ def test_killed_worker_loses_no_sample(client: Any, scenario: Any,
     assert run.recomputed_chunks >= 1
     assert np.array_equal(run.inputs["index"], np.arange(SAMPLES))
     _same(run.outcomes, serial)
-    client.wait_for_workers(2, timeout=60)  # the nanny restarts the worker
-
-
-def test_report_files_and_keys(client: Any, tmp_path: Any) -> None:
-    scenario = load_scenario(config_path("scenarios/hipparcos_dispersion.yaml"))
-    run = run_dispersion(scenario, client=client, samples=32, seed=2)
-    report = write_report(run, tmp_path, main_outcome="spin_rate_end_rad_s")
-    on_disk = json.loads((tmp_path / "report.json").read_text())
-    assert on_disk == json.loads(json.dumps(report))
-    for key in ("scenario", "samples", "seed", "workers", "method", "samples_per_s",
-                "fallbacks", "rejected_draws", "recomputed_chunks", "outcomes",
-                "limit_crossing"):
-        assert key in on_disk, key
-    assert set(on_disk["outcomes"]) == set(OUTCOMES)
-    for name in OUTCOMES[:-1]:
-        assert list(on_disk["outcomes"][name]["percentiles"]) == list(PERCENTILES)
-        assert on_disk["outcomes"][name]["mean"] is not None
-    crossed = int(np.isfinite(run.outcomes["limit_crossing_time_s"]).sum())
-    lc = on_disk["limit_crossing"]
-    assert lc["probability"] == crossed / 32
-    assert (lc["ci_low"], lc["ci_high"]) == pytest.approx(wilson_interval(crossed, 32))
-    assert on_disk["fallbacks"] == 0  # eps ~ 0.05: inside validity
-    data = np.load(tmp_path / "samples.npz")
-    for key in (*OUTCOMES, "omega0", "q0", "inertia", "schedule_torque", "method_used"):
-        assert data[key].shape[0] == 32, key
-    pngs = sorted(p.name for p in tmp_path.glob("*.png"))
-    assert pngs == sorted([*(f"hist_{o}.png" for o in OUTCOMES),
-                           "scatter_spin_rate_end_rad_s.png"])
-    # the spin rate at the end follows the initial spin rate and the axial torque
-    assert "omega0_z_rad_s" in report["rank_correlations"]
 
 
 def test_wilson_interval_known_values() -> None:
