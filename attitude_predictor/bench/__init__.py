@@ -71,6 +71,11 @@ def run(args: argparse.Namespace) -> int:
     config = QUICK if args.quick else FULL
     started = time.perf_counter()
     results = run_bench(config, log=lambda text: print(text, file=sys.stderr, flush=True))
+    from attitude_predictor.bench import dispersion  # (e) Monte Carlo dispersion
+
+    results.update(_floats(dispersion.dispersion_bench(
+        **dispersion.sizes(quick=args.quick),
+        log=lambda text: print(text, file=sys.stderr, flush=True))))
     _print_table(results, command="attitude-predictor bench" + (" --quick" if args.quick
                                                                  else ""))
     print(f"(bench took {time.perf_counter() - started:.1f} s)")
@@ -166,10 +171,6 @@ def run_bench(config: BenchConfig, *, log: Callable[[str], None] | None = None
             "to the middleware, forecasts of 101 points at forecast_rate 10 Hz",
             "environment": environment},
     }
-    say("bench: (e) Monte Carlo dispersion")
-    from attitude_predictor.bench import dispersion
-    results.update(dispersion.dispersion_bench(**dispersion.sizes(quick=config == QUICK),
-                                               log=say))
     return {key: _floats(value) for key, value in results.items()}
 
 
