@@ -30,6 +30,8 @@ _PLUGINS = {
     "replay": ("attitude_predictor.bag.replay_cli", "replay a bag through the predictor"),
     "plan": ("attitude_predictor.planning.cli", "manoeuvre planning: burn duration, torque "
              "direction"),
+    "dispersion": ("attitude_predictor.dispersion.cli",
+                   "Monte Carlo dispersion of a scenario on a Dask cluster"),
 }
 
 

@@ -115,6 +115,11 @@ def run(args: argparse.Namespace) -> int:
     config = QUICK if args.quick else FULL
     started = time.perf_counter()
     results = run_bench(config, log=lambda text: print(text, file=sys.stderr, flush=True))
+    from attitude_predictor.bench import dispersion  # (e) Monte Carlo dispersion
+
+    results.update(_floats(dispersion.dispersion_bench(
+        **dispersion.sizes(quick=args.quick),
+        log=lambda text: print(text, file=sys.stderr, flush=True))))
     _print_table(results, command="attitude-predictor bench" + (" --quick" if args.quick
                                                                  else ""))
     print(f"(bench took {time.perf_counter() - started:.1f} s)")
