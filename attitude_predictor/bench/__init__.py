@@ -1,7 +1,7 @@
 """``attitude-predictor bench [--quick] [--json OUT]``: the analytical forecast against
 numerical integration at matched accuracy, batch throughput, cost growth, node latency.
 
-Sections (issue 5): (a) :mod:`.single` one forecast, (b) :mod:`.batch` 10,000 states,
+Sections: (a) :mod:`.single` one forecast, (b) :mod:`.batch` 10,000 states,
 (c) :mod:`.growth` cost against points and horizon, (d) :mod:`.node` predictor_node
 in process. Every timing is the median of repeats, with its spread in the details.
 ``--json`` writes the headline figures, each a float, and a ``<key>_detail`` object for

@@ -2,8 +2,7 @@
 
 One body per sample (``inertia`` ``(N, 3)`` moments or ``(N, 3, 3)`` tensors), ``omega0``
 ``(N, 3)``, ``q0`` ``(N, 4)``, ``torque`` ``(N, 3)`` constant per sample or one schedule
-shared by all, ``times`` ``(M,)`` shared. The dispersion needs no truncation-error
-estimate, so it is off unless asked for. This module is the one place that knows.
+shared by all, ``times`` ``(M,)`` shared. This module is the one place that knows.
 """
 
 from __future__ import annotations
@@ -22,6 +21,5 @@ __all__ = ["BatchResult", "propagate_batch"]
 def propagate_batch(inertia: ArrayLike, omega0: ArrayLike, q0: ArrayLike,
                     torque: ArrayLike | Sequence[tuple[float, ArrayLike]], times: ArrayLike,
                     **settings: Any) -> BatchResult:
-    """:func:`attitude_predictor.propagate_batch` without the error estimate by default."""
-    settings.setdefault("error_estimate", False)
+    """:func:`attitude_predictor.propagate_batch`."""
     return _propagate_batch(inertia, omega0, q0, torque, times, **settings)

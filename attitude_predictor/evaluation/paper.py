@@ -2,7 +2,7 @@
 lives in :mod:`.paper_table2`, whose :func:`table2_optimum` is re-exported here.
 
 For each manoeuvre of the scenario's ``variants``: the spin change of eq. (45),
-``Delta w_z = J Tx Ty t / Omega^2`` with ``J = (Iy-Ix)/(Iz (Iz-Ix)(Iz-Iy))`` (ERRATA),
+``Delta w_z = J Tx Ty t / Omega^2`` with ``J = (Iy-Ix)/(Iz (Iz-Ix)(Iz-Iy))`` (docs/derivation.md),
 beside the spin change from the perturbation solution and from the numerical
 integration. The spin change is the mean spin rate over the last nutation period of
 the burn minus the initial spin rate; the mean is the spin angle gained over that
@@ -73,7 +73,7 @@ def spin_change(scenario: Scenario, *, attitude_order: int = 2) -> SpinChange:
     numerical = Propagator(scenario.inertia, spin_axis=scenario.spin_axis, method="numerical")
     frame = perturbation.frame_for(scenario.initial_rates)
     ix, iy, iz = (float(m) for m in frame.moments)
-    j = (iy - ix) / (iz * (iz - ix) * (iz - iy))  # eq. (45), ERRATA
+    j = (iy - ix) / (iz * (iz - ix) * (iz - iy))  # eq. (45), corrected (docs/derivation.md)
     torque = frame.vector_to_paper(scenario.torque_at(0.0))
     spin = float(frame.vector_to_paper(scenario.initial_rates)[2])
     eq45 = j * torque[0] * torque[1] * scenario.duration / spin**2  # eq. (45)

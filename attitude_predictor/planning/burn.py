@@ -124,7 +124,7 @@ def _problem(propagator: Propagator, omega0: ArrayLike, q0: ArrayLike, torque: A
     if big_k == 0.0:
         raise ValueError(f"inertia {ix:g}, {iy:g}, {iz:g} kg m^2: the spin moment equals a "
                          "transverse one, there is no nutation period to average over")
-    j = (iy - ix) / (iz * (iz - ix) * (iz - iy))  # eq. (45), ERRATA
+    j = (iy - ix) / (iz * (iz - ix) * (iz - iy))  # eq. (45), corrected (docs/derivation.md)
     rate = j * float(tp[0] * tp[1]) / spin**2 + float(tp[2]) / iz  # eq. (45) + axial torque
     change = float(target_spin_rate) - spin
     if change == 0.0:

@@ -2,7 +2,7 @@
 # Inertia: Ix, Iy, Iz = 100, 150, 185.42 kg m^2 (principal, z = spin, major axis),
 # which gives the paper's J = (Iy-Ix)/(Iz (Iz-Ix)(Iz-Iy)) = 8.914e-5 (kg m^2)^-2.
 # Thrust: 7 N axial (+z) thruster 0.725 m off the spin axis at 40 deg from x:
-# T = r x F = (r sin40 F, -r cos40 F, 0) = (3.26215, -3.88768, 0) N m (ERRATA).
+# T = r x F = (r sin40 F, -r cos40 F, 0) = (3.26215, -3.88768, 0) N m (docs/derivation.md).
 # The base scenario is manoeuvre 2 (181 s at 11.00 rpm); `variants` hold both
 # manoeuvres of Table 1 for `attitude-predictor paper`.
 name: geos1_manoeuvre

@@ -1,4 +1,4 @@
-"""Each failure of issue 4 item 6: one line on stderr, a non-zero exit, no traceback, and
+"""Each failure: one line on stderr, a non-zero exit, no traceback, and
 no report (nor --write-bag output) left behind."""
 
 from __future__ import annotations

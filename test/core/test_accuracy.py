@@ -4,7 +4,7 @@ The reference is DOP853 at rtol 1e-13 (its own error is below 1e-11, far under
 every bound here). Attitude error is always the rotation angle of
 q_true^-1 (x) q_pred; rate error is max |w_pred - w_true| / |w0|.
 
-Scaling family (issue 2): transverse rates AND torques scale with eps (spin fixed),
+Scaling family: transverse rates AND torques scale with eps (spin fixed),
 so the paper's xi, eta, zeta stay fixed and the error of order n falls as
 eps^(n+1). Degenerate cases, measured and named below: torque-free, u1 = z1 = 0
 and odd orders vanish, so the rate errors of orders 0 and 1 both fall as eps^2
@@ -108,7 +108,7 @@ def test_bounds_at_eps_two_percent(body: str) -> None:
     (rate2, att1), (_, att2) = _errors(BODIES[body], 0.02, np.ones(3), [(2, 1), (2, 2)])
     assert rate2 <= 1e-6
     assert att1 <= 1e-2
-    assert att2 <= att1 / 20  # issue 7: second order at least 20x better
+    assert att2 <= att1 / 20  # second order at least 20x better
 
 
 @pytest.mark.parametrize("component", [0, 1, 2])

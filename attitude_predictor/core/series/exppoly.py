@@ -5,8 +5,7 @@ frequency ``f_k = a_k + b_k * w`` is kept as the integer pair ``(a_k, b_k)`` (``
 the body's ``1/(2K)``, eq. 36) and the coefficient ``c_k(p)`` is a polynomial with
 complex numeric coefficients in the symbols :data:`SYMBOLS` (the state of one
 rectification). Sums, products, conjugates and the integrals ``int_0^tau`` of such
-sums are again such sums, computed term by term (ERRATA, "a way to derive what is
-missing"). The perturbation solution is derived with it once per body; at run time
+sums are again such sums, computed term by term (docs/derivation.md). The perturbation solution is derived with it once per body; at run time
 only numbers flow (see :mod:`attitude_predictor.core.series.perturbation`).
 
 Symbols, each of perturbation order one except ``A`` and ``B`` (order zero):

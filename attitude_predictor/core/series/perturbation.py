@@ -14,7 +14,7 @@ reads, ``'`` being d/d tau with ``tau = K Omega int z dt`` (eq. 8)::
 and the Euler parameters ``rho = alpha + i beta``, ``sigma = gamma + i delta`` obey
 eq. (36). Both axes are solved directly in these variables, so no Appendix
 substitution is needed (for the minor axis it would be wrong for the attitude,
-see ERRATA). The series ``u = u0 + u1 + u2 + ...`` (eq. 15) and the Euler-parameter
+see docs/derivation.md). The series ``u = u0 + u1 + u2 + ...`` (eq. 15) and the Euler-parameter
 series are produced order by order with :mod:`attitude_predictor.core.series.exppoly`;
 eqs. (17), (20), (22)-(27) and (37), (41)-(43) are what it gives for the major axis
 (checked in the tests).

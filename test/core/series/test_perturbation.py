@@ -2,7 +2,7 @@
 
 The exponential-polynomial derivation (core/series/perturbation.py) must reproduce the
 paper's rate solution, eqs. (17), (20), (22)-(27), and first-order Euler parameters,
-eqs. (41)-(43), for the major axis with ERRATA's corrected constants: the printed
+eqs. (41)-(43), for the major axis with the corrected constants of docs/derivation.md: the printed
 formulas are a test of the machinery. Agreement is to rounding (1e-12), since both
 are exact expressions of the same series.
 """
@@ -40,7 +40,7 @@ def _symbols(st: dict[str, complex], sign: int) -> list[complex]:
 
 
 def _paper_rates(st: dict[str, complex], kappa: float, tau: np.ndarray) -> dict[str, np.ndarray]:
-    """Eqs. (17), (20), (22)-(27) as printed, constants per ERRATA (epsilon = 1)."""
+    """Eqs. (17), (20), (22)-(27) as printed, constants as corrected in docs/derivation.md (epsilon = 1)."""
     x0, y0, xi, eta, zeta = (float(np.real(st[k])) for k in ("X0", "Y0", "xi", "eta", "zeta"))
     c = complex(xi, eta)
     u_init = complex(x0, y0)
@@ -140,7 +140,7 @@ def test_first_order_euler_parameters_equal_printed_equations(
 
 
 def test_minor_axis_attitude_is_not_the_appendix_substitution() -> None:
-    """ERRATA: copying eqs. (41)-(43) through (A1) is wrong for the minor axis.
+    """Copying eqs. (41)-(43) through (A1) is wrong for the minor axis.
 
     The derived minor-axis first-order Euler parameters must differ from the
     substituted major-axis ones (y -> -y, eta -> -eta), by an O(1) relative amount.
