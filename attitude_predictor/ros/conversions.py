@@ -12,8 +12,14 @@ the reuse ~0.2 ms; serialisation in ``publish`` is on top of that). Messages it 
 are overwritten by its next call: publish (or copy) them first.
 
 Odometry (``~/odometry``): the predictor knows attitude and body rates only. Position and
-linear velocity are zero and marked unknown the REP-145 way: their diagonal covariance
-entries are -1 (``pose.covariance[0] == -1``, ``twist.covariance[0] == -1``). The
+linear velocity are zero and unknown: their diagonal covariance entries are
+:data:`UNKNOWN_VARIANCE` = 1e12 (m^2 and m^2/s^2, a standard deviation of 1000 km and
+1000 km/s). Finite, because nav_msgs/Odometry has no "not provided" marker (the -1 of
+sensor_msgs/Imu is not a convention there: filters such as robot_localization take
+absolute values and would read -1 as known to 1 m); large, so that any filter fusing it
+gives it no weight against a real position source (the square of 1000 km outweighs
+any orbit-determination error by orders of magnitude, and 1e12 is still far from the
+float64 range so products with it stay finite). The
 orientation diagonal (``pose.covariance[21, 28, 35]``) is the square of the forecast's
 attitude truncation-error estimate at the stamp (rad^2) and the angular-rate diagonal
 (``twist.covariance[21, 28, 35]``) the square of its rate estimate (rad^2/s^2): how far
@@ -25,6 +31,7 @@ frame, ``twist`` is in the body frame (as nav_msgs/Odometry defines it).
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -75,7 +82,8 @@ __all__ = [
 PREDICTION_STATUS = "attitude_predictor: prediction"
 SPIN_STATUS = "attitude_predictor: spin rate"
 SPIN_JOINT = "spin"
-_UNKNOWN = -1.0  # REP-145: "not provided"
+#: Variance of the unknown position (m^2) and linear velocity (m^2/s^2) in ``~/odometry``.
+UNKNOWN_VARIANCE = 1.0e12
 # builtin_interfaces/Time holds int32 seconds; a stamp outside cannot be published again
 _TIME_MIN_S = -(2.0**31)
 _TIME_END_S = 2.0**31
@@ -193,11 +201,22 @@ def feed_imu(predictor: OnlinePredictor, msg: Any, *, now: float) -> Outcome:
                              orientation_covariance=m.orientation_covariance or None)
 
 
-def feed_torque(predictor: OnlinePredictor, msg: Any, *, now: float) -> Outcome:
-    """Give a WrenchStamped torque command to the predictor."""
+def feed_torque(predictor: OnlinePredictor, msg: Any, *, now: float,
+                late_joiner: bool = False) -> Outcome:
+    """Give a WrenchStamped torque command to the predictor; ``late_joiner``: it came by
+    the transient-local route (kept by its publisher for nodes that start later)."""
     m = torque_input(msg)
+    if late_joiner and _TAKES_LATE_JOINER:
+        return predictor.add_torque_command(  # type: ignore[call-arg, unused-ignore]
+            stamp=m.stamp, torque=m.torque, frame_id=m.frame_id, now=now, late_joiner=True)
     return predictor.add_torque_command(stamp=m.stamp, torque=m.torque, frame_id=m.frame_id,
                                         now=now)
+
+
+# Until the predictor's torque record carries the late-joiner flag, it is passed only
+# where add_torque_command takes it.
+_TAKES_LATE_JOINER = "late_joiner" in inspect.signature(
+    OnlinePredictor.add_torque_command).parameters
 
 
 # --- forecasts -------------------------------------------------------------------------------
@@ -287,8 +306,8 @@ def odometry_msg(state: State, *, inertial_frame_id: str, body_frame_id: str) ->
     pose_cov = [0.0] * 36
     twist_cov = [0.0] * 36
     for i in (0, 7, 14):  # x, y, z diagonal entries
-        pose_cov[i] = _UNKNOWN
-        twist_cov[i] = _UNKNOWN
+        pose_cov[i] = UNKNOWN_VARIANCE
+        twist_cov[i] = UNKNOWN_VARIANCE
     attitude_var = _finite_square(state.attitude_error_estimate)
     rate_var = _finite_square(state.rate_error_estimate)
     for i in (21, 28, 35):  # rotation about x, y, z diagonal entries

@@ -6,8 +6,14 @@ clock's now, and publishes what the predictor returns.
 
 Topics (relative names):
 
-* in ``torque_cmd`` (``geometry_msgs/WrenchStamped``, reliable, depth ``qos_depth``):
-  commanded body torque, N m, in effect from ``header.stamp`` (force ignored).
+* in ``torque_cmd`` (``geometry_msgs/WrenchStamped``): commanded body torque, N m, in
+  effect from ``header.stamp`` (force ignored). Two subscriptions: reliable volatile
+  (depth ``qos_depth``; every publisher matches, ``ros2 topic pub`` and controllers) and
+  reliable transient-local (depth 1000; matches only transient-local publishers such as
+  ``torque_profile_node`` and receives the commands they kept, so a node started after
+  the plan still gets it). Commands of the second route are late-joiner commands for the
+  predictor: the one in effect now is accepted although older than
+  ``max_command_latency``; a command arriving by both routes counts once.
 * in ``imu`` (``sensor_msgs/Imu``, sensor-data QoS: best effort, depth ``qos_depth``;
   matches best-effort and reliable publishers): body rates; the orientation is used
   when ``orientation_covariance[0] != -1`` and ``use_orientation`` is true.
@@ -22,16 +28,26 @@ Topics (relative names):
   (``nav_msgs/Odometry``): the prediction at the node clock's now, at ``publish_rate`` (a
   node-clock timer: sim time works). The odometry holds the attitude
   (``pose.pose.orientation``) and body rates (``twist.twist.angular``), ``child_frame_id``
-  = body frame; position and linear velocity are zero and marked unknown the REP-145 way,
-  their diagonal covariance entries -1 (so ``pose.covariance[0] == -1``). The orientation
+  = body frame; position and linear velocity are zero and unknown: their diagonal
+  covariance entries are :data:`attitude_predictor.ros.conversions.UNKNOWN_VARIANCE`
+  (1e12 m^2, m^2/s^2: a standard deviation of 1000 km, finite so that filters that
+  take the covariance as it is read the position as unknown). The orientation
   covariance diagonal (``pose.covariance[21, 28, 35]``) is the square of the attitude
   truncation-error estimate at now (rad^2), the angular-rate diagonal
   (``twist.covariance[21, 28, 35]``) the square of the rate estimate (rad^2/s^2): how far
   the series may be from the exact solution (0 at the rectification and on numerical
   segments; measurement noise not included). Nothing is published before the first
   measurement or more than ``forecast_horizon`` after the last one.
-* out ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) once a second (node clock):
-  ``attitude_predictor: prediction`` and ``attitude_predictor: spin rate``. The prediction
+* out ``~/preview/horizon_<H in ms>ms`` (``nav_msgs/Odometry``, one per entry H of
+  ``preview_horizons``): at ``publish_rate``, the prediction for now + H, stamped with the
+  time it predicts (plot it over ``truth``: the difference is the prediction error H
+  ahead); published only while now + H lies within the forecast horizon of the last
+  rectification.
+* out ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) every ``diagnostics_period``
+  (node clock): ``<name>: prediction`` and ``<name>: spin rate``, ``<name>`` the node
+  name prefixed with its namespace when that is not ``/`` (``attitude_predictor:
+  prediction``; ``sat_a/attitude_predictor: prediction``); ``hardware_id`` the
+  parameter ``hardware_id`` (empty: the node name). The prediction
   status carries the last forecast's largest error estimates
   (``attitude_error_estimate_rad``, ``rate_error_estimate_rad_s``) and the orders and
   rectify interval it used (``order_used``, ``rectify_interval_used``).
@@ -59,90 +75,98 @@ Losses (messages that never reached a callback), counted three ways that overlap
 
 No TF is broadcast (there is no tf2 on PyPI); the odometry carries the attitude.
 
-Parameters: :data:`attitude_predictor.core.predictor.PARAMETERS` (defaults and ranges);
+Parameters: :data:`TABLE` (:mod:`attitude_predictor.ros.params`; defaults and ranges);
 ``config/predictor.yaml``. Frame ids and ``qos_depth`` are read-only; any other change is
-validated as a whole configuration and refused with the reason, keeping the old one; a
-physics change (e.g. ``inertia``) re-initialises the predictor. Bad parameters at start:
-one line on stderr naming the parameter and the rule, exit code 2.
+validated as a whole configuration (a set-parameters call all or nothing) and refused
+with the reason, keeping the old one; a physics change (e.g. ``inertia``) re-initialises
+the predictor. Bad parameters at start: one line on stderr naming the parameter and the
+rule, exit code 2.
 """
 
 from __future__ import annotations
 
-import contextlib
-import math
-import os
+import dataclasses
 import sys
-import tempfile
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray  # type: ignore[import-untyped, unused-ignore]
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped  # type: ignore[import-untyped, unused-ignore]
 from nav_msgs.msg import Odometry  # type: ignore[import-untyped, unused-ignore]
-from rcl_interfaces.msg import (  # type: ignore[import-untyped, unused-ignore]
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
 from rclpy.event_handler import (
     QoSMessageLostInfo,
     SubscriptionEventCallbacks,
     UnsupportedEventTypeError,
 )
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import Imu  # type: ignore[import-untyped, unused-ignore]
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory  # type: ignore[import-untyped, unused-ignore]
 
 from attitude_predictor.core.predictor import (
     IMU,
-    PARAMETERS,
     TORQUE,
     Forecast,
     OnlinePredictor,
     Outcome,
-    ParameterSpec,
     PredictorConfig,
 )
 from attitude_predictor.ros import conversions as conv
+from attitude_predictor.ros import params
+from attitude_predictor.ros.runner import run
 
-__all__ = ["NODE_NAME", "ConfigurationError", "PredictorNode", "main"]
+__all__ = ["LATE_JOINER_QOS", "NODE_NAME", "TABLE", "ConfigurationError", "NodeSettings",
+           "PredictorNode", "main", "preview_topic", "status_prefix"]
 
 NODE_NAME = "attitude_predictor"
-_NAMES = frozenset(spec.name for spec in PARAMETERS)
+TABLE = params.predictor_table()
+#: QoS of the second torque_cmd subscription: the planned commands a transient-local
+#: publisher (torque_profile_node) keeps reach a node that starts after it.
+LATE_JOINER_QOS = QoSProfile(  # type: ignore[no-untyped-call, unused-ignore]
+    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+_CONFIG_NAMES = frozenset(f.name for f in dataclasses.fields(PredictorConfig))
 _LOG_EVERY_S = 10.0  # one log line per reason per this many (wall) seconds
-_DIAGNOSTICS_PERIOD_S = 1.0
+
+#: The error class of every parameter refusal (one class for all nodes).
+ConfigurationError = params.ParameterError
 
 
-class ConfigurationError(ValueError):
-    """A parameter value the predictor refuses; the message names it and the rule."""
+@dataclass(frozen=True)
+class NodeSettings:
+    """The predictor's configuration and the node's own parameters, validated together."""
+
+    config: PredictorConfig
+    preview_horizons: tuple[float, ...]
+    hardware_id: str
+    diagnostics_period: float
 
 
-def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only,
-                                     dynamic_typing=True)
-    # dynamic typing: an integer where a double is expected (inertia: [100, 150, 185])
-    # reaches the validation, which accepts it or refuses it with the rule.
-    low = -math.inf if spec.minimum is None else spec.minimum
-    high = math.inf if spec.maximum is None else spec.maximum
-    if spec.kind == "float" and (spec.minimum is not None or spec.maximum is not None):
-        descriptor.floating_point_range = [FloatingPointRange(from_value=float(low),
-                                                              to_value=float(high), step=0.0)]
-    elif spec.kind == "int" and spec.minimum is not None and spec.maximum is not None:
-        descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
-                                                 step=1)]
-    return descriptor
+def _settings(values: Mapping[str, Any]) -> NodeSettings:
+    horizons = tuple(values["preview_horizons"])
+    if len({round(h * 1000.0) for h in horizons}) != len(horizons):
+        raise params.ParameterError(
+            f"preview_horizons: must be distinct to the millisecond (one topic each), got "
+            f"{list(horizons)!r}")
+    return NodeSettings(
+        config=PredictorConfig.from_mapping({k: values[k] for k in _CONFIG_NAMES}),
+        preview_horizons=horizons, hardware_id=values["hardware_id"],
+        diagnostics_period=values["diagnostics_period"])
 
 
-def _ros_value(value: Any) -> Any:
-    return list(value) if isinstance(value, tuple) else value
+def status_prefix(node: Node) -> str:
+    """``<name>`` of the diagnostic statuses: the node name, prefixed with its namespace
+    when that is not ``/`` (``sat_a/attitude_predictor``)."""
+    namespace = node.get_namespace().strip("/")
+    return f"{namespace}/{node.get_name()}" if namespace else node.get_name()
+
+
+def preview_topic(horizon: float) -> str:
+    """``~/preview/horizon_<H in ms>ms`` for a horizon of ``horizon`` seconds."""
+    return f"~/preview/horizon_{round(horizon * 1000.0)}ms"
 
 
 class PredictorNode(Node):
@@ -153,19 +177,13 @@ class PredictorNode(Node):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        overrides = {name: p.value for name, p in self._parameter_overrides.items()
-                     if name in _NAMES}
-        try:  # our rule and message first, before the descriptors' range checks
-            config = PredictorConfig.from_mapping(overrides)
-        except ValueError as exc:
-            raise ConfigurationError(str(exc)) from None
-        for spec in PARAMETERS:
-            self.declare_parameter(spec.name, _ros_value(spec.default), _descriptor(spec))
-        unknown = sorted(name for name in self._parameter_overrides
-                         if name not in _NAMES and "." not in name and name != "use_sim_time")
-        for name in unknown:
-            self._log().warning(f"ignoring unknown parameter {name!r}")
+        self._params = params.NodeParameters(
+            self, TABLE, build=_settings, apply=self._apply_parameters,
+            couplings=params.PREDICTOR_COUPLINGS)
+        settings = self._params.settings
+        config = settings.config
         self._config = config
+        self._settings = settings
         self._predictor = OnlinePredictor(config)
         self._predictor.warm_up()
         self._messages = conv.ForecastMessages(body_frame_id=config.body_frame_id,
@@ -177,6 +195,8 @@ class PredictorNode(Node):
         self._last_sequence: dict[str, int | None] = {IMU: None, TORQUE: None}
         self._subscriptions_by_input: dict[str, Any] = {}
         self.message_lost_events = True  # False: the middleware does not give them
+        self.late_joiner_commands = 0  # torque_cmd messages taken by the transient-local route
+        self.status_prefix = status_prefix(self)
 
         depth = config.qos_depth
         sensor_qos = QoSProfile(  # type: ignore[no-untyped-call, unused-ignore]
@@ -190,17 +210,22 @@ class PredictorNode(Node):
         self._attitude_pub = self.create_publisher(QuaternionStamped, "~/attitude", 10)
         self._odometry_pub = self.create_publisher(Odometry, "~/odometry", 10)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._preview_pubs = {h: self.create_publisher(Odometry, preview_topic(h), 10)
+                              for h in settings.preview_horizons}
         self._subscribe(Imu, "imu", self._on_imu_message, sensor_qos, IMU)
         self._subscribe(WrenchStamped, "torque_cmd", self._on_torque_message, command_qos,
                         TORQUE)
+        # The plan's route: a transient-local subscription matches only transient-local
+        # publishers (request vs offer) and receives what they kept for late joiners.
+        self._late_subscription = self.create_subscription(
+            WrenchStamped, "torque_cmd", self._on_late_torque_message, LATE_JOINER_QOS)
         if not self.message_lost_events:
             self._log().info("the middleware gives no message-lost events: losses are "
                              "counted from sequence numbers and imu stamp gaps only "
                              "(lost.qos stays 0)")
         self._publish_timer = self.create_timer(1.0 / config.publish_rate, self._on_publish)
-        self.create_timer(_DIAGNOSTICS_PERIOD_S, self._on_diagnostics)
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
+        self._diagnostics_timer = self.create_timer(settings.diagnostics_period,
+                                                    self._on_diagnostics)
 
     # --- access for tests and tools --------------------------------------------------------
 
@@ -263,6 +288,10 @@ class PredictorNode(Node):
         self._track_sequence(TORQUE, info)
         self._on_torque(msg)
 
+    def _on_late_torque_message(self, msg: WrenchStamped) -> None:
+        self.late_joiner_commands += 1
+        self._on_torque(msg, late_joiner=True)
+
     def _on_imu(self, msg: Imu) -> None:
         outcome = conv.feed_imu(self._predictor, msg, now=self.now_seconds())
         self._report("imu", outcome)
@@ -275,8 +304,9 @@ class PredictorNode(Node):
                 self._spin_pub.publish(spin)
         self._report_failures()
 
-    def _on_torque(self, msg: WrenchStamped) -> None:
-        outcome = conv.feed_torque(self._predictor, msg, now=self.now_seconds())
+    def _on_torque(self, msg: WrenchStamped, *, late_joiner: bool = False) -> None:
+        outcome = conv.feed_torque(self._predictor, msg, now=self.now_seconds(),
+                                   late_joiner=late_joiner)
         self._report("torque_cmd", outcome)
         self._report_failures()
 
@@ -329,6 +359,18 @@ class PredictorNode(Node):
             conv.attitude_msg(state, inertial_frame_id=cfg.inertial_frame_id))
         self._odometry_pub.publish(conv.odometry_msg(
             state, inertial_frame_id=cfg.inertial_frame_id, body_frame_id=cfg.body_frame_id))
+        self._publish_previews(now)
+
+    def _publish_previews(self, now: float) -> None:
+        """The prediction for now + H on each preview topic, while now + H lies within the
+        forecast horizon of the last rectification."""
+        cfg = self._config
+        for horizon, publisher in self._preview_pubs.items():
+            state = self._predictor.state_at(now + horizon)  # None beyond the horizon
+            if state is not None:
+                publisher.publish(conv.odometry_msg(
+                    state, inertial_frame_id=cfg.inertial_frame_id,
+                    body_frame_id=cfg.body_frame_id))
 
     def _on_diagnostics(self) -> None:
         now = self.now_seconds()
@@ -339,110 +381,46 @@ class PredictorNode(Node):
                                 f"(by sequence number {counters.lost_sequence}, by imu stamp "
                                 f"gaps {counters.lost_gaps}, by QoS events "
                                 f"{counters.lost_qos})")
-        hardware_id = self._config.body_frame_id
+        hardware_id = self._settings.hardware_id or self.get_name()
         statuses = [
             conv.prediction_status(self._predictor, self._last_forecast, now=now,
                                    hardware_id=hardware_id),
             conv.spin_rate_status(self._predictor, self._last_forecast,
                                   hardware_id=hardware_id),
         ]
+        for status in statuses:  # "<name>: prediction", "<name>: spin rate"
+            status.name = f"{self.status_prefix}:{status.name.split(':', 1)[-1]}"
         self._diagnostics_pub.publish(conv.diagnostic_array(now, statuses))
 
     # --- parameters ------------------------------------------------------------------------
 
-    def _changes(self, parameters: Sequence[Parameter]) -> dict[str, Any]:
-        return {p.name: p.value for p in parameters if p.name in _NAMES}
+    def set_parameters(self, parameter_list: list[Parameter]) -> list[Any]:
+        """Set ``parameter_list`` all or none, validated as one configuration."""
+        return self._params.set_all(parameter_list)
 
-    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        changes = self._changes(parameters)
-        if changes:
-            try:
-                PredictorConfig.from_mapping(changes, base=self._config)
-            except ValueError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
-
-    def _apply_parameters(self, parameters: list[Parameter]) -> None:
-        changes = self._changes(parameters)
-        if not changes:
-            return
+    def _apply_parameters(self, settings: NodeSettings, changed: frozenset[str]) -> None:
         old = self._config
-        config = PredictorConfig.from_mapping(changes, base=old)  # validated just before
+        config = settings.config
+        self._settings = settings
         self._config = config
         if self._predictor.reconfigure(config):
             self._last_forecast = None
             self._predictor.warm_up()
             self._log().info(
-                f"parameters {', '.join(sorted(changes))} changed: predictor re-initialised")
+                f"parameters {', '.join(sorted(changed))} changed: predictor re-initialised")
         if config.publish_rate != old.publish_rate:
+            timer = self.create_timer(1.0 / config.publish_rate, self._on_publish)
             self.destroy_timer(self._publish_timer)
-            self._publish_timer = self.create_timer(1.0 / config.publish_rate, self._on_publish)
-
-
-def _one_line(text: str) -> str:
-    return " ".join(str(text).split())
-
-
-@contextlib.contextmanager
-def _held_stderr() -> Iterator[list[bool]]:
-    """Hold what C code writes to fd 2; replay it unless the caller sets ``drop[0]``.
-
-    rcl logs its own line when it cannot parse the arguments; the node reports the
-    failure in one line of its own instead.
-    """
-    drop = [False]
-    try:
-        saved = os.dup(2)
-    except OSError:  # no usable fd 2: nothing to hold
-        yield drop
-        return
-    with tempfile.TemporaryFile() as held:
-        sys.stderr.flush()
-        os.dup2(held.fileno(), 2)
-        try:
-            yield drop
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            held.seek(0)
-            text = held.read()
-            if text and not drop[0]:
-                sys.stderr.write(text.decode(errors="replace"))
-                sys.stderr.flush()
+            self._publish_timer = timer
+        if "diagnostics_period" in changed:
+            timer = self.create_timer(settings.diagnostics_period, self._on_diagnostics)
+            self.destroy_timer(self._diagnostics_timer)
+            self._diagnostics_timer = timer
 
 
 def main(args: list[str] | None = None) -> int:
     """Run the node: ``ros2 run attitude_predictor predictor_node [--ros-args ...]``."""
-    with _held_stderr() as drop:
-        try:
-            rclpy.init(args=args)
-        except Exception as exc:  # e.g. an unparsable --params-file
-            drop[0] = True
-            failure = _one_line(str(exc))
-        else:
-            failure = ""
-    if failure:
-        print(f"{NODE_NAME}: cannot start: {failure}", file=sys.stderr)
-        return 2
-    node: PredictorNode | None = None
-    try:
-        try:
-            node = PredictorNode()
-        except ConfigurationError as exc:
-            print(f"{NODE_NAME}: invalid parameter: {_one_line(str(exc))}", file=sys.stderr)
-            return 2
-        except ParameterException as exc:
-            text = exc.args[0] if exc.args else exc
-            print(f"{NODE_NAME}: invalid parameter: {_one_line(str(text))}", file=sys.stderr)
-            return 2
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()  # type: ignore[no-untyped-call, unused-ignore]
-        try_shutdown()
-    return 0
+    return run(PredictorNode, NODE_NAME, args)
 
 
 if __name__ == "__main__":

@@ -38,29 +38,26 @@ import math
 import sys
 import time
 from collections import Counter
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from numpy.typing import NDArray
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.utilities import try_shutdown
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_system_default,
+)
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
 
@@ -76,22 +73,22 @@ from attitude_predictor.core.simulation import (
     SimulationError,
     TruthSample,
 )
+from attitude_predictor.ros import params
 from attitude_predictor.ros.conversions import (
     quaternion_msg,
     seconds_to_stamp,
     stamp_to_seconds,
     vector3,
 )
+from attitude_predictor.ros.runner import run
 
 __all__ = [
     "NODE_NAME",
     "ParameterError",
     "SimulatorNode",
     "SimulatorSettings",
-    "declare_parameters",
     "imu_message",
     "main",
-    "run_node",
     "truth_message",
 ]
 
@@ -103,54 +100,17 @@ _MAX_LAG_TICKS = 5  # more behind than this many ticks: slow down instead of bur
 _LAG_WARN_AFTER = 2.0  # s of wall time behind before saying so
 _MAX_TIME = 2.0**31 - 1.0  # builtin_interfaces/Time.sec is int32
 _TORQUE_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+# the plan's route (transient-local publishers only: request vs offer)
+_LATE_TORQUE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                              reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _TRUTH_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 _CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
-# Settings read only at start-up: a runtime change is refused with this reason.
-_STARTUP_ONLY = ("initial_rates", "initial_attitude", "seed", "publish_clock", "start_time")
 
 
-class ParameterError(ValueError):
-    """A parameter value the simulator cannot use; the message names the parameter."""
-
-
-def _plain(value: Any) -> Any:
-    """Parameter arrays (list, tuple, array.array, numpy) as a list; other values as they are."""
-    if isinstance(value, (str, bytes)):
-        return value
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    if isinstance(value, (list, tuple)):
-        return list(value)
-    return value
-
-
-def _numbers(value: Any, name: str, sizes: tuple[int, ...]) -> tuple[float, ...]:
-    want = " or ".join(map(str, sizes))
-    items = _plain(value)
-    if not isinstance(items, list):
-        raise ParameterError(f"parameter {name} must be a list of {want} numbers, got {value!r}")
-    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in items):
-        raise ParameterError(f"parameter {name} must hold numbers only, got {items!r}")
-    if len(items) not in sizes:
-        raise ParameterError(f"parameter {name} must be a list of {want} numbers, "
-                             f"got {len(items)}: {items!r}")
-    out = tuple(float(v) for v in items)
-    if not all(math.isfinite(v) for v in out):
-        raise ParameterError(f"parameter {name} must be finite, got {list(out)!r}")
-    return out
-
-
-def _number(value: Any, name: str, *, low: float = -math.inf, high: float = math.inf,
-            low_open: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"parameter {name} must be a number, got {value!r}")
-    x = float(value)
-    below = x <= low if low_open else x < low
-    if not math.isfinite(x) or below or x > high:
-        bracket = "(" if low_open else "["
-        raise ParameterError(f"parameter {name} must be in {bracket}{low:g}, {high:g}], got {x}")
-    return x
+ParameterError = params.ParameterError  # the one error class of every node's parameters
+_TABLE = {p.name: p for p in params.SIMULATOR}
 
 
 @dataclass(frozen=True)
@@ -173,139 +133,38 @@ class SimulatorSettings:
     real_time_factor: float
     start_time: float
 
+    max_abs_torque: float = 1.0e4
+
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> SimulatorSettings:
         """Validate parameter values (a name -> value mapping); raises :class:`ParameterError`."""
-        inertia = _numbers(values["inertia"], "inertia", (3, 9))
+        v = {name: params.check_value(_TABLE[name], values[name]) for name in _TABLE}
         try:
-            RigidBody.from_inertia(inertia)
+            RigidBody.from_inertia(v["inertia"])
         except InertiaError as exc:
-            raise ParameterError(f"parameter inertia: {exc}") from exc
-        attitude = _numbers(values["initial_attitude"], "initial_attitude", (4,))
+            raise ParameterError(f"inertia: {exc}, got {list(v['inertia'])!r}") from exc
         try:
-            quat.as_unit(attitude, name="initial_attitude")
+            quat.as_unit(v["initial_attitude"], name="initial_attitude")
         except quat.QuaternionError as exc:
-            raise ParameterError(f"parameter {exc}") from exc
-        frames = {}
+            raise ParameterError(f"{exc}, got {list(v['initial_attitude'])!r}") from exc
         for key in ("body_frame_id", "inertial_frame_id"):
-            frame = values[key]
-            if not isinstance(frame, str) or not frame.strip() or frame != frame.strip():
-                raise ParameterError(f"parameter {key} must be a non-empty frame name without "
+            frame = v[key]
+            if not frame.strip() or frame != frame.strip():
+                raise ParameterError(f"{key}: must be a non-empty frame name without "
                                      f"spaces around it, got {frame!r}")
-            frames[key] = frame
-        if frames["body_frame_id"] == frames["inertial_frame_id"]:
-            raise ParameterError("parameters body_frame_id and inertial_frame_id must differ, "
-                                 f"both are {frames['body_frame_id']!r}")
-        seed = values["seed"]
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ParameterError(f"parameter seed must be an integer >= 0, got {seed!r}")
-        publish_clock = values["publish_clock"]
-        if not isinstance(publish_clock, bool):
-            raise ParameterError(f"parameter publish_clock must be true or false, "
-                                 f"got {publish_clock!r}")
-        settings = cls(
-            inertia=inertia,
-            initial_rates=_numbers(values["initial_rates"], "initial_rates", (3,)),
-            initial_attitude=attitude,
-            body_frame_id=frames["body_frame_id"],
-            inertial_frame_id=frames["inertial_frame_id"],
-            imu_rate=_number(values["imu_rate"], "imu_rate", low=0.0, high=10_000.0),
-            truth_rate=_number(values["truth_rate"], "truth_rate", low=0.0, high=10_000.0),
-            clock_rate=_number(values["clock_rate"], "clock_rate", low=0.0, high=10_000.0,
-                               low_open=True),
-            angular_velocity_stddev=_number(values["angular_velocity_stddev"],
-                                            "angular_velocity_stddev", low=0.0, high=10.0),
-            gyro_bias=_numbers(values["gyro_bias"], "gyro_bias", (3,)),
-            orientation_stddev=_number(values["orientation_stddev"], "orientation_stddev",
-                                       low=-1.0, high=math.pi),
-            seed=seed,
-            publish_clock=publish_clock,
-            real_time_factor=_number(values["real_time_factor"], "real_time_factor", low=0.0,
-                                     high=10_000.0, low_open=True),
-            start_time=_number(values["start_time"], "start_time", low=0.0, high=_MAX_TIME),
-        )
-        if settings.imu_rate == 0.0 and settings.truth_rate == 0.0:
-            raise ParameterError("parameters imu_rate and truth_rate are both 0: "
-                                 "the simulator would publish nothing")
-        return settings
+        if v["body_frame_id"] == v["inertial_frame_id"]:
+            raise ParameterError("inertial_frame_id: must differ from body_frame_id, got "
+                                 f"{v['inertial_frame_id']!r}")
+        if v["imu_rate"] == 0.0 and v["truth_rate"] == 0.0:
+            raise ParameterError("truth_rate: must be > 0 while imu_rate is 0 (the simulator "
+                                 "would publish nothing), got 0.0")
+        return cls(**v)
 
     @property
     def noise(self) -> ImuNoise:
         return ImuNoise(angular_velocity_stddev=self.angular_velocity_stddev,
                         gyro_bias=(self.gyro_bias[0], self.gyro_bias[1], self.gyro_bias[2]),
                         orientation_stddev=self.orientation_stddev)
-
-
-def _descriptor(description: str, *, read_only: bool = False, dynamic: bool = False,
-                low: float | None = None, high: float | None = None,
-                int_low: int | None = None, int_high: int | None = None) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=description, read_only=read_only,
-                            dynamic_typing=dynamic)
-    if low is not None and high is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
-    if int_low is not None and int_high is not None:
-        d.integer_range = [IntegerRange(from_value=int_low, to_value=int_high, step=0)]
-    return d
-
-
-# name -> (default, descriptor). Numbers are dynamically typed so that integers in a
-# parameter file (inertia: [100, 150, 185]) are accepted; the values are validated by
-# SimulatorSettings.from_values.
-_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
-    "inertia": ([100.0, 150.0, 185.42], _descriptor(
-        "Inertia, kg m^2, body frame: 3 principal moments or 9 tensor numbers (row-major). "
-        "A change takes effect at once; the state is kept.", dynamic=True)),
-    "initial_rates": ([0.0, 0.0, 1.1519173063162573], _descriptor(
-        "Body rates at start_time, rad/s, body frame (start-up only).", dynamic=True)),
-    "initial_attitude": ([0.0, 0.0, 0.0, 1.0], _descriptor(
-        "Attitude at start_time, quaternion x y z w rotating body into inertial "
-        "(start-up only).", dynamic=True)),
-    "body_frame_id": ("base_link", _descriptor(
-        "Body frame: frame_id of imu, child_frame_id of truth.", read_only=True)),
-    "inertial_frame_id": ("inertial", _descriptor(
-        "Inertial frame: frame_id of truth (REP-105 defines none for space).", read_only=True)),
-    "imu_rate": (50.0, _descriptor(
-        "IMU rate, Hz of simulation time (0: no imu).", dynamic=True, low=0.0, high=10_000.0)),
-    "truth_rate": (50.0, _descriptor(
-        "Truth rate, Hz of simulation time (0: no truth).", dynamic=True, low=0.0,
-        high=10_000.0)),
-    "clock_rate": (100.0, _descriptor(
-        "Least /clock rate with publish_clock, Hz of simulation time.", dynamic=True,
-        low=0.001, high=10_000.0)),
-    "angular_velocity_stddev": (0.0005, _descriptor(
-        "Gyro white noise, rad/s per axis (covariance diagonal = its square).", dynamic=True,
-        low=0.0, high=10.0)),
-    "gyro_bias": ([0.0, 0.0, 0.0], _descriptor(
-        "Constant gyro bias, rad/s, body frame (not in the covariance).", dynamic=True)),
-    "orientation_stddev": (0.001, _descriptor(
-        "Orientation noise, rad per axis of a small random rotation; < 0: the IMU gives "
-        "no orientation (orientation_covariance[0] = -1).", dynamic=True, low=-1.0,
-        high=math.pi)),
-    "seed": (0, _descriptor(
-        "Seed of the IMU noise: the same seed gives the same noise (start-up only).",
-        int_low=0, int_high=2**31 - 1)),
-    "publish_clock": (False, _descriptor(
-        "Own simulation time: run at real_time_factor and publish /clock (start-up only).")),
-    "real_time_factor": (1.0, _descriptor(
-        "Simulation seconds per wall second with publish_clock.", dynamic=True, low=0.001,
-        high=10_000.0)),
-    "start_time": (1.0, _descriptor(
-        "Simulation time of the first step with publish_clock, s (> 0 advised: ROS reads a "
-        "zero time as 'no clock yet'; start-up only).", dynamic=True, low=0.0, high=_MAX_TIME)),
-}
-
-
-def declare_parameters(node: Node, parameters: Mapping[str, tuple[Any, ParameterDescriptor]]
-                       ) -> None:
-    """Declare ``name -> (default, descriptor)``; rclpy's refusals become :class:`ParameterError`
-    naming the parameter (a wrong type, a value outside the descriptor's range)."""
-    for name, (default, descriptor) in parameters.items():
-        try:
-            node.declare_parameter(name, default, descriptor)
-        except ParameterException as exc:
-            detail = str(exc.args[0]) if exc.args else str(exc)
-            detail = detail.split("Reason: ", 1)[-1].removesuffix(f": {name}")
-            raise ParameterError(f"parameter {name}: {detail}") from exc
 
 
 def imu_message(sample: ImuSample, frame_id: str) -> Imu:
@@ -340,8 +199,11 @@ class SimulatorNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        declare_parameters(self, _PARAMETERS)
-        self.settings = SimulatorSettings.from_values(self._values())
+        self._params = params.NodeParameters(
+            self, params.SIMULATOR, build=SimulatorSettings.from_values,
+            apply=self._after_set_parameters, couplings=params.SIMULATOR_COUPLINGS,
+            extra_check=self._check_clock)
+        self.settings = self._params.settings
         if self.settings.publish_clock and self.get_parameter("use_sim_time").value:
             raise ParameterError("parameters publish_clock and use_sim_time are both true: the "
                                  "simulator cannot follow the clock it publishes")
@@ -352,14 +214,16 @@ class SimulatorNode(Node):
         self._early: list[tuple[float, FloatArray]] = []
         self._imu_grid = self._truth_grid = self._clock_grid = RateGrid(0.0, 0.0)
         self._last_clock = -math.inf
-        self._failed = False
-        self._imu_pub = self.create_publisher(Imu, "imu", qos_profile_sensor_data)
+        # REP-2003: a sensor publishes with the system-default (reliable) QoS, subscribers
+        # choose sensor-data QoS; both kinds connect.
+        self._imu_pub = self.create_publisher(Imu, "imu", qos_profile_system_default)
         self._truth_pub = self.create_publisher(Odometry, "truth", _TRUTH_QOS)
         self._clock_pub = (self.create_publisher(ClockMsg, "/clock", _CLOCK_QOS)
                            if self.settings.publish_clock else None)
         self.create_subscription(WrenchStamped, "torque_cmd", self._on_torque, _TORQUE_QOS)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._after_set_parameters)
+        self.create_subscription(WrenchStamped, "torque_cmd", self._on_torque, _LATE_TORQUE_QOS)
+        self.restarts = 0  # simulations restarted after a failed step
+        self.add_on_set_parameters_callback(self._on_set_use_sim_time)
         if self.settings.publish_clock:
             self._start(self.settings.start_time)
             self._wall_epoch: float | None = None  # set by the first tick: spinning starts
@@ -384,30 +248,26 @@ class SimulatorNode(Node):
 
     # --- parameters ----------------------------------------------------------------------
 
-    def _values(self, changes: Sequence[Parameter] = ()) -> dict[str, Any]:
-        values = {name: self.get_parameter(name).value for name in _PARAMETERS}
-        values.update({p.name: p.value for p in changes if p.name in _PARAMETERS})
-        return values
+    def set_parameters(self, parameter_list: list[Parameter]) -> list[Any]:
+        """Set ``parameter_list`` all or none, validated as one configuration."""
+        return self._params.set_all(parameter_list)
 
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        for p in params:
-            current = self.get_parameter(p.name).value if self.has_parameter(p.name) else None
-            if p.name in _STARTUP_ONLY and _plain(p.value) != _plain(current):
-                return SetParametersResult(
-                    successful=False,
-                    reason=f"{p.name} is a start-up setting: restart the node to change it")
+    def _check_clock(self, values: Mapping[str, Any]) -> None:
+        if values["publish_clock"] and self.get_parameter("use_sim_time").value:
+            raise ParameterError("publish_clock: must be false while use_sim_time is true "
+                                 "(the simulator cannot follow the clock it publishes), "
+                                 "got True")
+
+    def _on_set_use_sim_time(self, changes: list[Parameter]) -> SetParametersResult:
+        for p in changes:
             if p.name == "use_sim_time" and p.value and self.settings.publish_clock:
                 return SetParametersResult(
-                    successful=False,
-                    reason="use_sim_time cannot be true while this node publishes /clock")
-        try:
-            SimulatorSettings.from_values(self._values(params))
-        except ParameterError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
+                    successful=False, reason="use_sim_time: must be false while this node "
+                    "publishes /clock (publish_clock), got True")
         return SetParametersResult(successful=True)
 
-    def _after_set_parameters(self, params: list[Parameter]) -> None:
-        old, new = self.settings, SimulatorSettings.from_values(self._values())
+    def _after_set_parameters(self, new: SimulatorSettings, changed: frozenset[str]) -> None:
+        old = self.settings
         self.settings = new
         self._imu.noise = new.noise
         if self._sim is None:
@@ -452,6 +312,10 @@ class SimulatorNode(Node):
         torque = np.array([msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z])
         if not np.all(np.isfinite(torque)):
             self._reject("non_finite", f"torque {torque.tolist()}")
+            return
+        if float(np.max(np.abs(torque))) > self.settings.max_abs_torque:
+            self._reject("absurd_magnitude", f"torque {float(np.max(np.abs(torque))):g} N m > "
+                                             f"max_abs_torque {self.settings.max_abs_torque:g}")
             return
         stamp = stamp_to_seconds(msg.header.stamp)
         if self._sim is None:
@@ -512,7 +376,7 @@ class SimulatorNode(Node):
         self._advance(now)
 
     def _advance(self, target: float) -> None:
-        if self._failed or self._sim is None:
+        if self._sim is None:
             return
         imu_times = self._imu_grid.take_until(target)
         truth_times = self._truth_grid.take_until(target)
@@ -523,8 +387,12 @@ class SimulatorNode(Node):
         try:
             states = self._sim.advance(times)
         except (StepBudgetExceeded, SimulationError) as exc:
-            self._failed = True
-            self.get_logger().error(f"simulation stopped: {exc}")
+            # never stop for good: start over from the initial state, torque-free, at the
+            # time that could not be reached
+            self.restarts += 1
+            self.get_logger().error(f"simulation step failed ({exc}): restarted from the "
+                                    f"initial state at {target:.3f} s ({self.restarts} so far)")
+            self._start(target)
             return
         by_time = {s.time: s for s in states}
         imu = {m.time: m for m in self._imu.measure([by_time[float(t)] for t in imu_times])}
@@ -541,33 +409,8 @@ class SimulatorNode(Node):
                     sample, frame_id=s.inertial_frame_id, child_frame_id=s.body_frame_id))
 
 
-def run_node(factory: Callable[[], Node], program: str, args: list[str] | None = None) -> int:
-    """rclpy.init, build the node, spin, shut down cleanly; bad start-up input: one line, 2."""
-    try:
-        rclpy.init(args=args)
-    except Exception as exc:  # rcl's own errors (bad --ros-args) have no Python type
-        print(f"{program}: cannot start: {exc}".splitlines()[0], file=sys.stderr)
-        return 2
-    node: Node | None = None
-    try:
-        node = factory()
-        rclpy.spin(node)
-    except (ParameterError, ParameterException, SimulationError, ValueError, TypeError) as exc:
-        if node is not None:
-            raise
-        print(f"{program}: {exc}", file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        try_shutdown()
-    return 0
-
-
 def main(args: list[str] | None = None) -> int:
-    return run_node(SimulatorNode, "simulator_node", args)
+    return run(SimulatorNode, "simulator_node", args)
 
 
 if __name__ == "__main__":
