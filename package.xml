@@ -7,7 +7,14 @@
   <maintainer email="maintainers@attitude-predictor.invalid">attitude_predictor maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every third-party import of the package (test/test_package_metadata.py checks it).
+       rosdep keys: ROS packages by their package name; Python packages by their rosdep
+       system key (python3-<Debian name>); PyPI-only packages by the pip key convention
+       python3-<PyPI name>-pip (resolved by rosdep with pip). -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
@@ -18,6 +25,9 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-ruamel.yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -30,7 +30,14 @@ setup(
         ("share/" + PACKAGE_NAME, ["package.xml"]),
         *config_data_files(),
     ],
-    install_requires=["numpy", "scipy", "pyyaml", "numba"],
+    # every third-party import (test/test_package_metadata.py checks it); the ROS ones
+    # by their package names (the ROS 2 wheels install distributions of these names)
+    install_requires=[
+        "numpy", "scipy", "pyyaml", "numba", "rosbags",
+        "matplotlib", "ruamel.yaml", "rclpy", "rcl_interfaces", "builtin_interfaces",
+        "ament_index_python", "geometry_msgs", "sensor_msgs", "nav_msgs", "trajectory_msgs",
+        "diagnostic_msgs", "rosgraph_msgs",
+    ],
     python_requires=">=3.11",
     zip_safe=True,
     maintainer="attitude_predictor maintainers",

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import textwrap
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Generic, Literal, TypeVar
@@ -105,7 +106,7 @@ class Param:
     def rule(self) -> str:
         """The rule in words, as the error messages and the README state it."""
         if self.choices:
-            return "one of " + ", ".join(self.choices)
+            return ", ".join(self.choices[:-1]) + " or " + self.choices[-1]
         if self.kind == "bool":
             return "true or false"
         if self.kind == "str":
@@ -172,6 +173,9 @@ def check_value(p: Param, value: Any) -> Any:
             raise _fail(p, value)
         return value
     if p.kind == "str":
+        if isinstance(value, bool):
+            raise ParameterError(f"{_fail(p, value)} (YAML reads a bare y, n, yes, no, on, "
+                                 "off as true/false: quote it)")
         if not isinstance(value, str) or (p.choices and value not in p.choices):
             raise _fail(p, value)
         return value
@@ -252,7 +256,8 @@ _PREDICTOR_UNITS = {
 _PREDICTOR_CHOICES = {"spin_axis": ("auto", "x", "y", "z"),
                       "method": ("perturbation", "numerical"),
                       "rectification": ("reset", "weighted")}
-_PREDICTOR_SIZES = {"inertia": (3, 9), "initial_attitude": (4,), "imu_to_body": (4,)}
+# (inertia: the configuration states its own rule, "3 principal moments or ...")
+_PREDICTOR_SIZES = {"initial_attitude": (4,), "imu_to_body": (4,)}
 # Node-level limits beyond the configuration's own rules: a timer period must fit the
 # middleware's int64 nanoseconds and stay a useful output rate.
 _PREDICTOR_NODE_LIMITS: dict[str, dict[str, Any]] = {
@@ -468,9 +473,10 @@ class NodeParameters(Generic[S]):
         for name, value in changes.items():
             p = self._table[name]
             if p.startup_only and _plain(value) != _plain(_ros_value(self.values[name])) and \
-                    check_value(p, value) != self.values[name]:
-                raise ParameterError(f"{name}: is a start-up setting, restart the node to "
-                                     f"change it, got {_plain(value)!r}")
+                    _checked_or_none(p, value) != self.values[name]:
+                kind = "read-only" if p.read_only else "a start-up setting"
+                raise ParameterError(f"{name}: is {kind}, restart the node to change it, "
+                                     f"got {_plain(value)!r}")
         values = self._resulting(self.values, changes)
         return self._settings(values, frozenset(changes)), values
 
@@ -503,7 +509,18 @@ class NodeParameters(Generic[S]):
             self._apply(settings, changed)
 
     def set_all(self, parameters: Sequence[Parameter]) -> list[SetParametersResult]:
-        """Set ``parameters`` all or none: one result per parameter, all the same."""
+        """Set ``parameters`` all or none: one result per parameter, all the same.
+
+        Checked against the table first, so that a refusal carries the table's message
+        (rclpy's own type and range checks come before any callback and name no rule).
+        """
+        changes = {p.name: p.value for p in parameters if p.name in self._table}
+        if changes:
+            try:
+                self.validate(changes)
+            except ParameterError as exc:
+                refused = SetParametersResult(successful=False, reason=str(exc))
+                return [refused for _ in parameters]
         result = self._node.set_parameters_atomically(list(parameters))
         return [result for _ in parameters]
 
@@ -512,7 +529,7 @@ class NodeParameters(Generic[S]):
         node = self._node
         name = f"{node.get_fully_qualified_name()}/set_parameters"
         for service in list(node.services):
-            if service.srv_name == name:
+            if service.srv_name.lstrip("/") == name.lstrip("/"):
                 node.destroy_service(service)
                 node.create_service(SetParameters, name, self._on_set_parameters_service,
                                     qos_profile=qos_profile_parameters)
@@ -531,6 +548,13 @@ class NodeParameters(Generic[S]):
             result = SetParametersResult(successful=False, reason=str(exc))
             response.results = [result for _ in params]
         return response
+
+
+def _checked_or_none(p: Param, value: Any) -> Any:
+    try:
+        return check_value(p, value)
+    except ParameterError:
+        return None
 
 
 def _ros_value(value: Any) -> Any:
@@ -555,13 +579,24 @@ def _yaml_value(value: Any) -> str:
 
 
 def yaml_text(node_name: str, table: Sequence[Param]) -> str:
-    """A ROS params file with every parameter at its default, one comment line each."""
+    """A ROS params file with every parameter at its default, its description, unit,
+    rule and change policy as comments (the body of the shipped ``config/*.yaml``)."""
     lines = [f"{node_name}:", "  ros__parameters:"]
     for p in table:
         unit = f" [{p.unit}]" if p.unit else ""
-        lines.append(f"    # {p.description}{unit}")
+        text = f"{p.description}{unit} Must be {p.rule()}; {_change(p)}."
+        lines.extend(textwrap.wrap(text, width=92, initial_indent="    # ",
+                                   subsequent_indent="    # "))
         lines.append(f"    {p.name}: {_yaml_value(p.default)}")
     return "\n".join(lines) + "\n"
+
+
+def _change(p: Param) -> str:
+    if p.read_only:
+        return "read-only"
+    if p.startup_only:
+        return "start-up only"
+    return "runtime, physical" if p.physics else "runtime"
 
 
 def markdown_table(table: Sequence[Param]) -> str:
@@ -569,9 +604,7 @@ def markdown_table(table: Sequence[Param]) -> str:
     rows = ["| parameter | default | unit | rule | change | description |",
             "|---|---|---|---|---|---|"]
     for p in table:
-        change = "read-only" if p.read_only else ("start-up" if p.startup_only else
-                                                  ("runtime, physical" if p.physics
-                                                   else "runtime"))
+        change = _change(p)
         rule = p.rule().replace("|", "\\|")
         text = p.description.replace("|", "\\|")
         rows.append(f"| `{p.name}` | `{_yaml_value(p.default)}` | {p.unit} | {rule} | "

@@ -157,6 +157,11 @@ def _settings(values: Mapping[str, Any]) -> NodeSettings:
         diagnostics_period=values["diagnostics_period"])
 
 
+def _volatile_publisher(info: Any) -> None:
+    """A volatile publisher does not match the transient-local route: expected, it reaches
+    the volatile one (this handler replaces rclpy's warning)."""
+
+
 def status_prefix(node: Node) -> str:
     """``<name>`` of the diagnostic statuses: the node name, prefixed with its namespace
     when that is not ``/`` (``sat_a/attitude_predictor``)."""
@@ -218,7 +223,8 @@ class PredictorNode(Node):
         # The plan's route: a transient-local subscription matches only transient-local
         # publishers (request vs offer) and receives what they kept for late joiners.
         self._late_subscription = self.create_subscription(
-            WrenchStamped, "torque_cmd", self._on_late_torque_message, LATE_JOINER_QOS)
+            WrenchStamped, "torque_cmd", self._on_late_torque_message, LATE_JOINER_QOS,
+            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=_volatile_publisher))
         if not self.message_lost_events:
             self._log().info("the middleware gives no message-lost events: losses are "
                              "counted from sequence numbers and imu stamp gaps only "

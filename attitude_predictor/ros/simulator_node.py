@@ -49,6 +49,7 @@ from numpy.typing import NDArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -221,7 +222,9 @@ class SimulatorNode(Node):
         self._clock_pub = (self.create_publisher(ClockMsg, "/clock", _CLOCK_QOS)
                            if self.settings.publish_clock else None)
         self.create_subscription(WrenchStamped, "torque_cmd", self._on_torque, _TORQUE_QOS)
-        self.create_subscription(WrenchStamped, "torque_cmd", self._on_torque, _LATE_TORQUE_QOS)
+        self.create_subscription(  # volatile publishers reach the other route: no warning
+            WrenchStamped, "torque_cmd", self._on_torque, _LATE_TORQUE_QOS,
+            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=lambda _info: None))
         self.restarts = 0  # simulations restarted after a failed step
         self.add_on_set_parameters_callback(self._on_set_use_sim_time)
         if self.settings.publish_clock:

@@ -50,8 +50,8 @@ def resolve_scenario(value: str) -> Path:
     """A scenario path: as given (absolute or from the working directory), else under the
     package's ``config/`` folder (``scenarios/geos1_manoeuvre.yaml`` works anywhere)."""
     if not value:
-        raise ParameterError("scenario: must be the path of a scenario file, e.g. "
-                             "scenarios/geos1_manoeuvre.yaml, got ''")
+        raise ParameterError("scenario: must be the path of a scenario file (e.g. "
+                             "scenarios/geos1_manoeuvre.yaml), got '' (empty)")
     path = Path(value).expanduser()
     if path.is_file() or path.is_absolute():
         return path

@@ -41,6 +41,7 @@ from attitude_predictor.ros import predictor_node
 from attitude_predictor.ros.conversions import (
     PREDICTION_STATUS,
     SPIN_STATUS,
+    UNKNOWN_VARIANCE,
     seconds_to_stamp,
     stamp_to_seconds,
 )
@@ -283,7 +284,7 @@ def test_attitude_and_odometry_follow_the_node_clock(make: Callable[..., Harness
     tw = odo.twist.twist.angular
     np.testing.assert_allclose([tw.x, tw.y, tw.z], state.omega, atol=EXACT)
     assert odo.header.frame_id == "inertial" and odo.child_frame_id == "base_link"
-    assert odo.pose.covariance[0] == -1.0 and odo.twist.covariance[0] == -1.0
+    assert odo.pose.covariance[0] == UNKNOWN_VARIANCE == odo.twist.covariance[0]
     assert odo.pose.pose.position.x == 0.0
     assert h.attitudes[-1].header.frame_id == "inertial"
 
@@ -302,7 +303,7 @@ def test_odometry_covariance_and_diagnostics_carry_the_error_estimate(
     for i in (21, 28, 35):  # rotation diagonal: the estimate squared (REP-145 units)
         assert odo.pose.covariance[i] == pytest.approx(state.attitude_error_estimate ** 2)
         assert odo.twist.covariance[i] == pytest.approx(state.rate_error_estimate ** 2)
-    assert odo.pose.covariance[0] == -1.0 and odo.twist.covariance[14] == -1.0
+    assert odo.pose.covariance[0] == UNKNOWN_VARIANCE == odo.twist.covariance[14]
     v = values(h.next_diagnostics()[PREDICTION_STATUS])
     forecast = h.node.predictor.forecast()
     assert forecast is not None and forecast.attitude_error_estimate is not None
@@ -326,7 +327,7 @@ def test_odometry_covariance_and_diagnostics_carry_the_error_estimate(
     ("spin_rate_max", 0.0, "spin_rate_max: must be > spin_rate_min"),
     ("spin_axis", "w", "spin_axis: must be auto, x, y or z"),
     ("rectification", "kalman", "rectification: must be reset or weighted"),
-    ("rate_process_noise", -1.0, "rate_process_noise out of range"),  # descriptor range
+    ("rate_process_noise", -1.0, "rate_process_noise: must be a number >= 0"),  # descriptor range
     ("body_frame_id", "other", "read-only"),
 ])
 def test_parameter_refusals_give_the_reason_and_keep_the_config(
