@@ -19,7 +19,7 @@ ROS_ENV = AMENT_PREFIX_PATH=$(VENV) \
 	PYTHONDONTWRITEBYTECODE=1 \
 	PATH=$(BIN):$$PATH
 
-.PHONY: venv test test-slow demo bench clean
+.PHONY: venv test test-loaded test-slow demo bench clean
 
 venv: $(STAMP)
 
@@ -34,6 +34,14 @@ test: venv
 	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/mypy --strict attitude_predictor
 	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/lint-imports
 	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/python -m pytest -q
+
+# make test while two Python busy loops keep both cores busy (the hog stops however the
+# run ends: the trap, or by itself once this shell has gone)
+test-loaded: venv
+	@$(BIN)/python test/ros/cpu_hog.py --workers 2 --watch $$$$ & hog=$$!; \
+	trap 'kill $$hog 2>/dev/null; wait $$hog 2>/dev/null' EXIT; \
+	echo "cpu hog $$hog: 2 busy loops"; cat /proc/loadavg; \
+	$(MAKE) --no-print-directory test
 
 test-slow: venv
 	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/python -m pytest -q -m slow

@@ -143,9 +143,9 @@ class Probe:
                 and self.node.count_publishers("/diagnostics") > 0)
 
     def diagnostics_at(self, t: float) -> dict[str, DiagnosticStatus] | None:
-        """The statuses of the latest diagnostics stamped in [t, t + 0.5) s, if any."""
+        """The statuses of the latest diagnostics stamped in [t, t + 0.04) s, if any."""
         for m in reversed(self.diagnostics):
-            if t - 1e-9 <= stamp_to_seconds(m.header.stamp) < t + 0.5:
+            if t - 1e-9 <= stamp_to_seconds(m.header.stamp) < t + 0.04:
                 return {s.name: s for s in m.status}
         return None
 
@@ -153,9 +153,11 @@ class Probe:
         """Publish /clock = t (re-sent until the node shows it) and return its diagnostics."""
         self.now = t
         deadline = time.monotonic() + WAIT
-        while True:
+        while True:  # re-sent: a /clock published before the node matched is lost
             self.clock_pub.publish(Clock(clock=seconds_to_stamp(t)))
-            self.spin_for(0.1)
+            resend = time.monotonic() + 0.1
+            while self.diagnostics_at(t) is None and time.monotonic() < resend:
+                self.executor.spin_once(timeout_sec=0.005)
             found = self.diagnostics_at(t)
             if found is not None:
                 return found
@@ -172,6 +174,7 @@ class Probe:
 
 T0 = 100.0
 COMMAND_LATENCY = 5.0  # the process's max_command_latency, s (default 0.5)
+STEP = 0.05  # s of sim time per clock step and diagnostics period of the process
 
 # (input, message, expected outcome: "accepted" or a reason); sent in this order at now = T0
 BAD_MESSAGES: list[tuple[str, Any, str]] = [
@@ -210,7 +213,10 @@ def test_a_running_node_survives_every_bad_message(context: Context) -> None:
     proc = subprocess.Popen(
         [sys.executable, "-m", "attitude_predictor.ros.predictor_node", "--ros-args",
          "-p", "use_sim_time:=true", "-p", "spin_axis:=z", "-p", "qos_depth:=100",
-         # diagnostics come once per second of sim time: keep the status OK meanwhile
+         # diagnostics every STEP of sim time: the test advances the clock by one STEP
+         # at a time and only after it has read the counters, so a loaded machine costs
+         # wall time, never the sim-time budget of the commands
+         "-p", f"diagnostics_period:={STEP}",
          "-p", "stale_warn_after:=10.0", "-p", "stale_error_after:=20.0",
          # a command stays acceptable for COMMAND_LATENCY s of sim time after its stamp,
          # longer than any clock this test sets before it checks the command arrived
@@ -234,10 +240,10 @@ def test_a_running_node_survives_every_bad_message(context: Context) -> None:
             v = values(statuses[PREDICTION_STATUS])
             return int(v["accepted"]) + sum(int(v[f"rejected.{r}"]) for r in pr.REASONS)
 
-        t = T0 + 1.01  # the diagnostics timer fires once per second of sim time
+        t = T0 + STEP + 0.001  # the next diagnostics tick
         statuses = probe.advance(t)
         while arrived(statuses) < sent:
-            t += 1.01
+            t += STEP
             assert t < T0 + COMMAND_LATENCY, "the node did not take every message"
             statuses = probe.advance(t)
         status = statuses[PREDICTION_STATUS]
@@ -260,10 +266,10 @@ def test_a_running_node_survives_every_bad_message(context: Context) -> None:
             probe.spin_for(0.02)
         probe.advance(21.0)  # the node's clock follows
         probe.torque_pub.publish(torque_msg(20.9))  # 0.1 s late on the new clock: fine
-        t = 22.01
+        t = 21.0 + STEP + 0.001
         statuses = probe.advance(t)
         while int(values(statuses[PREDICTION_STATUS])["accepted"]) < accepted + 3:
-            t += 1.01
+            t += STEP
             assert t < 20.9 + COMMAND_LATENCY, (
                 "the node did not take the messages after the restart")
             statuses = probe.advance(t)
