@@ -104,14 +104,14 @@ attitude_predictor:
     rectification: "reset"
     # weighted: random-walk density of the rates the model misses (unmodelled torque),
     # rad/s/sqrt(s), >= 0. [rad/s/sqrt(s)] Must be a number >= 0 rad/s/sqrt(s); runtime.
-    rate_process_noise: 1e-05
+    rate_process_noise: 1.0e-05
     # weighted: gyro noise stddev used when angular_velocity_covariance is not provided
     # (covariance[0] == -1 or all zero), rad/s, > 0. [rad/s] Must be a number >= 0 rad/s;
     # runtime.
     rate_measurement_stddev: 0.001
     # weighted: random-walk density of the attitude the model misses, rad/sqrt(s), >= 0.
     # [rad/sqrt(s)] Must be a number >= 0 rad/sqrt(s); runtime.
-    attitude_process_noise: 1e-05
+    attitude_process_noise: 1.0e-05
     # weighted: orientation noise stddev used when orientation_covariance is all zero, rad,
     # > 0. [rad] Must be a number >= 0 rad; runtime.
     attitude_measurement_stddev: 0.01

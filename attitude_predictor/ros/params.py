@@ -572,7 +572,11 @@ def _yaml_value(value: Any) -> str:
     if isinstance(value, float):
         if math.isinf(value):
             return ".inf" if value > 0 else "-.inf"
-        return repr(value)
+        text = repr(value)
+        mantissa, e, exponent = text.partition("e")
+        if e and "." not in mantissa:  # YAML 1.1 (PyYAML) reads 1e-05 as a string
+            text = f"{mantissa}.0e{exponent}"
+        return text
     if isinstance(value, str):
         return f'"{value}"'
     return str(value)

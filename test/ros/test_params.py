@@ -294,3 +294,14 @@ def test_torque_profile_imports_nothing_from_the_simulator() -> None:
 
 
 _unused: Callable[..., Any] = Odometry
+
+
+@pytest.mark.parametrize("name", sorted(TABLES))
+def test_the_shipped_params_file_reads_the_same_with_pyyaml(name: str) -> None:
+    import yaml
+
+    node, table = TABLES[name]
+    data = yaml.safe_load((ROOT / "config" / f"{name}.yaml").read_text())[node][
+        "ros__parameters"]
+    for p in table:  # e.g. 1e-05 is a string to PyYAML (the replay's reader): 1.0e-05
+        assert params.check_value(p, data[p.name]) == params.check_value(p, p.default)
