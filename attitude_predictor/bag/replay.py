@@ -34,8 +34,8 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Callable, Iterator, Mapping, Sequence
-from contextlib import contextmanager, suppress
+from collections.abc import Callable, Mapping, Sequence
+from contextlib import suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -43,8 +43,24 @@ from typing import Any, TextIO
 import numpy as np
 
 from attitude_predictor.bag import messages as m
-from attitude_predictor.bag.bagwriter import BagWriter
-from attitude_predictor.bag.staging import CUSTOM_PREFIX, StagedOutputs, StagingError
+from attitude_predictor.bag.output import (
+    DIAGNOSTICS_TOPIC,
+    NODE_NAME,
+    OUTPUT_TOPICS,
+    PREDICTED_FRAME_SUFFIX,
+    TF_TOPIC,
+    OfflineOutputs,
+    OutputBag,
+)
+from attitude_predictor.bag.source import BagSource, ReplayError, decode_message, open_bag
+from attitude_predictor.bag.staging import CUSTOM_PREFIX
+from attitude_predictor.bag.topics import (
+    DEFAULT_TOPICS,
+    NONE,
+    ROLE_TYPES,
+    TopicChoice,
+    select_topics,
+)
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.online import (
     IMU,
@@ -65,6 +81,7 @@ __all__ = [
     "DEFAULT_HORIZONS",
     "DEFAULT_TOPICS",
     "DIAGNOSTICS_TOPIC",
+    "NODE_NAME",
     "NONE",
     "OUTPUT_TOPICS",
     "PREDICTED_FRAME_SUFFIX",
@@ -90,23 +107,6 @@ __all__ = [
 ]
 
 DEFAULT_HORIZONS = (1.0, 10.0, 60.0)
-ROLE_TYPES = {"imu": m.IMU, "torque": m.WRENCH_STAMPED, "truth": m.ODOMETRY}
-DEFAULT_TOPICS = {"imu": "/imu", "torque": "/torque_cmd", "truth": "/truth"}
-NODE_NAME = "attitude_predictor"
-# The predictor_node's outputs: topic -> type (private topics of node attitude_predictor).
-OUTPUT_TOPICS = {
-    f"/{NODE_NAME}/forecast": m.MULTI_DOF_JOINT_TRAJECTORY,
-    f"/{NODE_NAME}/spin_rate_forecast": m.JOINT_TRAJECTORY,
-    f"/{NODE_NAME}/attitude": m.QUATERNION_STAMPED,
-    f"/{NODE_NAME}/odometry": m.ODOMETRY,
-}
-OUTPUT_DEPTH = 10  # the node's publishers: create_publisher(..., 10)
-# --write-bag extras: the predicted attitude as a transform, and the predictor's health.
-TF_TOPIC = "/tf"
-DIAGNOSTICS_TOPIC = "/diagnostics"
-PREDICTED_FRAME_SUFFIX = "_predicted"
-DIAGNOSTICS_PERIOD_NS = 1_000_000_000  # the node publishes /diagnostics once a second
-NONE = "none"  # --torque-topic none / --truth-topic none
 # What to set when every IMU message is refused for a reason (the predictor's parameters).
 REJECTION_FIXES = {
     "wrong_frame": "set imu_frame_id (and imu_to_body) to the IMU's frame, or body_frame_id "
@@ -120,10 +120,6 @@ REJECTION_FIXES = {
     "duplicate_stamp": "every stamp repeats: check the IMU driver's clock",
 }
 _PROGRESS_EVERY = 200  # messages between progress updates
-
-
-class ReplayError(ValueError):
-    """A bag, topic, parameter or output that cannot be replayed; one line, no traceback."""
 
 
 # --- progress ----------------------------------------------------------------------------------
@@ -243,224 +239,6 @@ def build_config(*, params: Mapping[str, Any] | None, inertia: Sequence[float] |
     return config
 
 
-# --- the bag -----------------------------------------------------------------------------------
-
-
-@dataclass
-class BagSource:
-    """An open bag: its path, storage, topics (name -> type), counts and connections."""
-
-    path: Path
-    storage: str
-    reader: Any
-    topics: dict[str, str]
-    counts: dict[str, int]
-    custom: dict[str, str]
-    message_count: int
-
-    serialization: dict[str, str] = field(default_factory=dict)
-    read: dict[str, int] = field(default_factory=dict)
-
-    def messages(self, topics: Sequence[str] | None = None
-                 ) -> Iterator[tuple[Any, int, bytes]]:
-        """(connection, record time ns, CDR bytes) in record order; ReplayError on a
-        corrupt or truncated bag, or when fewer messages come than the bag's counts say
-        (the messages read per topic are in :attr:`read`)."""
-        wanted = None if topics is None else set(topics)
-        connections = [c for c in self.reader.connections
-                       if wanted is None or c.topic in wanted]
-        read = self.read = {c.topic: 0 for c in connections}
-        n = 0
-        try:
-            for connection, timestamp, data in self.reader.messages(connections=connections):
-                n += 1
-                read[connection.topic] += 1
-                yield connection, int(timestamp), bytes(data)
-        except ReplayError:
-            raise
-        except Exception as exc:
-            raise ReplayError(f"bag {self.path} is corrupt or truncated: reading stopped after "
-                              f"{n} messages: {_one_line(exc)}") from None
-        short = [f"{read[t]} of {self.counts[t]} {t}" for t in sorted(read)
-                 if read[t] < self.counts.get(t, 0)]
-        if short:
-            raise ReplayError(f"bag {self.path} is corrupt: read only {', '.join(short)} "
-                              "messages that its index lists")
-
-
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split()) or type(exc).__name__
-    return text if len(text) <= 300 else text[:297] + "..."
-
-
-def _storage_of(path: Path) -> str:
-    if path.is_dir():
-        meta = path / "metadata.yaml"
-        if not meta.is_file():
-            raise ReplayError(f"{path} is not a rosbag2 bag: it has no metadata.yaml")
-        try:
-            data = load_yaml(meta.read_text(encoding="utf-8"), source=str(meta))
-            storage = str(data["rosbag2_bagfile_information"]["storage_identifier"])
-        except (OSError, UnicodeDecodeError, YamlError, KeyError, TypeError) as exc:
-            raise ReplayError(f"bag {path}: metadata.yaml is unreadable or incomplete "
-                              f"({type(exc).__name__})") from None
-        if storage not in ("mcap", "sqlite3"):
-            raise ReplayError(f"bag {path}: storage {storage!r} is not supported "
-                              "(supported: mcap, sqlite3)")
-        _check_serialization(path, data)
-        return storage
-    suffixes = {".mcap": "mcap", ".db3": "sqlite3"}
-    if path.suffix == ".bag":
-        raise ReplayError(f"{path} is a ROS 1 bag; convert it to rosbag2 first: "
-                          f"rosbags-convert --src {path} --dst {path.with_suffix('')}")
-    if path.suffix not in suffixes:
-        raise ReplayError(f"{path}: not a bag folder, .mcap or .db3 file (unknown storage "
-                          f"{path.suffix or 'without suffix'!r})")
-    return suffixes[path.suffix]
-
-
-def _check_serialization(path: Path, data: Any) -> None:
-    """A bag whose topics are not CDR: say so (rosbags refuses to open it)."""
-    try:
-        entries = data["rosbag2_bagfile_information"]["topics_with_message_count"] or []
-        formats = {str(e["topic_metadata"]["name"]):
-                   str(e["topic_metadata"].get("serialization_format", "cdr"))
-                   for e in entries}
-    except (KeyError, TypeError, AttributeError):
-        return  # incomplete metadata: the reader says what is missing
-    other = sorted({f for f in formats.values() if f != "cdr"})
-    if other:
-        topics = ", ".join(sorted(t for t, f in formats.items() if f != "cdr"))
-        raise ReplayError(f"bag {path}: serialization format {', '.join(map(repr, other))} "
-                          f"(topics {topics}) is not supported; only 'cdr' (the ROS 2 "
-                          "default) can be read")
-
-
-@contextmanager
-def open_bag(path: str | Path) -> Iterator[BagSource]:
-    """Open a bag for reading; ReplayError if it is missing, unreadable or unsupported."""
-    from rosbags.rosbag2 import Reader
-
-    p = Path(path)
-    if not p.exists():
-        raise ReplayError(f"bag {p} does not exist")
-    storage = _storage_of(p)
-    try:
-        reader = Reader(p)
-        reader.open()
-    except Exception as exc:
-        raise ReplayError(f"cannot open bag {p} (corrupt or truncated?): "
-                          f"{_one_line(exc)}") from None
-    try:
-        topics = {c.topic: c.msgtype for c in reader.connections}
-        counts: dict[str, int] = {}
-        for c in reader.connections:
-            counts[c.topic] = counts.get(c.topic, 0) + int(c.msgcount)
-        custom = dict(getattr(reader.storage.metadata, "custom", None) or {})
-        serialization = {c.topic: str(getattr(c.ext, "serialization_format", "cdr"))
-                         for c in reader.connections}
-        yield BagSource(path=p, storage=storage, reader=reader, topics=topics, counts=counts,
-                        custom={str(k): str(v) for k, v in custom.items()},
-                        message_count=int(reader.message_count),
-                        serialization=serialization)
-    finally:
-        with suppress(Exception):  # a reader that failed half-way may not close cleanly
-            reader.close()
-
-
-@dataclass(frozen=True)
-class TopicChoice:
-    """The topics replayed: IMU (required), torque and truth (None: not used), how each
-    was chosen, and the notes on topics that were not taken."""
-
-    imu: str
-    torque: str | None
-    truth: str | None
-    chosen_by: dict[str, str] = field(default_factory=dict, compare=False)
-    notes: tuple[str, ...] = field(default=(), compare=False)
-
-    def as_dict(self) -> dict[str, str | None]:
-        return {"imu": self.imu, "torque": self.torque, "truth": self.truth}
-
-    def used(self, topics: Mapping[str, str]) -> dict[str, dict[str, str | None]]:
-        """``report.json`` ``topics_used``: per role the topic, its type and how chosen."""
-        return {role: {"topic": topic, "type": topics.get(topic) if topic else None,
-                       "chosen_by": self.chosen_by.get(role, "")}
-                for role, topic in self.as_dict().items()}
-
-    def describe(self) -> str:
-        """One line: ``topics used: imu /imu (default name), torque none (...), ...``."""
-        parts = [f"{role} {topic or 'none'} ({self.chosen_by.get(role, '')})"
-                 for role, topic in self.as_dict().items()]
-        return "topics used: " + ", ".join(parts)
-
-
-def _pick(role: str, topics: Mapping[str, str], given: str | None
-          ) -> tuple[str | None, str, str | None]:
-    """(topic or None, how it was chosen, a note about a topic not taken)."""
-    msgtype = ROLE_TYPES[role]
-    flag = f"--{role}-topic"
-    # the predictor's own odometry (a --write-bag output) is never taken for the truth
-    candidates = sorted(t for t, ty in topics.items() if ty == msgtype
-                        and not (role == "truth" and t in OUTPUT_TOPICS))
-    if given is not None:
-        if given == NONE and role != "imu":
-            if role == "truth":
-                return None, f"{flag} none: rates scored against later IMU measurements", None
-            return None, f"{flag} none: zero torque", None
-        if given not in topics:
-            also = f"; {msgtype} topics: {', '.join(candidates)}" if candidates else ""
-            none = f"; or {flag} none" if role != "imu" else ""
-            raise ReplayError(f"{flag} {given}: no such topic in the bag{also}{none}")
-        if topics[given] != msgtype:
-            raise ReplayError(f"{flag} {given}: wrong message type {topics[given]}, "
-                              f"expected {msgtype}")
-        return given, flag, None
-    default = DEFAULT_TOPICS[role]
-    if topics.get(default) == msgtype:
-        return default, "default name", None
-    if role == "truth":
-        note = None
-        if candidates:
-            note = (f"not scoring against {', '.join(candidates)} ({msgtype}, not named "
-                    f"{default}): to use one as the truth give --truth-topic "
-                    f"{candidates[0]}; scoring rates against later IMU measurements")
-        return None, f"no {default} topic: rates scored against later IMU measurements", note
-    if len(candidates) == 1:
-        return candidates[0], "the only topic of its type", None
-    if len(candidates) > 1:
-        raise ReplayError(f"{len(candidates)} {msgtype} topics and none is {default}: "
-                          f"{', '.join(candidates)}; choose one with {flag}")
-    if role == "imu":
-        wrong = (f"; {default} has type {topics[default]}" if default in topics else "")
-        listed = ", ".join(f"{t} ({ty})" for t, ty in sorted(topics.items())) or "none"
-        raise ReplayError(f"no {msgtype} topic in the bag{wrong} (topics: {listed})")
-    return None, f"no {msgtype} topic: zero torque", None
-
-
-def select_topics(topics: Mapping[str, str], *, imu: str | None = None,
-                  torque: str | None = None, truth: str | None = None,
-                  serialization: Mapping[str, str] | None = None) -> TopicChoice:
-    """Find the topics (module doc); ReplayError lists candidates. ``serialization``
-    (topic -> format): a chosen topic in another format than CDR is refused."""
-    chosen: dict[str, str | None] = {}
-    how: dict[str, str] = {}
-    notes: list[str] = []
-    for role, given in (("imu", imu), ("torque", torque), ("truth", truth)):
-        topic, by, note = _pick(role, topics, given)
-        chosen[role], how[role] = topic, by
-        if note:
-            notes.append(note)
-        fmt = (serialization or {}).get(topic or "", "cdr")
-        if topic is not None and fmt != "cdr":
-            raise ReplayError(f"topic {topic} is in serialization format {fmt!r}; only "
-                              "'cdr' (the ROS 2 default) can be read")
-    imu_topic = chosen["imu"]
-    assert imu_topic is not None
-    return TopicChoice(imu=imu_topic, torque=chosen["torque"], truth=chosen["truth"],
-                       chosen_by=how, notes=tuple(notes))
-
-
 def imu_rejection_error(imu_topic: str, summary: Mapping[str, Any]) -> str | None:
     """The one-line error when no IMU message was accepted (None when some were):
     the main rejection reason, its count and the parameter that fixes it."""
@@ -543,185 +321,6 @@ def input_summary(counters: InputCounters) -> dict[str, Any]:
             "rejected": dict(sorted(counters.rejected.items()))}
 
 
-# --- the output bag ----------------------------------------------------------------------------
-
-
-class OutputBag:
-    """``--write-bag``: the input bag's topics plus the predictor's outputs, as mcap.
-
-    The outputs: :data:`OUTPUT_TOPICS` (input topics of those names are replaced),
-    ``/tf`` (each ``~/attitude`` as the transform ``inertial_frame_id -> body_frame_id +
-    "_predicted"``) and ``/diagnostics``, added to the input's ``/tf`` (e.g. the true
-    attitude of a recorded bag) and ``/diagnostics``. Written into a staging folder
-    (:class:`~attitude_predictor.bag.staging.StagedOutputs`; ``staged`` when the
-    caller commits several outputs together, else one of its own committed by
-    :meth:`commit`); :meth:`abort` (or an exception) leaves nothing behind.
-    """
-
-    def __init__(self, path: str | Path, source: BagSource, *, force: bool,
-                 notes: list[str] | None = None, config: PredictorConfig | None = None,
-                 staged: StagedOutputs | None = None) -> None:
-        from rosbags.rosbag2 import StoragePlugin
-
-        self.path = Path(path)
-        cfg = config if config is not None else PredictorConfig()
-        self._inertial = cfg.inertial_frame_id
-        self._predicted_frame = cfg.body_frame_id + PREDICTED_FRAME_SUFFIX
-        self._own = staged is None
-        self._staged = staged if staged is not None else StagedOutputs(inputs=[source.path])
-        try:
-            target = self._staged.add(self.path, flag="--write-bag", kind="bag", force=force)
-        except StagingError as exc:
-            raise ReplayError(str(exc)) from None
-        self._writer = BagWriter(target, storage_plugin=StoragePlugin.MCAP)
-        for key, value in source.custom.items():
-            self._writer.set_custom_data(key, value)
-        self._writer.set_custom_data(CUSTOM_PREFIX + "tool", "replay --write-bag")
-        self._writer.open()
-        self._connections: dict[str, Any] = {}
-        self._by_input: dict[int, Any] = {}
-        merged = {TF_TOPIC: m.TF_MESSAGE, DIAGNOSTICS_TOPIC: m.DIAGNOSTIC_ARRAY}
-        for conn in source.reader.connections:
-            if conn.topic in OUTPUT_TOPICS or merged.get(conn.topic, conn.msgtype) != \
-                    conn.msgtype:
-                continue  # replaced by this run's outputs
-            if conn.topic in self._connections:
-                self._by_input[id(conn)] = self._connections[conn.topic]
-                continue
-            msgdef, digest = conn.msgdef.data, conn.digest
-            if not msgdef or not digest:
-                try:
-                    d = m.message_definition(conn.msgtype)
-                except ValueError:
-                    if notes is not None:
-                        notes.append(f"--write-bag: {conn.topic} left out: no definition of "
-                                     f"{conn.msgtype} in the bag or the typestore")
-                    continue
-                msgdef, digest = msgdef or d.text, digest or d.rihs01
-            qos = list(getattr(conn.ext, "offered_qos_profiles", []) or [])
-            fmt = str(getattr(conn.ext, "serialization_format", "cdr"))
-            out = self._writer.add_connection(conn.topic, conn.msgtype, msgdef=msgdef,
-                                              rihs01=digest, offered_qos_profiles=qos,
-                                              serialization_format=fmt)
-            self._connections[conn.topic] = out
-            self._by_input[id(conn)] = out
-        depths = {TF_TOPIC: 100}  # tf2_ros.TransformBroadcaster
-        for topic, msgtype in {**OUTPUT_TOPICS, **merged}.items():
-            if topic in self._connections:
-                continue  # /tf, /diagnostics of the input: ours join them
-            d = m.message_definition(msgtype)
-            self._connections[topic] = self._writer.add_connection(
-                topic, msgtype, msgdef=d.text, rihs01=d.rihs01,
-                offered_qos_profiles=[m.offered_qos(reliability="reliable",
-                                                    depth=depths.get(topic, OUTPUT_DEPTH))])
-        self.counts: dict[str, int] = {}
-        self._attitude_topic = next(t for t, ty in OUTPUT_TOPICS.items()
-                                    if ty == m.QUATERNION_STAMPED)
-
-    def copy(self, connection: Any, timestamp: int, data: bytes) -> None:
-        out = self._by_input.get(id(connection))
-        if out is not None:
-            self._write(out, connection.topic, timestamp, data)
-
-    def write_output(self, topic: str, timestamp: int, data: bytes) -> None:
-        """One output message (CDR); an ``~/attitude`` message also goes to ``/tf``."""
-        self._write(self._connections[topic], topic, timestamp, data)
-        if topic == self._attitude_topic:
-            msg = m.decode(data, m.QUATERNION_STAMPED)
-            q = msg.quaternion
-            tf = m.tf_message(m.stamp_ns(msg.header.stamp), (q.x, q.y, q.z, q.w),
-                              frame_id=self._inertial, child_frame_id=self._predicted_frame)
-            self._write(self._connections[TF_TOPIC], TF_TOPIC, timestamp,
-                        m.serialize(tf, m.TF_MESSAGE))
-
-    def _write(self, conn: Any, topic: str, timestamp: int, data: bytes) -> None:
-        self._writer.write(conn, int(timestamp), data)
-        self.counts[topic] = self.counts.get(topic, 0) + 1
-
-    def commit(self) -> None:
-        """Finish the bag; move it into place unless the caller's ``staged`` does."""
-        try:
-            self._writer.close()
-            if self._own:
-                self._staged.commit()
-        except (OSError, StagingError) as exc:
-            self._staged.abort()
-            raise ReplayError(f"cannot write --write-bag {self.path}: {exc}") from None
-
-    def abort(self) -> None:
-        try:
-            self._writer.abort()
-        finally:
-            if self._own:
-                self._staged.abort()
-
-
-class OfflineOutputs:
-    """The node's outputs for ``--write-bag`` built offline with the node's message code:
-    forecasts when published, attitude and odometry on a ``publish_rate`` grid of record
-    time (the node's timer on sim time), ``/diagnostics`` once a second."""
-
-    def __init__(self, bag: OutputBag, config: PredictorConfig) -> None:
-        from attitude_predictor.ros import conversions as conv
-
-        self._conv = conv
-        self._bag = bag
-        self._config = config
-        self._messages = conv.ForecastMessages(body_frame_id=config.body_frame_id,
-                                               inertial_frame_id=config.inertial_frame_id)
-        self._period_ns = max(1, round(1e9 / config.publish_rate))
-        self._next_tick: int | None = None
-        self._next_diagnostics: int | None = None
-        self._last_forecast: Forecast | None = None
-
-    @staticmethod
-    def _serialize(msg: Any) -> bytes:
-        from rclpy.serialization import serialize_message
-
-        return bytes(serialize_message(msg))
-
-    def forecast(self, forecast: Forecast, timestamp: int) -> None:
-        multi, spin = self._messages.build(forecast)
-        topics = list(OUTPUT_TOPICS)
-        self._last_forecast = forecast
-        self._bag.write_output(topics[0], timestamp, self._serialize(multi))
-        self._bag.write_output(topics[1], timestamp, self._serialize(spin))
-
-    def advance(self, predictor: OnlinePredictor, timestamp: int) -> None:
-        """Publish the states due before record time ``timestamp`` (ns); the first call
-        starts the timers there."""
-        if self._next_tick is None:
-            self._next_tick = timestamp
-        if self._next_diagnostics is None:
-            self._next_diagnostics = timestamp + DIAGNOSTICS_PERIOD_NS
-        cfg = self._config
-        topics = list(OUTPUT_TOPICS)
-        while self._next_tick < timestamp:
-            tick = self._next_tick
-            self._next_tick += self._period_ns
-            state = predictor.state_at_ns(tick)
-            if state is None:
-                continue
-            self._bag.write_output(topics[2], tick, self._serialize(
-                self._conv.attitude_msg(state, inertial_frame_id=cfg.inertial_frame_id)))
-            self._bag.write_output(topics[3], tick, self._serialize(self._conv.odometry_msg(
-                state, inertial_frame_id=cfg.inertial_frame_id,
-                body_frame_id=cfg.body_frame_id)))
-        while self._next_diagnostics < timestamp:
-            tick = self._next_diagnostics
-            self._next_diagnostics += DIAGNOSTICS_PERIOD_NS
-            now = tick * 1e-9
-            hardware_id = cfg.body_frame_id
-            statuses = [
-                self._conv.prediction_status(predictor, self._last_forecast, now=now,
-                                             hardware_id=hardware_id),
-                self._conv.spin_rate_status(predictor, self._last_forecast,
-                                            hardware_id=hardware_id),
-            ]
-            self._bag.write_output(DIAGNOSTICS_TOPIC, tick, self._serialize(
-                self._conv.diagnostic_array(now, statuses)))
-
-
 # --- offline replay ----------------------------------------------------------------------------
 
 
@@ -739,14 +338,6 @@ class ReplayResult:
     origin: float
     mode: str
     records: list[ForecastRecord] = field(default_factory=list)
-
-
-def decode_message(data: bytes, msgtype: str, topic: str, timestamp: int) -> Any:
-    try:
-        return m.decode(data, msgtype)
-    except m.MessageDecodeError as exc:
-        raise ReplayError(f"message on {topic} at record time {timestamp * 1e-9:.9f} s is "
-                          f"corrupt: {exc}") from None
 
 
 def replay_offline(

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from attitude_predictor.bag import messages as m
+from attitude_predictor.bag.output import FORECAST_TOPIC, SPIN_RATE_FORECAST_TOPIC
 from attitude_predictor.bag.replay import (
     DIAGNOSTICS_TOPIC,
     NODE_NAME,
@@ -182,7 +183,7 @@ def replay_through_node(
                                for p in (clock_pub, imu_pub, torque_pub))
                    and all(s.get_publisher_count() > 0 for s in subscriptions),
                    "connect to the replay")
-        forecast_topic, spin_topic = list(OUTPUT_TOPICS)[:2]
+        forecast_topic, spin_topic = FORECAST_TOPIC, SPIN_RATE_FORECAST_TOPIC
 
         def counts() -> tuple[int, int]:
             c = node.predictor.counters()

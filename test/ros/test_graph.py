@@ -26,17 +26,15 @@ from rosgraph_msgs.msg import Clock
 from rosutil import parameters, process_env, spin_until, stop
 from sensor_msgs.msg import Imu
 
-from attitude_predictor.ros import conversions as conv
 from attitude_predictor.ros.conversions import seconds_to_stamp, stamp_to_seconds
 from attitude_predictor.ros.predictor_node import PredictorNode, preview_topic
 from attitude_predictor.ros.torque_profile_node import TorqueProfileNode
 
 LEAD = 200.0  # s: torque_profile publishes both GEOS-1 commands (t = 0 and t = 181) at once
 PROCESS_WAIT = 90.0  # s of wall time for a child process to come up (a safety net)
-# The plan's commands a late joiner can use: the t = 181 s one (planned, ahead of now)
-# always; the t = 0 one (in effect now, older than max_command_latency) once the
-# predictor takes the late-joiner flag.
-USABLE = 2 if conv._TAKES_LATE_JOINER else 1
+# The plan's commands a late joiner uses: the t = 181 s one (planned, ahead of now) and
+# the t = 0 one (in effect now, though older than max_command_latency).
+USABLE = 2
 
 
 @pytest.fixture
