@@ -26,13 +26,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core import budget as work
 from attitude_predictor.core import reference
+from attitude_predictor.core.error_estimate import ChainEstimate
 from attitude_predictor.core.rigid_body import (
     IntermediateAxisSpinError,
     PaperFrame,
     RigidBody,
 )
 from attitude_predictor.core.series import kernels
+from attitude_predictor.core.validity import segment_is_valid
 from attitude_predictor.core.series.perturbation import (
     MAX_ATTITUDE_ORDER,
     MAX_RATE_ORDER,
@@ -60,7 +63,6 @@ TorqueSchedule = list[tuple[float, FloatArray]]
 # constants xi, eta, zeta of eqs. (10)-(12) and kappa grow as 1/K (Iz close to Ix or Iy).
 MIN_NUTATION_RATIO = 0.01
 _EPS_SAMPLES = 65
-_MAX_SEGMENTS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -96,10 +98,11 @@ class PropagationResult:
     or ``"mixed"``.
 
     ``rate_error_estimate`` (rad/s) and ``attitude_error_estimate`` (rad), per point:
-    the size of the first neglected order, i.e. the difference to the solution of higher
-    order (rates two orders up, attitude one) rectified from the same states, accumulated over
-    the segments before (a restart inherits the error of the state it starts from);
-    zero on numerical segments. ``None`` when the propagator was built with
+    the size of the neglected orders, i.e. the distance to the solution of higher order
+    (rates two orders up, attitude one) chained over the same segments from its own
+    states (:mod:`attitude_predictor.core.error_estimate`), so that the rates' error
+    feeding the attitude and the growth over chained segments are in it; held constant
+    over numerical segments. ``None`` when the propagator was built with
     ``error_estimate=False``.
     """
 
@@ -142,6 +145,9 @@ def _unit_quaternion(q: ArrayLike, name: str) -> FloatArray:
         norm = math.sqrt(x * x + y * y + z * z + w * w)
         if abs(norm - 1.0) <= _UNIT_TOLERANCE:  # False for a non-finite component
             return np.array((x / norm, y / norm, z / norm, w / norm))
+    if arr is not None and arr.shape != (4,):
+        raise quat.QuaternionError(f"{name} must be one quaternion, 4 numbers (x, y, z, w); "
+                                   f"got shape {arr.shape}")
     return quat.as_unit(q, name=name, tolerance=_UNIT_TOLERANCE)
 
 
@@ -166,10 +172,13 @@ def normalize_schedule(torque: ArrayLike | Sequence[tuple[float, ArrayLike]]) ->
     for i, entry in enumerate(torque):
         try:
             start_raw, value = entry
+            if isinstance(start_raw, (bool, np.bool_)) or not isinstance(
+                    start_raw, (int, float, np.integer, np.floating)):
+                raise TypeError(f"t_start is {type(start_raw).__name__}")
             start = float(start_raw)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"torque schedule entry {i} must be (t_start, (Tx, Ty, Tz)), "
-                             f"got {entry!r}") from exc
+            raise ValueError(f"torque schedule entry {i} must be (t_start, (Tx, Ty, Tz)) with "
+                             f"t_start a number of seconds, got {entry!r}") from exc
         if not math.isfinite(start):
             raise ValueError(f"torque schedule entry {i}: t_start must be finite, got {start}")
         if start < previous:
@@ -186,16 +195,21 @@ def normalize_schedule(torque: ArrayLike | Sequence[tuple[float, ArrayLike]]) ->
 
 
 def _times(times: ArrayLike) -> FloatArray:
+    if times is None or isinstance(times, (str, bytes, bool, np.bool_)):
+        raise ValueError("times must be numbers (s after the epoch, >= 0, non-decreasing), "
+                         f"got {times!r}")
     try:
         arr = np.asarray(times, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"times must be numbers, got {times!r}") from exc
+        raise ValueError("times must be numbers (s after the epoch, >= 0, non-decreasing), "
+                         f"got {times!r}") from exc
     arr = np.ascontiguousarray(arr if arr.ndim == 1 else np.atleast_1d(arr))
     if arr.ndim != 1 or arr.size == 0:
         raise ValueError(f"times must be a non-empty 1-D sequence, got shape {arr.shape}")
     problem = kernels.check_times(arr)
     if problem == 1:
-        raise ValueError("times must be finite")
+        bad = arr[~np.isfinite(arr)]
+        raise ValueError(f"times must be finite, got {float(bad[0]) if bad.size else arr}")
     if problem == 2:
         raise ValueError(f"times are seconds after the epoch and must be >= 0, got {arr[0]}")
     if problem == 3:
@@ -327,6 +341,11 @@ class Propagator:
             return self._numerical(entry, w0, q_start, schedule_p, t, torques_p)
         # self.compiled raises the error of a spin about the intermediate axis
         compiled = self.compiled(frame) if frame.spin_kind == "intermediate" else entry.compiled
+        w_paper = w0 @ frame.matrix
+        if compiled is not None and w_paper[2] > 0.0:
+            work.check_segments(spin=float(w_paper[2]), big_k=compiled.constants.big_k,
+                                iz=compiled.constants.iz, schedule=schedule_p,
+                                t_end=float(t[-1]), rectify_interval=self.rectify_interval)
         paper, segments, estimate = self._chain(frame, compiled, w0 @ frame.matrix,
                                                 entry.to_paper @ q_start, schedule_p, t)
         return self._result(entry, t, paper, np.array(starts), torques_p, segments,
@@ -366,7 +385,7 @@ class Propagator:
         paper = np.empty((n, 8))
         higher = self._higher(compiled) if self.error_estimate else None
         estimate = np.zeros((n, 2)) if self.error_estimate else None
-        inherited = np.zeros(2)  # estimate at the start of the segment
+        companion = None if higher is None else ChainEstimate(higher, w, q)
         t_end = float(t[-1])
         segments: list[SegmentReport] = []
         budget = self.max_steps
@@ -394,7 +413,9 @@ class Propagator:
                 # expansion; eps (transverse) does not see it.
                 axial = abs(float(torque[2])) * (stop - start) / (
                     compiled.constants.iz * segment.spin)
-                if not (eps <= self.eps_max and axial <= self.eps_max and segment.finite):
+                if not segment_is_valid(eps=eps, axial_spin_change=axial,
+                                        big_k=compiled.constants.big_k,
+                                        eps_max=self.eps_max, finite=segment.finite):
                     segment, stop = None, limit
             final = stop >= t_end
             # rows [lower, upper) lie in [start, stop) (the last segment: [start, stop])
@@ -408,15 +429,15 @@ class Propagator:
                 if not final or estimate is not None:
                     segment.evaluate_into(np.array([stop]), end, time_offset=start,
                                           spin_angle_offset=angle)
-                if estimate is not None and higher is not None:
-                    inherited = self._estimate(higher, start_w, start_q, torque, start,
-                                               t[lower:upper], rows, stop, end,
-                                               estimate[lower:upper], inherited)
+                if estimate is not None and companion is not None:
+                    companion.perturbation(start_w, start_q, torque, start, t[lower:upper],
+                                           rows, stop, end, estimate[lower:upper])
                 if not final:
                     w, q, angle = end[0, :3], end[0, 3:7], float(end[0, 7])
                 method: Method = "perturbation"
             else:
                 local = np.append(t[lower:upper] - start, stop - start)
+                work.probe_steps(np.diag(frame.moments), w, q, torque, stop - start, budget)
                 sol = reference.integrate_segment(np.diag(frame.moments), w, q, torque,
                                                   stop - start, local, max_steps=budget)
                 budget -= sol.steps
@@ -424,14 +445,15 @@ class Propagator:
                 rows[:, 7] = angle + sol.rate_integral[:-1, 2]
                 w, q = sol.omega[-1], sol.quaternion[-1]
                 angle += float(sol.rate_integral[-1, 2])
-                if estimate is not None:
-                    estimate[lower:upper] = inherited  # the reference adds ~rtol only
+                if estimate is not None and companion is not None:
+                    companion.numerical(w, q, estimate[lower:upper])
                 method = "numerical"
             segments.append(SegmentReport(start=start, end=stop, method=method, eps=eps,
                                           axial_spin_change=axial))
-            if len(segments) > _MAX_SEGMENTS:
-                raise ValueError(f"propagation needs more than {_MAX_SEGMENTS} segments: "
-                                 "horizon too long for the rectify_interval")
+            if len(segments) > work.MAX_SEGMENTS:
+                raise work.SegmentBudgetExceeded(
+                    f"propagation needs more than {work.MAX_SEGMENTS} segments: horizon "
+                    "too long for the rectify_interval")
             start, lower = stop, upper
             if final:
                 return paper, segments, estimate
@@ -446,27 +468,12 @@ class Propagator:
         return compile_solution(bc.ix, bc.iy, bc.iz, compiled.rate_order + 2,
                                 compiled.attitude_order + 1)
 
-    @staticmethod
-    def _estimate(higher: CompiledSolution, w: FloatArray, q: FloatArray, torque: FloatArray,
-                  start: float, times: FloatArray, rows: FloatArray, stop: float,
-                  end: FloatArray, out: FloatArray, inherited: FloatArray) -> FloatArray:
-        """Fill ``out`` (rows, 2) with the estimate on one segment; return it at the end."""
-        segment = higher.rectify(w, q, torque)
-        both = np.empty((len(times) + 1, 8))
-        segment.evaluate_into(np.ascontiguousarray(np.append(times, stop)), both,
-                              time_offset=start)
-        lower_order = np.vstack([rows[:, :7], end[:, :7]])
-        local = np.column_stack([
-            np.linalg.norm(both[:, :3] - lower_order[:, :3], axis=1),
-            quat.angle_between(both[:, 3:7], lower_order[:, 3:7]),
-        ])
-        out[:] = inherited + local[:-1]
-        return np.asarray(inherited + local[-1], dtype=np.float64)
-
     def _numerical(self, entry: _Frame, w0: FloatArray, q0: FloatArray,
                    schedule: TorqueSchedule, t: FloatArray,
                    torques: FloatArray) -> PropagationResult:
         frame = entry.frame
+        work.probe_steps(np.diag(frame.moments), w0 @ frame.matrix, entry.to_paper @ q0,
+                         schedule[0][1], float(t[-1]), self.max_steps)
         sol = reference.integrate(np.diag(frame.moments), w0 @ frame.matrix,
                                   entry.to_paper @ q0, schedule, t, max_steps=self.max_steps)
         spin = sol.omega[:, 2]

@@ -1,4 +1,4 @@
-"""The truncation-error estimate on every forecast point (issue 7).
+"""The truncation-error estimate on every forecast point.
 
 Validated against the true error (DOP853 at rtol 1e-13) on random bodies, states,
 torques and horizons (0.3 to 3 nutation periods, chained): scoring each forecast's
@@ -85,12 +85,61 @@ def test_estimate_is_zero_for_numerical_and_optional() -> None:
     assert off.attitude_error_estimate is None and off.rate_error_estimate is None
 
 
-def test_estimate_grows_along_a_chain() -> None:
+def test_estimate_follows_the_true_error_along_a_chain() -> None:
+    """Over 19 chained segments the estimate (a companion chain of higher order) is the
+    true error: measured within 2 % at every point above 1e-6 rad; asserted within 3x."""
     t = np.linspace(0, 200, 401)
-    r = ap.propagate((100, 120, 150), (0.02, -0.01, 1.0), (0, 0, 0, 1), (0.1, -0.05, 0.02), t)
+    args = ((100, 120, 150), (0.02, -0.01, 1.0), (0, 0, 0, 1), (0.1, -0.05, 0.02), t)
+    r = ap.propagate(*args)  # type: ignore[arg-type]
+    truth = ap.propagate(*args, method="numerical")  # type: ignore[arg-type]
     est = r.attitude_error_estimate
-    assert est is not None and len(r.segments) > 5
-    assert est[-1] > 5 * np.max(est[t < 17.0])  # inherited from each restart
+    assert est is not None and len(r.segments) > 5 and r.valid
+    error = angle_between(truth.quaternion, r.quaternion)
+    big = error > 1e-6
+    assert np.all((est[big] >= error[big] / 3) & (est[big] <= 3 * error[big]))
+
+
+_BODY, _RATES, _TORQUE = (52.14, 172.29, 208.26), (-0.0273, -0.1785, 1.5472), (
+    -10.2405, 3.2841, 8.4408)
+
+
+@pytest.mark.parametrize(("rate_order", "attitude_order"), [(2, 2), (0, 2), (1, 1)])
+def test_rates_error_feeding_the_attitude_is_in_the_estimate(rate_order: int,
+                                                              attitude_order: int) -> None:
+    """eps 0.13 and an axial spin change of 0.135 per segment, 200 points over 31.6 s:
+    the true attitude error is 0.31 rad (orders 2/2), 3.14 (0/2) and 1.49 (1/1), almost
+    all of it the spin rate's error (the axial torque's spin-up, truncated) turning the
+    attitude after each restart. A per-segment comparison from the same states estimated
+    0.034, 0.13 and 0.15 rad; the companion chain gives 0.28, 3.12 and 1.38."""
+    t = np.linspace(0, 31.6, 200)
+    r = ap.propagate(_BODY, _RATES, (0, 0, 0, 1), _TORQUE, t, rate_order=rate_order,
+                     attitude_order=attitude_order)
+    truth = integrate(np.diag(_BODY), np.array(_RATES), np.array([0.0, 0, 0, 1]),
+                      [(0.0, np.array(_TORQUE))], t, rtol=1e-12, atol=1e-14)
+    assert r.valid and r.attitude_error_estimate is not None
+    assert r.rate_error_estimate is not None
+    error = float(np.max(angle_between(truth.quaternion, r.quaternion)))
+    estimate = float(np.max(r.attitude_error_estimate))
+    assert error / 3 <= estimate <= 3 * error, (error, estimate)
+    rate_error = float(np.max(np.linalg.norm(r.omega - truth.omega, axis=1)))
+    assert rate_error / 3 <= float(np.max(r.rate_error_estimate)) <= 3 * rate_error
+
+
+def test_near_symmetric_body_needs_a_smaller_eps() -> None:
+    """K = 0.017 (w = 1/(2K) = 29): at eps 0.09 the attitude series (parameter eps w =
+    2.6) does not converge: forced through with eps_max=100, attitude order 0 is 0.47 rad
+    off against an estimate of 0.18 (a random case was 1.38 against 0.11). Such a segment
+    is outside validity and integrated numerically; at eps 0.004 (eps w = 0.12) error and
+    estimate are both 0.0078 rad."""
+    a, b = 120.0, 170.0
+    c = b * (1 + 7e-4)
+    t = np.linspace(0, 4000, 50)
+    r = ap.propagate((a, b, c), (0.0, 0.0045, 0.05), (0, 0, 0, 1), (0, 0, 0), t,
+                     attitude_order=0)
+    assert not r.valid and r.method_used == "numerical"
+    small = ap.propagate((a, b, c), (0.0, 0.0002, 0.05), (0, 0, 0, 1), (0, 0, 0), t,
+                         attitude_order=0)
+    assert small.valid
 
 
 def test_rate_estimate_without_axial_torque() -> None:
