@@ -112,3 +112,105 @@ def test_outside_validity_falls_back(case: dict[str, object]) -> None:
 @given(cases(eps_high=0.3))
 def test_error_scales_with_eps_many(case: dict[str, object]) -> None:
     _check(case)
+
+
+# --- the error estimate is honest over the whole validity domain ------------------------------
+#
+# Cases over everything the defaults accept: eps and the axial spin change per segment up
+# to eps_max (0.2), every order pair, major and minor axis, K from 0.011 (near an axis of
+# symmetry) to the thin disc, spin rates over 2.7 decades, both spin signs, horizons of
+# 0.3 to 30 nutation periods (default rectification: one segment per period). Truth: the
+# numerical reference at rtol 1e-12. While ``valid`` is true, scoring each case by its
+# largest error over the horizon (plus a floor of 1e-8 rad, 1e-8 |spin| rad/s: the
+# reference's own accuracy over these horizons), the estimate must be within 3x of the
+# true error for >= 95 % of the cases and never below a tenth of it.
+
+_FLOOR = 1e-8
+
+
+def _honest_case(seed: int) -> dict[str, object]:
+    rng = np.random.default_rng(seed)
+    kind = ("major", "minor", "small_k", "thin_disc", "symmetric")[seed % 5]
+    while True:
+        a = rng.uniform(50, 200)
+        if kind == "major":
+            b = rng.uniform(a, 2 * a)
+            c = rng.uniform(1.02 * b, a + b)
+        elif kind == "minor":
+            b = rng.uniform(a, 1.9 * a)
+            c = rng.uniform(max(b - a, 0.05 * a), a / 1.02)
+        elif kind == "small_k":
+            b = rng.uniform(a, 2 * a)
+            c = (b * (1 + 10 ** rng.uniform(-4, -2)) if rng.random() < 0.5
+                 else a * (1 - 10 ** rng.uniform(-4, -2)))
+        elif kind == "thin_disc":
+            b = rng.uniform(a, 2 * a)
+            c = (a + b) * (1 - rng.uniform(0, 1e-3))
+        else:
+            b = a * (1 + rng.uniform(0, 1e-3))
+            c = b * rng.uniform(1.1, 1.9)
+        big_k = math.sqrt(abs((c - b) / a * (c - a) / b))
+        if big_k >= 0.011:
+            break
+    spin = rng.choice([-1.0, 1.0]) * 10 ** rng.uniform(-2, 0.7)
+    eps = 10 ** rng.uniform(-3, math.log10(0.2))
+    angle = rng.uniform(0, 2 * math.pi)
+    w0 = np.array([0.7 * eps * abs(spin) * math.cos(angle),
+                   0.7 * eps * abs(spin) * math.sin(angle), spin])
+    transverse = 10 ** rng.uniform(-3, math.log10(0.2)) * 0.5 * big_k * spin**2 * math.sqrt(a * b)
+    axial = rng.choice([-1.0, 1.0]) * 10 ** rng.uniform(-4, math.log10(0.2))  # per period
+    d = rng.normal(size=2)
+    d /= np.linalg.norm(d)
+    torque = np.array([transverse * d[0], transverse * d[1],
+                       axial * c * big_k * spin**2 / (2 * math.pi)])
+    period = 2 * math.pi / (big_k * abs(spin))
+    q = rng.normal(size=4)
+    return {"inertia": (a, b, c), "w0": w0, "q0": q / np.linalg.norm(q), "torque": torque,
+            "t": np.linspace(0, period * 10 ** rng.uniform(-0.5, 1.5), 80),
+            "orders": (int(rng.integers(0, 3)), int(rng.integers(0, 3)))}
+
+
+def _honesty(seed: int) -> tuple[float, float] | None:
+    """(estimate / error) for the attitude and the rates, or None outside validity."""
+    case = _honest_case(seed)
+    inertia, w0, q0, torque, t = (case[k] for k in ("inertia", "w0", "q0", "torque", "t"))
+    rate_order, attitude_order = case["orders"]  # type: ignore[misc]
+    r = ap.propagate(inertia, w0, q0, torque, t,  # type: ignore[arg-type]
+                     rate_order=rate_order, attitude_order=attitude_order)
+    if not r.valid:
+        return None
+    spin = abs(float(w0[2]))  # type: ignore[index]
+    truth = integrate(np.diag(inertia), w0, q0, [(0.0, torque)], t,  # type: ignore[arg-type]
+                      rtol=1e-12, atol=1e-14 * spin, max_steps=2_000_000)
+    assert r.attitude_error_estimate is not None and r.rate_error_estimate is not None
+    attitude = float(np.max(angle_between(truth.quaternion, r.quaternion)))
+    rates = float(np.max(np.linalg.norm(r.omega - truth.omega, axis=1)))
+    return ((float(np.max(r.attitude_error_estimate)) + _FLOOR) / (attitude + _FLOOR),
+            (float(np.max(r.rate_error_estimate)) + _FLOOR * spin) / (rates + _FLOOR * spin))
+
+
+def _assert_honest(seeds: range) -> None:
+    found = [x for x in map(_honesty, seeds) if x is not None]
+    assert len(found) >= 0.5 * len(seeds)  # most of the domain is inside validity
+    ratios = np.array(found)
+    within = np.mean((ratios >= 1 / 3) & (ratios <= 3), axis=0)
+    assert np.all(within >= 0.95), (within, np.min(ratios, axis=0))
+    assert np.all(ratios >= 0.1), np.min(ratios, axis=0)
+
+
+def test_estimate_is_honest_over_the_domain() -> None:
+    _assert_honest(range(12))
+
+
+@settings(max_examples=6, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**32 - 1))
+def test_estimate_never_below_a_tenth(seed: int) -> None:
+    ratios = _honesty(seed)
+    assert ratios is None or min(ratios) >= 0.1, ratios
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(7200)
+def test_estimate_is_honest_over_the_domain_many() -> None:
+    _assert_honest(range(1000, 1300))
