@@ -98,18 +98,25 @@ def _run_propagate(args: argparse.Namespace) -> int:
             raise _CliError("give --times or --horizon (or a --scenario with a duration)")
         if not (args.step > 0 and math.isfinite(horizon) and horizon >= 0):
             raise _CliError("--horizon must be >= 0 and --step > 0")
+        count = math.floor(horizon / args.step + 0.5) + 1
+        if count > _MAX_OUTPUT_TIMES:
+            raise _CliError(f"--horizon {horizon:g} s with --step {args.step:g} s gives {count:g} "
+                            f"output times, more than {_MAX_OUTPUT_TIMES}: use a larger --step")
         times = np.arange(0.0, horizon + 0.5 * args.step, args.step)
     result = propagate(
         inertia, omega0, q0, torque, times, method=args.method, rate_order=args.rate_order,
         attitude_order=args.attitude_order, rectify_interval=args.rectify_interval,
         spin_axis=args.spin_axis, eps_max=args.eps_max)
     if args.json:
+        eps_note = _eps_note(result.eps)
         print(json.dumps({
             "times": result.times.tolist(), "omega": result.omega.tolist(),
             "quaternion": result.quaternion.tolist(), "spin_rate": result.spin_rate.tolist(),
-            "spin_angle": result.spin_angle.tolist(), "eps": result.eps, "valid": result.valid,
+            "spin_angle": result.spin_angle.tolist(),
+            "eps": None if eps_note else result.eps, "valid": result.valid,
             "method_used": result.method_used, "spin_axis": result.spin_axis.tolist(),
-        }))
+            **({"eps_note": eps_note} if eps_note else {}),
+        }, allow_nan=False))
         return 0
     print(f"{'t s':>9} {'wx rad/s':>12} {'wy rad/s':>12} {'wz rad/s':>12} "
           f"{'qx':>10} {'qy':>10} {'qz':>10} {'qw':>10}")
@@ -119,6 +126,18 @@ def _run_propagate(args: argparse.Namespace) -> int:
     print(f"method {result.method_used}, eps {result.eps:.4f}, valid {result.valid}, "
           f"{len(result.segments)} segment(s)")
     return 0
+
+
+_MAX_OUTPUT_TIMES = 10_000_000  # output times of --horizon/--step (8 doubles each, per array)
+
+
+def _eps_note(eps: float) -> str | None:
+    """Why ``eps`` is not a number in the JSON output (it is then null), or None."""
+    if math.isfinite(eps):
+        return None
+    return ("eps is undefined: the spin rate about the spin axis was zero or negative, or "
+            "the rates are not a spin (a symmetric body, or a vanishing spin rate); "
+            "the numerical propagator was used")
 
 
 def _add_paper(sub: Any) -> None:
@@ -153,10 +172,15 @@ def _add_accuracy(sub: Any) -> None:
 
 
 def _run_accuracy(args: argparse.Namespace) -> int:
-    from attitude_predictor.evaluation.accuracy import accuracy_table, format_accuracy
+    from attitude_predictor.evaluation.accuracy import (
+        MAX_CHAINED_PERIODS,
+        accuracy_table,
+        format_accuracy,
+    )
 
-    if args.chained_periods < 1:
-        raise _CliError("--chained-periods must be >= 1")
+    if not 1 <= args.chained_periods <= MAX_CHAINED_PERIODS:
+        raise _CliError(f"--chained-periods must be 1..{MAX_CHAINED_PERIODS}, "
+                        f"got {args.chained_periods}")
     print(format_accuracy(accuracy_table(chained_periods=args.chained_periods)))
     return 0
 
@@ -185,11 +209,13 @@ def _plugin(module: str) -> Callable[[argparse.Namespace], int]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from attitude_predictor.core.reference import StepBudgetExceeded
+
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser(argv[0] if argv else None).parse_args(argv)
     try:
         return int(args.func(args))
-    except (_CliError, ValueError, FileNotFoundError) as exc:
+    except (_CliError, ValueError, FileNotFoundError, StepBudgetExceeded) as exc:
         print(f"attitude-predictor {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

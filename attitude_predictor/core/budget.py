@@ -18,6 +18,7 @@ what it would need, instead of running for minutes until a counter trips.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -110,8 +111,10 @@ def probe_steps(tensor: FloatArray, omega: FloatArray, quaternion: FloatArray,
         return
     window = duration / PROBE_FRACTION
     try:
-        reference.integrate_segment(tensor, omega, quaternion, torque, window,
-                                    np.array([window]), max_steps=probe_budget)
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", RuntimeWarning)  # overflow of absurd input
+            reference.integrate_segment(tensor, omega, quaternion, torque, window,
+                                        np.array([window]), max_steps=probe_budget)
     except reference.StepBudgetExceeded:
         rate = float(np.linalg.norm(omega))
         raise reference.StepBudgetExceeded(

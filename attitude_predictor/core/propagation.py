@@ -25,8 +25,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core import budget as work
+from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core import reference
 from attitude_predictor.core.error_estimate import ChainEstimate
 from attitude_predictor.core.rigid_body import (
@@ -35,13 +35,13 @@ from attitude_predictor.core.rigid_body import (
     RigidBody,
 )
 from attitude_predictor.core.series import kernels
-from attitude_predictor.core.validity import segment_is_valid
 from attitude_predictor.core.series.perturbation import (
     MAX_ATTITUDE_ORDER,
     MAX_RATE_ORDER,
     CompiledSolution,
     compile_solution,
 )
+from attitude_predictor.core.validity import segment_is_valid
 
 __all__ = [
     "METHODS",
@@ -146,8 +146,8 @@ def _unit_quaternion(q: ArrayLike, name: str) -> FloatArray:
         if abs(norm - 1.0) <= _UNIT_TOLERANCE:  # False for a non-finite component
             return np.array((x / norm, y / norm, z / norm, w / norm))
     if arr is not None and arr.shape != (4,):
-        raise quat.QuaternionError(f"{name} must be one quaternion, 4 numbers (x, y, z, w); "
-                                   f"got shape {arr.shape}")
+        raise quat.QuaternionError(f"{name} must be one quaternion of 4 components "
+                                   f"(x, y, z, w), got shape {arr.shape}")
     return quat.as_unit(q, name=name, tolerance=_UNIT_TOLERANCE)
 
 

@@ -17,7 +17,7 @@ from attitude_predictor.core.propagation import Propagator
 from attitude_predictor.core.quaternion import angle_between, normalize
 from attitude_predictor.core.reference import integrate
 
-__all__ = ["BODIES", "AccuracyRow", "accuracy_table", "format_accuracy"]
+__all__ = ["BODIES", "MAX_CHAINED_PERIODS", "AccuracyRow", "accuracy_table", "format_accuracy"]
 
 BODIES = {
     "major (100,120,150)": (100.0, 120.0, 150.0),
@@ -26,6 +26,9 @@ BODIES = {
     "K=1/2 (100,120,165.7)": (100.0, 120.0, 165.7),
 }
 ORDERS = ((0, 0), (1, 1), (2, 1), (2, 2))
+# 100 output points per period, a numerical reference over all of them: 10,000 periods
+# are a million points, seconds of work (a segment per period, within the segment budget).
+MAX_CHAINED_PERIODS = 10_000
 
 
 @dataclass(frozen=True)
@@ -64,6 +67,9 @@ def _case(moments: tuple[float, float, float], periods: int) -> list[AccuracyRow
 
 
 def accuracy_table(*, chained_periods: int = 50) -> list[AccuracyRow]:
+    if not 1 <= chained_periods <= MAX_CHAINED_PERIODS:
+        raise ValueError(f"chained_periods must be 1..{MAX_CHAINED_PERIODS}, "
+                         f"got {chained_periods}")
     rows: list[AccuracyRow] = []
     for moments in BODIES.values():
         rows += _case(moments, 1)

@@ -8,12 +8,14 @@ import numpy as np
 import pytest
 
 import attitude_predictor as ap
+from attitude_predictor.core import budget as work
 from attitude_predictor.core.quaternion import (
     QuaternionError,
     angle_between,
     normalize,
     to_matrix,
 )
+from attitude_predictor.core.reference import StepBudgetExceeded
 from attitude_predictor.core.rigid_body import InertiaError, IntermediateAxisSpinError
 
 INERTIA = (100.0, 120.0, 150.0)
@@ -235,3 +237,55 @@ def test_error_classes_are_value_errors() -> None:
     assert issubclass(InertiaError, ValueError)
     assert issubclass(QuaternionError, ValueError)
     assert issubclass(IntermediateAxisSpinError, ValueError)
+
+
+# --- input errors name the argument; work is estimated before it is done ----------------------
+
+_I, _W, _Q, _T = (100, 120, 150), (0.02, -0.01, 1.0), (0, 0, 0, 1), (0.1, -0.05, 0.02)
+
+
+@pytest.mark.parametrize(("change", "match"), [
+    ({"q0": [[0, 0, 0, 1]]}, "q0 must be one quaternion of 4"),
+    ({"times": None}, "times must be numbers"),
+    ({"torque": [("1", (0, 0, 0))]}, "t_start a number"),
+    ({"torque": [(True, (0, 0, 0))]}, "t_start a number"),
+    ({"torque": [(0.0, (0, 0, 0)), (np.bool_(True), (1, 0, 0))]}, "entry 1"),
+])
+def test_input_errors_name_the_argument(change: dict[str, object], match: str) -> None:
+    args: dict[str, object] = {"inertia": _I, "omega0": _W, "q0": _Q, "torque": _T,
+                               "times": [0.0, 1.0]}
+    args.update(change)
+    with pytest.raises(ValueError, match=match):
+        ap.propagate(**args)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(("change", "error"), [
+    ({"times": np.linspace(0, 20, 5), "rectify_interval": 1e-6}, "segments"),
+    ({"times": [1e12]}, "segments"),
+    ({"times": np.linspace(0, 1e6, 5)}, "segments"),
+    ({"omega0": (0, 0, 1e200)}, "segments"),
+    ({"torque": (1e10, 0, 0)}, "steps"),
+    ({"inertia": (1e-10, 1.2e-10, 1.5e-10)}, "segments"),
+    ({"torque": (1e10, 0, 0), "method": "numerical"}, "steps"),
+])
+def test_work_beyond_the_budget_fails_fast(change: dict[str, object], error: str) -> None:
+    """Each of these ran for minutes before a counter tripped. Now the segment count is
+    estimated from the schedule (nutation periods at the spin rate the axial torque
+    gives) and the numerical steps from a probe over the first 1/1000 of the span,
+    before the work: refused at once (asserted by the error's wording, not a clock)."""
+    args: dict[str, object] = {"inertia": _I, "omega0": _W, "q0": _Q, "torque": _T,
+                               "times": np.linspace(0, 10, 5)}
+    args.update(change)
+    with pytest.raises((work.SegmentBudgetExceeded, StepBudgetExceeded), match=error) as info:
+        ap.propagate(**args)  # type: ignore[arg-type]
+    assert "would need" in str(info.value)
+
+
+def test_segment_estimate_matches_the_count() -> None:
+    """The estimate is what the chain does (within 5 %): 937 segments over 1e4 s."""
+    t = np.linspace(0, 1e4, 5)
+    r = ap.propagate(_I, _W, _Q, _T, t)
+    estimate = work.estimate_segments(spin=1.0, big_k=math.sqrt(30 / 100 * 50 / 120), iz=150,
+                                      schedule=[(0.0, np.array(_T))], t_end=1e4,
+                                      rectify_interval=None)
+    assert abs(estimate - len(r.segments)) <= 0.05 * len(r.segments)
