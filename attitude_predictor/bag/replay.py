@@ -208,11 +208,19 @@ def build_config(*, params: Mapping[str, Any] | None, inertia: Sequence[float] |
         values["inertia"] = list(inertia)
     try:
         config = PredictorConfig.from_mapping(values)
-        longest = max(horizons)
-        if longest > config.forecast_horizon:
-            config = config.replace(forecast_horizon=longest)
     except ValueError as exc:
         raise ReplayError(f"invalid predictor parameter: {exc}") from None
+    longest = max(horizons)
+    if longest > config.forecast_horizon:
+        try:
+            config = config.replace(forecast_horizon=longest)
+        except ValueError as exc:
+            origin = ("--params" if "forecast_step" in values else "the default")
+            raise ReplayError(
+                f"--horizons: the longest horizon, {longest:g} s, needs forecasts that far "
+                f"ahead, which at forecast_step {config.forecast_step:g} s ({origin}) is not "
+                f"allowed ({exc}); give shorter --horizons or a larger forecast_step in "
+                "--params") from None
     return config
 
 

@@ -199,3 +199,13 @@ def test_the_console_script_prints_no_traceback(bags: dict[str, Path],
     assert "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     assert proc.stdout == ""
+
+
+def test_a_long_horizon_blames_horizons_not_forecast_step() -> None:
+    """--horizons 20000 with the default forecast_step (0.1 s) would need 200,001 forecast
+    points: the error names --horizons, the flag the user gave."""
+    from attitude_predictor.bag.replay import ReplayError, build_config
+
+    with pytest.raises(ReplayError, match=r"^--horizons: the longest horizon, 20000 s"):
+        build_config(params=None, inertia=[100.0, 120.0, 150.0], bag_custom=None,
+                     horizons=[20000.0])
