@@ -10,7 +10,8 @@ scaling: with eps_eff = max(eps, axial spin change) of the segments and w = 1/(2
     attitude error, order 2   <= 50 (1 + w) eps_eff^3
 
 The constants are 3x the worst of 600 random cases measured (1.35, 4.4, 15.6).
-Outside validity the numerical fallback must be used and flagged. The default run is
+Outside validity (eps, the axial spin change or the attitude parameter eps / (2 K)
+above eps_max) the numerical fallback must be used and flagged. The default run is
 derandomised (reproducible in CI); `pytest -m slow` runs many more random cases.
 """
 
@@ -73,6 +74,7 @@ def _check(case: dict[str, object]) -> None:
     truth = integrate(np.diag(inertia), w0, q0, [(0.0, torque)], t,  # type: ignore[arg-type]
                       rtol=1e-12, atol=1e-14 * spin)
     scale = 1.0 + float(case["w"])  # type: ignore[arg-type]
+    big_k = 0.5 / float(case["w"])  # type: ignore[arg-type]
     for attitude_order, bound in ((1, BOUND_ATT1), (2, BOUND_ATT2)):
         r = ap.propagate(inertia, w0, q0, torque, t,  # type: ignore[arg-type]
                          attitude_order=attitude_order, rectify_interval=math.inf)
@@ -80,7 +82,8 @@ def _check(case: dict[str, object]) -> None:
         np.testing.assert_allclose(np.linalg.norm(r.quaternion, axis=1), 1.0, atol=1e-12)
         if not r.valid:
             assert r.method_used in ("numerical", "mixed")
-            assert any(max(s.eps, s.axial_spin_change) > 0.2 for s in r.segments)
+            assert any(max(s.eps, s.axial_spin_change, s.eps / (2 * big_k)) > 0.2
+                       for s in r.segments)
             np.testing.assert_allclose(r.omega, truth.omega, atol=1e-8 * spin)
             continue
         eps_eff = max(max(s.eps, s.axial_spin_change) for s in r.segments)
