@@ -26,9 +26,9 @@ BODIES = {
     "K=1/2 (100,120,165.7)": (100.0, 120.0, 165.7),
 }
 ORDERS = ((0, 0), (1, 1), (2, 1), (2, 2))
-# 100 output points per period, a numerical reference over all of them: 10,000 periods
-# are a million points, seconds of work (a segment per period, within the segment budget).
-MAX_CHAINED_PERIODS = 10_000
+# 100 output points per period and a numerical reference over all of them: 1,000 periods
+# are 100,001 points and about 20x the default run's work (50 periods).
+MAX_CHAINED_PERIODS = 1_000
 
 
 @dataclass(frozen=True)
