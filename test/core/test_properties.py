@@ -10,7 +10,7 @@ scaling: with eps_eff = max(eps, axial spin change) of the segments and w = 1/(2
     attitude error, order 2   <= 50 (1 + w) eps_eff^3
 
 The constants are 3x the worst of 600 random cases measured (1.35, 4.4, 15.6).
-Outside validity (eps, the axial spin change or the attitude parameter eps / (2 K)
+Outside validity (eps, the axial spin change or half the attitude parameter eps / (2 K)
 above eps_max) the numerical fallback must be used and flagged. The default run is
 derandomised (reproducible in CI); `pytest -m slow` runs many more random cases.
 """
@@ -82,7 +82,7 @@ def _check(case: dict[str, object]) -> None:
         np.testing.assert_allclose(np.linalg.norm(r.quaternion, axis=1), 1.0, atol=1e-12)
         if not r.valid:
             assert r.method_used in ("numerical", "mixed")
-            assert any(max(s.eps, s.axial_spin_change, s.eps / (2 * big_k)) > 0.2
+            assert any(max(s.eps, s.axial_spin_change, s.eps / (2 * big_k) / 2) > 0.2
                        for s in r.segments)
             np.testing.assert_allclose(r.omega, truth.omega, atol=1e-8 * spin)
             continue
@@ -131,7 +131,7 @@ def test_error_scales_with_eps_many(case: dict[str, object]) -> None:
 _FLOOR = 1e-8
 
 
-def _honest_case(seed: int) -> dict[str, object]:
+def _honest_case(seed: int, max_angle: float = math.inf) -> dict[str, object]:
     rng = np.random.default_rng(seed)
     kind = ("major", "minor", "small_k", "thin_disc", "symmetric")[seed % 5]
     while True:
@@ -169,13 +169,15 @@ def _honest_case(seed: int) -> dict[str, object]:
     period = 2 * math.pi / (big_k * abs(spin))
     q = rng.normal(size=4)
     return {"inertia": (a, b, c), "w0": w0, "q0": q / np.linalg.norm(q), "torque": torque,
-            "t": np.linspace(0, period * 10 ** rng.uniform(-0.5, 1.5), 80),
+            "t": np.linspace(0, min(period * 10 ** rng.uniform(-0.5, 1.5),
+                                    max_angle / abs(spin)), 80),
             "orders": (int(rng.integers(0, 3)), int(rng.integers(0, 3)))}
 
 
-def _honesty(seed: int) -> tuple[float, float] | None:
-    """(estimate / error) for the attitude and the rates, or None outside validity."""
-    case = _honest_case(seed)
+def _honesty(seed: int, max_angle: float = math.inf) -> tuple[float, float] | None:
+    """(estimate / error) for the attitude and the rates, or None outside validity;
+    ``max_angle`` (rad of spin) caps the horizon, i.e. the reference's work."""
+    case = _honest_case(seed, max_angle)
     inertia, w0, q0, torque, t = (case[k] for k in ("inertia", "w0", "q0", "torque", "t"))
     rate_order, attitude_order = case["orders"]  # type: ignore[misc]
     r = ap.propagate(inertia, w0, q0, torque, t,  # type: ignore[arg-type]
@@ -192,8 +194,8 @@ def _honesty(seed: int) -> tuple[float, float] | None:
             (float(np.max(r.rate_error_estimate)) + _FLOOR * spin) / (rates + _FLOOR * spin))
 
 
-def _assert_honest(seeds: range) -> None:
-    found = [x for x in map(_honesty, seeds) if x is not None]
+def _assert_honest(seeds: range, max_angle: float = math.inf) -> None:
+    found = [x for x in (_honesty(seed, max_angle) for seed in seeds) if x is not None]
     assert len(found) >= 0.5 * len(seeds)  # most of the domain is inside validity
     ratios = np.array(found)
     within = np.mean((ratios >= 1 / 3) & (ratios <= 3), axis=0)
@@ -202,14 +204,14 @@ def _assert_honest(seeds: range) -> None:
 
 
 def test_estimate_is_honest_over_the_domain() -> None:
-    _assert_honest(range(12))
+    _assert_honest(range(12), max_angle=300.0)  # the default run: short horizons
 
 
 @settings(max_examples=6, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 2**32 - 1))
 def test_estimate_never_below_a_tenth(seed: int) -> None:
-    ratios = _honesty(seed)
+    ratios = _honesty(seed, max_angle=300.0)
     assert ratios is None or min(ratios) >= 0.1, ratios
 
 
