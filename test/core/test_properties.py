@@ -142,8 +142,8 @@ def _honest_case(seed: int, max_angle: float = math.inf) -> dict[str, object]:
         elif kind == "minor":
             b = rng.uniform(a, 1.9 * a)
             c = rng.uniform(max(b - a, 0.05 * a), a / 1.02)
-        elif kind == "small_k":
-            b = rng.uniform(a, 2 * a)
+        elif kind == "small_k":  # Iz near Iy (major axis) or near Ix (minor axis)
+            b = rng.uniform(a, 1.9 * a)
             c = (b * (1 + 10 ** rng.uniform(-4, -2)) if rng.random() < 0.5
                  else a * (1 - 10 ** rng.uniform(-4, -2)))
         elif kind == "thin_disc":
