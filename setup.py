@@ -33,7 +33,7 @@ setup(
     # every third-party import (test/test_package_metadata.py checks it); the ROS ones
     # by their package names (the ROS 2 wheels install distributions of these names)
     install_requires=[
-        "numpy", "scipy", "pyyaml", "numba", "rosbags", "dask", "distributed",
+        "numpy", "scipy", "pyyaml", "numba", "rosbags", "distributed",
         "matplotlib", "ruamel.yaml", "rclpy", "rcl_interfaces", "builtin_interfaces",
         "ament_index_python", "geometry_msgs", "sensor_msgs", "nav_msgs", "trajectory_msgs",
         "diagnostic_msgs", "rosgraph_msgs",

@@ -34,7 +34,7 @@ from pathlib import Path
 from types import FrameType, TracebackType
 from typing import Any, Literal
 
-import yaml
+from attitude_predictor.core.yamlio import YamlError, load_yaml
 
 __all__ = [
     "CUSTOM_PREFIX",
@@ -78,9 +78,9 @@ def is_our_bag(path: str | Path) -> bool:
         return False
     try:
         with meta.open(encoding="utf-8") as stream:
-            data = yaml.safe_load(stream.read(1_000_000))
+            data = load_yaml(stream.read(1_000_000), source=str(meta))
         custom = data["rosbag2_bagfile_information"].get("custom_data") or {}
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+    except (OSError, UnicodeDecodeError, YamlError, KeyError, TypeError, AttributeError):
         return False
     return isinstance(custom, dict) and any(str(k).startswith(CUSTOM_PREFIX) for k in custom)
 
