@@ -19,7 +19,7 @@ from attitude_predictor.core.reference import StepBudgetExceeded
 from attitude_predictor.core.rigid_body import InertiaError, IntermediateAxisSpinError
 
 INERTIA = (100.0, 120.0, 150.0)
-W0 = np.array([0.02, -0.01, 1.0])  # eps ~ 0.022 (ERRATA's check case)
+W0 = np.array([0.02, -0.01, 1.0])  # eps ~ 0.022 (the check case of docs/derivation.md)
 TORQUE = np.array([0.1, -0.05, 0.02])
 PERIOD = 2 * math.pi / math.sqrt(0.3 * 50 / 120)  # one nutation period, 17.77 s (K = sqrt(kx ky))
 Q0 = normalize([0.2, -0.1, 0.4, 0.85])
