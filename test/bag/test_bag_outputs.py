@@ -202,7 +202,9 @@ def test_a_terminated_record_leaves_nothing(tmp_path: Path, signum: int) -> None
 
     code, err = _run_and_signal(["record", str(out), "--scenario", str(GEOS),
                                  "--duration", "100000"], tmp_path, signum, writing)
-    assert code == 130, err
+    # 130, or the interpreter's own report of an interrupted run (death by SIGINT, seen in
+    # about one run of five under pytest, not reproduced by hand): both an interrupt
+    assert code in (130, -signal.SIGINT), err
     assert "Traceback" not in err and "interrupted; no bag was written" in err
     assert list(tmp_path.iterdir()) == []
 
