@@ -249,14 +249,27 @@ def _batch(states: int, repeats: int) -> dict[str, Any]:
 
 
 def _fallback(repeats: int) -> dict[str, Any]:
+    """propagate() of a tumble outside validity (the compiled DOP853 fallback), its
+    attitude error, and the compiled RK4 at the same accuracy."""
     case = common.CASES[0]
     w0 = np.array([4.0, 3.0, 10.0])  # a 10 rad/s tumble, eps = 0.5 > eps_max
     t = np.linspace(0.0, common.nutation_period(case) / 10.0, 100)
     result = propagate(case.inertia, w0, case.q0, case.torque, t)
     timing = common.measure(lambda: propagate(case.inertia, w0, case.q0, case.torque, t),
                             repeats=repeats, number=1)
+    y0 = common.initial_vector(w0, case.q0)
+    q_true = common.reference(common.user_rhs(case), y0, t)[:, 3:]
+    error = common.attitude_error(q_true, result.quaternion)
+    inertia, torque = np.array(case.inertia), np.array(case.torque)
+    substeps, rk_error = _matched_substeps(
+        lambda m: compiled_rk4(inertia, torque, y0, t, m), q_true, max(error, 1e-13))
+    rk = common.measure(lambda: compiled_rk4(inertia, torque, y0, t, substeps),
+                        repeats=repeats).median
     return {"eps": result.eps, "method_used": result.method_used,
-            "median_ms": timing.median * 1e3}
+            "median_ms": timing.median * 1e3, "attitude_error_rad": error,
+            "compiled_rk4": {"steps_per_interval": substeps, "attitude_error_rad": rk_error,
+                             "median_ms": rk * 1e3},
+            "time_vs_compiled_rk4": timing.median / rk}
 
 
 def speed_section(*, quick: bool, states: int = 10_000, repeats: int = 7,

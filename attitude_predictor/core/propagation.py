@@ -25,6 +25,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from attitude_predictor.core import dop853
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core import reference
 from attitude_predictor.core.rigid_body import (
@@ -426,7 +427,7 @@ class Propagator:
             upper = n if final else int(np.searchsorted(t, limit, side="left"))
             rows = paper[lower:upper]
             local = np.append(t[lower:upper] - start, limit - start)
-            sol = reference.integrate_segment(np.diag(frame.moments), state[:3], state[3:7],
+            sol = dop853.integrate_segment(np.diag(frame.moments), state[:3], state[3:7],
                                               torque, limit - start, local, max_steps=budget)
             budget -= sol.steps
             rows[:, :3], rows[:, 3:7] = sol.omega[:-1], sol.quaternion[:-1]
@@ -462,7 +463,7 @@ class Propagator:
                    schedule: TorqueSchedule, t: FloatArray,
                    torques: FloatArray) -> PropagationResult:
         frame = entry.frame
-        sol = reference.integrate(np.diag(frame.moments), w0 @ frame.matrix,
+        sol = dop853.integrate(np.diag(frame.moments), w0 @ frame.matrix,
                                   entry.to_paper @ q0, schedule, t, max_steps=self.max_steps)
         spin = sol.omega[:, 2]
         transverse = np.hypot(sol.omega[:, 0], sol.omega[:, 1])
@@ -532,7 +533,7 @@ def propagate(
     ``omega0``: body rates (rad/s) and ``q0``: attitude (x, y, z, w) at the epoch.
     ``torque``: a 3-vector (N m, body frame) or ``[(t_start, (Tx, Ty, Tz)), ...]``,
     zero before the first ``t_start``. ``times``: seconds after the epoch, >= 0,
-    non-decreasing. ``method="numerical"`` integrates Euler's equations (DOP853)
+    non-decreasing. ``method="numerical"`` integrates Euler's equations (compiled DOP853)
     instead. ``rectify_interval``: restart the solution from its own state this often
     (``None``: one nutation period; ``math.inf``: never). ``spin_axis``: ``None``/
     ``"auto"`` (largest rate component) or ``"x"``/``"y"``/``"z"``. Segments with

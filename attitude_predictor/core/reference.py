@@ -1,7 +1,8 @@
-"""Numerical reference: Euler's equations and quaternion kinematics, DOP853.
+"""Numerical reference: Euler's equations and quaternion kinematics, SciPy's DOP853.
 
-The truth in the tests, the fallback outside the perturbation solution's validity,
-and the simulator's integrator. It works in whatever frame the inertia tensor is
+The truth in the tests and the simulator's integrator; the fallback outside the
+perturbation solution's validity runs the compiled integrator of the same method,
+:mod:`attitude_predictor.core.dop853`, checked against this one. It works in whatever frame the inertia tensor is
 given in, so it needs neither a principal frame nor a spin axis.
 """
 
@@ -12,8 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.integrate import DOP853
-
+from attitude_predictor.core import dynamics
 from attitude_predictor.core import quaternion as quat
 
 __all__ = [
@@ -52,18 +52,13 @@ class SegmentSolution:
 
 def _rhs(tensor: FloatArray, torque: FloatArray) -> Callable[[float, FloatArray], FloatArray]:
     inverse = np.linalg.inv(tensor)
+    tx, ty, tz = (float(v) for v in torque)
 
     def f(_t: float, y: FloatArray) -> FloatArray:
-        w = y[:3]
-        x, yy, z, s = y[3], y[4], y[5], y[6]
-        dw = inverse @ (torque - np.cross(w, tensor @ w))  # Euler's equations, eq. (2)
-        dq = 0.5 * np.array([  # q' = 1/2 q (x) (w, 0), eq. (33) scalar-last
-            s * w[0] + yy * w[2] - z * w[1],
-            s * w[1] + z * w[0] - x * w[2],
-            s * w[2] + x * w[1] - yy * w[0],
-            -x * w[0] - yy * w[1] - z * w[2],
-        ])
-        return np.concatenate([dw, dq, w])
+        wx, wy, wz = float(y[0]), float(y[1]), float(y[2])
+        return np.array((*dynamics.angular_acceleration(tensor, inverse, tx, ty, tz, wx, wy, wz),
+                         *dynamics.quaternion_rate(float(y[3]), float(y[4]), float(y[5]),
+                                                   float(y[6]), wx, wy, wz), wx, wy, wz))
 
     return f
 
@@ -98,6 +93,8 @@ def integrate_segment(
     out[:] = y0
     if duration <= 0.0:
         return _solution(out, y0, 0)
+    from scipy.integrate import DOP853  # the independent solver; imported when used
+
     solver = DOP853(_rhs(tensor, torque), 0.0, y0, duration, rtol=rtol, atol=atol)
     steps = 0
     i = int(np.searchsorted(times, 0.0, side="right"))

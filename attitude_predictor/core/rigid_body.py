@@ -16,6 +16,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from attitude_predictor.core import dynamics
 from attitude_predictor.core import quaternion as quat
 
 __all__ = [
@@ -145,9 +146,10 @@ class RigidBody:
     def angular_acceleration(self, omega: ArrayLike, torque: ArrayLike) -> FloatArray:
         """Euler's equations in the body frame: ``I w' = T - w x (I w)`` (eq. 2), rad/s^2."""
         w = np.asarray(omega, dtype=np.float64)
-        h = w @ self.tensor.T
-        rhs = np.asarray(torque, dtype=np.float64) - np.cross(w, h)
-        return np.asarray(rhs @ self.inverse_tensor.T, dtype=np.float64)
+        t = np.broadcast_to(np.asarray(torque, dtype=np.float64), w.shape)
+        return np.asarray(np.stack(dynamics.angular_acceleration(
+            self.tensor, self.inverse_tensor, t[..., 0], t[..., 1], t[..., 2], w[..., 0],
+            w[..., 1], w[..., 2]), axis=-1), dtype=np.float64)
 
     def spin_index(self, omega_body: ArrayLike, spin_axis: str | None = None) -> int:
         """Index (into :attr:`moments`) of the spin axis.
