@@ -133,27 +133,35 @@ def propagate_batch(
     # the bodies' series, new ones filled together (before the entries ask one by one)
     propagators = ([prop._propagator(bodies[0], settings)] if len(bodies) == 1
                    else [prop.Propagator(body, **settings) for body in bodies])
+    # each body's samples (one sort, not a scan per body) and their frame keys
+    order_of_samples = np.argsort(body_index, kind="stable")
+    members_of = np.split(order_of_samples,
+                          np.flatnonzero(np.diff(body_index[order_of_samples])) + 1)
+    frames: list[list[tuple[NDArray[np.int64], NDArray[np.int64], Any]]] = []
+    moments: list[tuple[float, float, float]] = []
+    for propagator, members in zip(propagators, members_of, strict=True):
+        body_frames: list[tuple[NDArray[np.int64], NDArray[np.int64], Any]] = []
+        frames.append(body_frames)
+        if propagator.method != "perturbation":
+            continue
+        keys = propagator._frame_keys(w0[members])
+        distinct = keys if len(keys) == 1 else np.unique(keys, axis=0)
+        for key in distinct:
+            group = members if len(distinct) == 1 else members[np.all(keys == key, axis=1)]
+            frame = propagator.body.paper_frame(int(key[0]), 1.0 if key[1] else -1.0)
+            body_frames.append((key, group, frame))
+            if frame.spin_kind in ("major", "minor"):
+                ix, iy, iz = (float(m) for m in frame.moments)
+                moments.append((ix, iy, iz))
     for order in _orders(settings):
-        moments: list[tuple[float, float, float]] = []
-        for b, propagator in enumerate(propagators):
-            members = np.flatnonzero(body_index == b)
-            if propagator.method == "perturbation":
-                for key in np.unique(propagator._frame_keys(w0[members]), axis=0):
-                    frame = propagator.body.paper_frame(int(key[0]), 1.0 if key[1] else -1.0)
-                    if frame.spin_kind in ("major", "minor"):
-                        ix, iy, iz = (float(m) for m in frame.moments)
-                        moments.append((ix, iy, iz))
         compile_solutions(moments, *order)
     entries: list[tuple[Any, NDArray[np.int64]]] = []
-    for b, propagator in enumerate(propagators):
-        members = np.flatnonzero(body_index == b)
+    for propagator, members, body_frames in zip(propagators, members_of, frames, strict=True):
         if propagator.method != "perturbation":
             alone.extend(members.tolist())
             continue
-        keys = propagator._frame_keys(w0[members])
-        for key in np.unique(keys, axis=0):
-            group = members[np.all(keys == key, axis=1)]
-            entry = propagator._frame_entry(int(key[0]), bool(key[1]))
+        for key, group, frame in body_frames:
+            entry = propagator._frame_entry(int(key[0]), bool(key[1]), frame)
             if entry.compiled is None or entry.frame.spin_kind == "intermediate":
                 alone.extend(group.tolist())
                 continue

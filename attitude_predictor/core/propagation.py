@@ -355,11 +355,15 @@ class Propagator:
         positive = principal[np.arange(len(w0)), index] >= 0.0
         return np.column_stack([index, positive.astype(np.int64)])
 
-    def _frame_entry(self, index: int, positive: bool) -> _Frame:
+    def _frame_entry(self, index: int, positive: bool,
+                     frame: PaperFrame | None = None) -> _Frame:
+        """The cached entry of a spin index and sign (``frame``: its paper frame, if the
+        caller has it)."""
         key = (index, positive, self.method, self.rate_order, self.attitude_order)
         entry = self._frames.get(key)
         if entry is None:
-            frame = self.body.paper_frame(index, 1.0 if positive else -1.0)
+            if frame is None:
+                frame = self.body.paper_frame(index, 1.0 if positive else -1.0)
             compiled = (None if self.method == "numerical" or frame.spin_kind == "intermediate"
                         else self.compiled(frame))
             entry = self._frames[key] = _Frame.build(frame, compiled)
