@@ -53,7 +53,7 @@ _N = 10  # rates, quaternion, rate integral
 OK, BUDGET, TOO_SMALL = 0, 1, 2  # status of _run
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _rhs(tensor: FloatArray, inverse: FloatArray, torque: FloatArray, y: FloatArray,
          out: FloatArray) -> None:
     wx, wy, wz = y[0], y[1], y[2]
@@ -265,7 +265,7 @@ def integrate_segment(
     tensor = np.ascontiguousarray(tensor, dtype=np.float64)
     y0 = np.concatenate([np.asarray(omega0, dtype=np.float64),
                          np.asarray(q0, dtype=np.float64), np.zeros(3)])
-    out, end, steps = _segment(tensor, np.linalg.inv(tensor), y0,
+    out, end, steps = _segment(tensor, np.asarray(np.linalg.inv(tensor), dtype=np.float64), y0,
                                np.ascontiguousarray(torque, dtype=np.float64), duration,
                                np.ascontiguousarray(times, dtype=np.float64), rtol, atol,
                                max_steps)
@@ -287,7 +287,7 @@ def integrate(
     :func:`reference.integrate`, compiled; ``max_steps`` is the budget of the call)."""
     times = np.ascontiguousarray(times, dtype=np.float64)
     tensor = np.ascontiguousarray(tensor, dtype=np.float64)
-    inverse = np.linalg.inv(tensor)
+    inverse = np.asarray(np.linalg.inv(tensor), dtype=np.float64)
     n = len(times)
     states = np.empty((n, _N))
     y = np.concatenate([np.asarray(omega0, dtype=np.float64),

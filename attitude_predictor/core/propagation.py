@@ -25,9 +25,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from attitude_predictor.core import dop853
+from attitude_predictor.core import dop853, reference
 from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core import reference
 from attitude_predictor.core.rigid_body import (
     IntermediateAxisSpinError,
     PaperFrame,

@@ -2,8 +2,9 @@
 
 The truth in the tests and the simulator's integrator; the fallback outside the
 perturbation solution's validity runs the compiled integrator of the same method,
-:mod:`attitude_predictor.core.dop853`, checked against this one. It works in whatever frame the inertia tensor is
-given in, so it needs neither a principal frame nor a spin axis.
+:mod:`attitude_predictor.core.dop853`, checked against this one. It works in whatever
+frame the inertia tensor is given in, so it needs neither a principal frame nor a spin
+axis.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+
 from attitude_predictor.core import dynamics
 from attitude_predictor.core import quaternion as quat
 

@@ -18,8 +18,8 @@ from scipy.integrate._ivp import dop853_coefficients as scipy_coefficients
 import attitude_predictor as ap
 from attitude_predictor.core import dop853, dop853_coefficients, dynamics, reference
 from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core.rigid_body import RigidBody
 from attitude_predictor.core.reference import StepBudgetExceeded
+from attitude_predictor.core.rigid_body import RigidBody
 
 TOLERANCE = 1e-10
 
