@@ -65,13 +65,9 @@ def _add_propagate(sub: Any) -> None:
     p.add_argument("--times", type=float, nargs="+", metavar="T", help="output times, s")
     p.add_argument("--horizon", type=float, help="output times 0..horizon s (with --step)")
     p.add_argument("--step", type=float, default=1.0, help="output step for --horizon, s")
-    p.add_argument("--method", choices=("perturbation", "numerical"), default="perturbation")
-    p.add_argument("--rate-order", type=int, default=2, choices=(0, 1, 2))
-    p.add_argument("--attitude-order", type=int, default=2, choices=(0, 1, 2))
-    p.add_argument("--rectify-interval", type=float, default=None,
-                   help="seconds between restarts (default one nutation period; inf: never)")
-    p.add_argument("--spin-axis", choices=("auto", "x", "y", "z"), default="auto")
-    p.add_argument("--eps-max", type=float, default=0.2)
+    from attitude_predictor.core import settings
+
+    settings.add_arguments(p)  # --method, --rate-order, ... from PropagationSettings
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.set_defaults(func=_run_propagate)
 
@@ -105,10 +101,9 @@ def _run_propagate(args: argparse.Namespace) -> int:
         if not (args.step > 0 and math.isfinite(horizon) and horizon >= 0):
             raise _CliError("--horizon must be >= 0 and --step > 0")
         times = np.arange(0.0, horizon + 0.5 * args.step, args.step)
-    result = propagate(
-        inertia, omega0, q0, torque, times, method=args.method, rate_order=args.rate_order,
-        attitude_order=args.attitude_order, rectify_interval=args.rectify_interval,
-        spin_axis=args.spin_axis, eps_max=args.eps_max)
+    from attitude_predictor.core.settings import from_arguments
+
+    result = propagate(inertia, omega0, q0, torque, times, **from_arguments(args).as_kwargs())
     if args.json:
         print(json.dumps({
             "times": result.times.tolist(), "omega": result.omega.tolist(),

@@ -20,7 +20,7 @@ import threading
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -34,16 +34,25 @@ from attitude_predictor.core.rigid_body import (
 )
 from attitude_predictor.core.series import chain, kernels
 from attitude_predictor.core.series.perturbation import (
-    MAX_ATTITUDE_ORDER,
-    MAX_RATE_ORDER,
     CompiledSolution,
     compile_solution,
 )
+from attitude_predictor.core.settings import (
+    DEFAULT_SETTINGS,
+    METHODS,
+    SETTING_NAMES,
+    Method,
+    PropagationSettings,
+)
 
 __all__ = [
+    "DEFAULT_SETTINGS",
     "METHODS",
     "MIN_NUTATION_RATIO",
+    "SETTING_NAMES",
+    "Method",
     "PropagationResult",
+    "PropagationSettings",
     "Propagator",
     "SegmentReport",
     "TorqueSchedule",
@@ -52,8 +61,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-Method = Literal["perturbation", "numerical"]
-METHODS = ("perturbation", "numerical")
 TorqueSchedule = list[tuple[float, FloatArray]]
 
 # K = nutation frequency / spin rate below which the solution is not used: the
@@ -204,24 +211,6 @@ def _times(times: ArrayLike) -> FloatArray:
     return arr
 
 
-def _positive(value: object, name: str, rule: str, *, allow_inf: bool) -> float:
-    """``value`` as a float > 0 (finite unless ``allow_inf``), else a ValueError naming it."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be {rule}; got {value!r}")
-    number = float(value)
-    if not (number > 0.0 and (allow_inf or math.isfinite(number))):
-        raise ValueError(f"{name} must be {rule}; got {value!r}")
-    return number
-
-
-def _check_orders(rate_order: int, attitude_order: int) -> None:
-    for name, value, top in (("rate_order", rate_order, MAX_RATE_ORDER),
-                             ("attitude_order", attitude_order, MAX_ATTITUDE_ORDER)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not (
-                0 <= value <= top):
-            raise ValueError(f"{name} must be an integer 0..{top}, got {value!r}")
-
-
 _UNIT_TOLERANCE = 1e-6  # as quaternion.as_unit
 
 
@@ -258,32 +247,33 @@ class Propagator:
         self,
         inertia: ArrayLike,
         *,
-        method: Method = "perturbation",
-        rate_order: int = 2,
-        attitude_order: int = 2,
-        rectify_interval: float | None = None,
-        spin_axis: str | None = None,
-        eps_max: float = 0.2,
+        method: Method = DEFAULT_SETTINGS.method,
+        rate_order: int = DEFAULT_SETTINGS.rate_order,
+        attitude_order: int = DEFAULT_SETTINGS.attitude_order,
+        rectify_interval: float | None = DEFAULT_SETTINGS.rectify_interval,
+        spin_axis: str | None = DEFAULT_SETTINGS.spin_axis,
+        eps_max: float = DEFAULT_SETTINGS.eps_max,
         max_steps: int = reference.DEFAULT_MAX_STEPS,
         error_estimate: bool = True,
+        settings: PropagationSettings | None = None,
     ) -> None:
-        if not (isinstance(method, str) and method in METHODS):
-            raise ValueError(f"method must be one of {', '.join(METHODS)}; got {method!r}")
-        _check_orders(rate_order, attitude_order)
-        if not (spin_axis is None or (isinstance(spin_axis, str)
-                                      and spin_axis in ("auto", "x", "y", "z"))):
-            raise ValueError(f"spin_axis must be None, auto, x, y or z; got {spin_axis!r}")
+        """``settings``, when given, replaces the six keyword settings before it."""
+        if settings is None:
+            settings = PropagationSettings(
+                method=method, rate_order=rate_order, attitude_order=attitude_order,
+                rectify_interval=rectify_interval, spin_axis=spin_axis, eps_max=eps_max)
+        elif not isinstance(settings, PropagationSettings):
+            raise ValueError(f"settings must be a PropagationSettings, got {settings!r}")
         if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
             raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
         self.body = RigidBody.from_inertia(inertia)
-        self.method: Method = method
-        self.rate_order = int(rate_order)
-        self.attitude_order = int(attitude_order)
-        self.rectify_interval = (None if rectify_interval is None else _positive(
-            rectify_interval, "rectify_interval", "> 0 s, None (one nutation period) or inf",
-            allow_inf=True))
-        self.spin_axis = None if spin_axis == "auto" else spin_axis
-        self.eps_max = _positive(eps_max, "eps_max", "a finite number > 0", allow_inf=False)
+        self.settings = settings
+        self.method: Method = settings.method
+        self.rate_order = settings.rate_order
+        self.attitude_order = settings.attitude_order
+        self.rectify_interval = settings.rectify_interval
+        self.spin_axis = settings.spin_axis
+        self.eps_max = settings.eps_max
         self.max_steps = max_steps
         self.error_estimate = bool(error_estimate)
         self._frames: dict[tuple[int, bool, str, int, int], _Frame] = {}
@@ -523,12 +513,12 @@ def propagate(
     torque: ArrayLike | Sequence[tuple[float, ArrayLike]],
     times: ArrayLike,
     *,
-    method: Method = "perturbation",
-    rate_order: int = 2,
-    attitude_order: int = 2,
-    rectify_interval: float | None = None,
-    spin_axis: str | None = None,
-    eps_max: float = 0.2,
+    method: Method = DEFAULT_SETTINGS.method,
+    rate_order: int = DEFAULT_SETTINGS.rate_order,
+    attitude_order: int = DEFAULT_SETTINGS.attitude_order,
+    rectify_interval: float | None = DEFAULT_SETTINGS.rectify_interval,
+    spin_axis: str | None = DEFAULT_SETTINGS.spin_axis,
+    eps_max: float = DEFAULT_SETTINGS.eps_max,
 ) -> PropagationResult:
     """Predict rates and attitude of a rigid body under body-fixed torque.
 
@@ -546,34 +536,28 @@ def propagate(
     ``IntermediateAxisSpinError``) for bad input, ``StepBudgetExceeded`` if the
     numerical propagator runs away.
     """
-    settings = {"method": method, "rate_order": rate_order, "attitude_order": attitude_order,
-                "rectify_interval": rectify_interval, "spin_axis": spin_axis,
-                "eps_max": eps_max}
+    settings = PropagationSettings(
+        method=method, rate_order=rate_order, attitude_order=attitude_order,
+        rectify_interval=rectify_interval, spin_axis=spin_axis, eps_max=eps_max)
     return _propagator(inertia, settings).propagate(omega0, q0, torque, times)
 
 
-# The settings of propagate() (and of propagate_batch), with their defaults above.
-SETTING_NAMES = ("method", "rate_order", "attitude_order", "rectify_interval", "spin_axis",
-                 "eps_max")
-
-
-_DEFAULTS: dict[str, Any] = {"method": "perturbation", "rate_order": 2, "attitude_order": 2,
-                             "rectify_interval": None, "spin_axis": None, "eps_max": 0.2}
 _PROPAGATORS: OrderedDict[tuple[object, ...], Propagator] = OrderedDict()
 _PROPAGATORS_KEPT = 32
 _PROPAGATORS_LOCK = threading.Lock()
 
 
-def _propagator(inertia: ArrayLike, given: dict[str, Any]) -> Propagator:
+def _propagator(inertia: ArrayLike,
+                given: PropagationSettings | dict[str, Any]) -> Propagator:
     """A :class:`Propagator` for these arguments: the last few are kept (building one,
-    and its frames, costs more than a propagation). Keyed by value and type, so that
-    anything the constructor would refuse is refused again. Settings not given take
-    :func:`propagate`'s defaults."""
-    settings = {**_DEFAULTS, **given}
+    and its frames, costs more than a propagation). ``given``: the settings, or some of
+    them by name (the rest :data:`DEFAULT_SETTINGS`); validated before the look-up, and
+    keyed by the inertia's value and the normalised settings."""
+    settings = (given if isinstance(given, PropagationSettings)
+                else PropagationSettings(**{**DEFAULT_SETTINGS.as_kwargs(), **given}))
     try:
         tensor = np.asarray(inertia, dtype=np.float64)
-        key: tuple[object, ...] | None = (tensor.shape, tensor.tobytes(), *(
-            (name, type(value), value) for name, value in settings.items()))
+        key: tuple[object, ...] | None = (tensor.shape, tensor.tobytes(), settings)
         hash(key)
     except (TypeError, ValueError):
         key = None  # the constructor says what is wrong
@@ -582,7 +566,7 @@ def _propagator(inertia: ArrayLike, given: dict[str, Any]) -> Propagator:
             if key in _PROPAGATORS:
                 _PROPAGATORS.move_to_end(key)
                 return _PROPAGATORS[key]
-    propagator = Propagator(inertia, **settings)
+    propagator = Propagator(inertia, settings=settings)
     if key is not None:
         with _PROPAGATORS_LOCK:
             _PROPAGATORS[key] = propagator

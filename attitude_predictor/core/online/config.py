@@ -25,6 +25,7 @@ from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.propagation import Method, Propagator
 from attitude_predictor.core.rigid_body import InertiaError, RigidBody
 from attitude_predictor.core.series.perturbation import MAX_ATTITUDE_ORDER, MAX_RATE_ORDER
+from attitude_predictor.core.settings import PropagationSettings
 
 __all__ = [
     "ATTITUDE_PROCESS_NOISE",
@@ -297,13 +298,17 @@ class PredictorConfig:
         return tuple(getattr(self, f.name) for f in dataclasses.fields(self)
                      if f.metadata["physics"])
 
-    def make_propagator(self, method: Method | None = None) -> Propagator:
-        """The :class:`Propagator` for these settings (``method`` overrides)."""
-        return Propagator(
-            self.inertia, method=method or _method(self.method), rate_order=self.rate_order,
+    def propagation_settings(self, method: Method | None = None) -> PropagationSettings:
+        """The :class:`PropagationSettings` of this configuration (``method`` overrides)."""
+        return PropagationSettings(
+            method=method or _method(self.method), rate_order=self.rate_order,
             attitude_order=self.attitude_order,
             rectify_interval=self.propagator_rectify_interval,
             spin_axis=self.spin_axis, eps_max=self.eps_max)
+
+    def make_propagator(self, method: Method | None = None) -> Propagator:
+        """The :class:`Propagator` for these settings (``method`` overrides)."""
+        return Propagator(self.inertia, settings=self.propagation_settings(method))
 
 
 def _method(name: str) -> Method:
