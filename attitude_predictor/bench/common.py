@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
 
+from attitude_predictor.core import dynamics
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.propagation import Propagator
 from attitude_predictor.core.series.perturbation import body_constants
@@ -104,7 +105,7 @@ def nutation_period(case: Case) -> float:
     frame = propagator.frame_for(case.omega0)
     spin = float(np.asarray(case.omega0) @ frame.matrix[:, 2])
     ix, iy, iz = (float(m) for m in frame.moments)
-    return 2.0 * math.pi / (body_constants(ix, iy, iz).big_k * spin)
+    return float(dynamics.nutation_period(body_constants(ix, iy, iz).big_k, spin))
 
 
 @dataclass(frozen=True)

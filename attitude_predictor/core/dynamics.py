@@ -1,19 +1,20 @@
 """Rigid-body dynamics: Euler's equations and quaternion kinematics, defined once.
 
-Both functions work on components (numbers, or arrays of the same shape) and are
+These functions work on components (numbers, or arrays of the same shape) and are
 numba ``register_jitable``: the numerical reference, the compiled integrator and
 :meth:`RigidBody.angular_acceleration` call these definitions.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from numba.extending import register_jitable
 
 from attitude_predictor.core import quaternion as quat
 
-__all__ = ["angular_acceleration", "quaternion_rate"]
+__all__ = ["angular_acceleration", "nutation_period", "quaternion_rate"]
 
 
 @register_jitable(inline="always")
@@ -40,3 +41,10 @@ def quaternion_rate(qx: Any, qy: Any, qz: Any, qw: Any, wx: Any, wy: Any,
     body rates ``w``."""
     dx, dy, dz, dw = quat.product(qx, qy, qz, qw, wx, wy, wz, 0.0)
     return 0.5 * dx, 0.5 * dy, 0.5 * dz, 0.5 * dw
+
+
+@register_jitable(inline="always")
+def nutation_period(big_k: Any, spin: Any) -> Any:
+    """``2 pi / (K spin)``, s: one nutation period (``tau = 2 pi``, eq. 17) at the spin
+    rate ``spin`` rad/s for ``K`` the nutation frequency over the spin rate (eq. 3)."""
+    return 2.0 * math.pi / (big_k * spin)

@@ -227,8 +227,9 @@ class _Frame:
     @classmethod
     def build(cls, frame: PaperFrame, compiled: CompiledSolution | None) -> _Frame:
         fx, fy, fz, fw = frame.quaternion.tolist()
-        to_paper = np.array([[fw, fz, -fy, fx], [-fz, fw, fx, fy], [fy, -fx, fw, fz],
-                             [-fx, -fy, -fz, fw]])
+        # column i: e_i (x) frame quaternion, so to_paper @ q = q (x) frame quaternion
+        unit = np.eye(4)
+        to_paper = np.array(quat.product(*unit, fx, fy, fz, fw))
         return cls(frame=frame, compiled=compiled, to_paper=to_paper,
                    packed=kernels.pack_frame(frame.matrix, np.array([fx, fy, fz, fw]),
                                              frame.moments),

@@ -25,6 +25,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from attitude_predictor.core.dynamics import nutation_period
 from attitude_predictor.core.quaternion import rotation_angle
 from attitude_predictor.core.segment_rules import segment_valid
 from attitude_predictor.core.series import kernels
@@ -73,7 +74,7 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
             q4[0, j] = state[3 + j]
         kernels.rectify(w3, q4, t3, ints, floats, values, row, finite)
         spin = row[0, kernels.ROW_SPIN].real
-        step = 2.0 * math.pi / (big_k * spin) if math.isnan(interval) else interval
+        step = nutation_period(big_k, spin) if math.isnan(interval) else interval
         stop = min(start + step, limit)
         tau_end = big_k * spin * (stop - start)
         kernels.max_zeroth_order_transverse(min(tau_end, 2.0 * math.pi), eps_samples, row,

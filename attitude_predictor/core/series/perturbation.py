@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from attitude_predictor.core.dynamics import nutation_period
 from attitude_predictor.core.rigid_body import IntermediateAxisSpinError
 from attitude_predictor.core.series import exppoly as ep
 from attitude_predictor.core.series import kernels
@@ -324,7 +325,7 @@ class Segment:
     @property
     def nutation_period(self) -> float:
         """2 pi / (K Omega), s (tau = 2 pi is one nutation period, eq. 17)."""
-        return 2.0 * math.pi / (self.solution.constants.big_k * self.spin)
+        return float(nutation_period(self.solution.constants.big_k, self.spin))
 
     def evaluate(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Rates (N, 3), unit quaternions (N, 4; x y z w) and tau (N,) at times t after epoch.
@@ -388,7 +389,7 @@ class SegmentBatch:
     @property
     def nutation_period(self) -> FloatArray:
         """``(M,)`` s."""
-        return np.asarray(2.0 * math.pi / (self.solution.constants.big_k * self.spin),
+        return np.asarray(nutation_period(self.solution.constants.big_k, self.spin),
                           dtype=np.float64)
 
     def max_zeroth_order_transverse(self, tau_max: float, samples: int) -> FloatArray:
