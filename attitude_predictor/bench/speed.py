@@ -214,6 +214,11 @@ def _batch(states: int, repeats: int) -> dict[str, Any]:
         timing[label] = common.measure(
             lambda: propagate_batch(case.inertia, w0, q0, torque, t), repeats=repeats,
             number=1, warm=False).median
+    numba.set_num_threads(1)
+    propagate_batch(case.inertia, w0, q0, torque, t, error_estimate=False)  # warm
+    timing["one_core_no_estimate"] = common.measure(
+        lambda: propagate_batch(case.inertia, w0, q0, torque, t, error_estimate=False),
+        repeats=repeats, number=1, warm=False).median
     numba.set_num_threads(threads)
     result = propagate_batch(case.inertia, w0, q0, torque, t)
     picks = np.linspace(0, states - 1, 10).astype(int)
@@ -241,6 +246,7 @@ def _batch(states: int, repeats: int) -> dict[str, Any]:
             "time_s": {**timing, "compiled_rk4_all_cores": rk, "new_bodies": per_body},
             "points_per_s": states * 100 / timing["one_core"],
             "points_per_s_all_cores": states * 100 / timing["all_cores"],
+            "points_per_s_one_core_no_estimate": states * 100 / timing["one_core_no_estimate"],
             "attitude_error_rad": error,
             "compiled_rk4": {"steps_per_interval": substeps, "attitude_error_rad": rk_error},
             "speedup_vs_compiled_rk4": rk / timing["all_cores"],

@@ -100,13 +100,16 @@ def propagate_batch(
     ``(3,)`` for all, ``(N, 3)``, or one schedule ``[(t_start, (Tx, Ty, Tz)), ...]``
     shared by all samples; ``times`` ``(M,)`` s after the epoch. ``settings``: those of
     :func:`propagate` (``method``, ``rate_order``, ``attitude_order``,
-    ``rectify_interval``, ``spin_axis``, ``eps_max``). Raises ``ValueError`` (naming the
+    ``rectify_interval``, ``spin_axis``, ``eps_max``), and ``error_estimate`` (default
+    True; False: no truncation-error estimate, its arrays NaN, as
+    ``Propagator(error_estimate=False)``). Raises ``ValueError`` (naming the
     argument and, for a bad sample, its index) as ``propagate`` does.
     """
-    unknown = set(settings) - set(prop.SETTING_NAMES)
+    unknown = set(settings) - {*prop.SETTING_NAMES, "error_estimate"}
     if unknown:
         raise ValueError(f"unknown setting(s) {', '.join(sorted(unknown))}; propagate_batch "
-                         f"takes {', '.join(prop.SETTING_NAMES)}")
+                         f"takes {', '.join(prop.SETTING_NAMES)}, error_estimate")
+    estimate_on = bool(settings.pop("error_estimate", True))
     w0 = _rows(omega0, 3, None, "omega0")
     count = len(w0)
     quaternions = _rows(q0, 4, count, "q0")
@@ -124,15 +127,17 @@ def propagate_batch(
     quaternion = np.empty((count, n_times, 4))
     acceleration = np.empty((count, n_times, 3))
     spin_rate, spin_angle = np.empty((count, n_times)), np.empty((count, n_times))
-    estimate = np.zeros((count, n_times, 2))
+    estimate = np.zeros((count, n_times, 2)) if estimate_on else np.full((count, n_times, 2),
+                                                                          np.nan)
     eps = np.empty(count)
     valid = np.zeros(count, dtype=np.bool_)
     methods = np.full(count, "perturbation", dtype=object)
     alone: list[int] = []
     # samples by (body, frame): the entries; entries by their structures: one kernel call
     # the bodies' series, new ones filled together (before the entries ask one by one)
-    propagators = ([prop._propagator(bodies[0], settings)] if len(bodies) == 1
-                   else [prop.Propagator(body, **settings) for body in bodies])
+    propagators = ([prop._propagator(bodies[0], settings)] if len(bodies) == 1 and estimate_on
+                   else [prop.Propagator(body, **settings, error_estimate=estimate_on)
+                         for body in bodies])
     # each body's samples (one sort, not a scan per body) and their frame keys
     order_of_samples = np.argsort(body_index, kind="stable")
     members_of = np.split(order_of_samples,
@@ -153,7 +158,7 @@ def propagate_batch(
             if frame.spin_kind in ("major", "minor"):
                 ix, iy, iz = (float(m) for m in frame.moments)
                 moments.append((ix, iy, iz))
-    for order in _orders(settings):
+    for order in _orders(settings)[:2 if estimate_on else 1]:
         compile_solutions(moments, *order)
     entries: list[tuple[Any, NDArray[np.int64]]] = []
     for propagator, members, body_frames in zip(propagators, members_of, frames, strict=True):
@@ -165,7 +170,8 @@ def propagate_batch(
             if entry.compiled is None or entry.frame.spin_kind == "intermediate":
                 alone.extend(group.tolist())
                 continue
-            entries.append(((propagator, entry, propagator._higher(entry.compiled)), group))
+            higher = propagator._higher(entry.compiled) if estimate_on else entry.compiled
+            entries.append(((propagator, entry, higher), group))
     calls: dict[tuple[int, int, float, float], list[int]] = {}
     for e, ((propagator, entry, higher), _) in enumerate(entries):
         interval = (math.nan if propagator.rectify_interval is None
@@ -199,8 +205,8 @@ def propagate_batch(
         group_eps, ok = np.empty(len(samples)), np.empty(len(samples), dtype=np.bool_)
         _run_samples(t, starts, torques_p, interval, eps_max, prop.MIN_NUTATION_RATIO,
                      prop._EPS_SAMPLES, plan.ints, np.array(floats), np.array(values),
-                     h_plan.ints, np.array(h_floats), np.array(h_values), which, states,
-                     paper, group_estimate, group_eps, ok)
+                     h_plan.ints, np.array(h_floats), np.array(h_values), estimate_on, which,
+                     states, paper, group_estimate, group_eps, ok)
         offset = 0
         for e in members_of_call:
             (_, entry, _), group = entries[e]
@@ -209,7 +215,8 @@ def propagate_batch(
             _to_body(entry, t, starts, torques_p[span], paper[span], omega, quaternion,
                      acceleration, group)
         spin_rate[samples], spin_angle[samples] = paper[..., 2], paper[..., 7]
-        estimate[samples] = group_estimate
+        if estimate_on:
+            estimate[samples] = group_estimate
         eps[samples], valid[samples] = group_eps, True
         alone.extend(samples[~ok].tolist())
     schedule = [(float(s), v) for s, v in zip(starts, torques[0], strict=True)]
@@ -222,10 +229,10 @@ def propagate_batch(
         acceleration[i] = result.angular_acceleration
         spin_rate[i], spin_angle[i] = result.spin_rate, result.spin_angle
         eps[i], valid[i], methods[i] = result.eps, result.valid, result.method_used
-        assert result.rate_error_estimate is not None
-        assert result.attitude_error_estimate is not None
-        estimate[i, :, 0] = result.rate_error_estimate
-        estimate[i, :, 1] = result.attitude_error_estimate
+        if result.rate_error_estimate is not None:
+            estimate[i, :, 0] = result.rate_error_estimate
+        if result.attitude_error_estimate is not None:
+            estimate[i, :, 1] = result.attitude_error_estimate
     return BatchResult(times=t, omega=omega, quaternion=quaternion,
                        angular_acceleration=acceleration, spin_rate=spin_rate,
                        spin_angle=spin_angle, eps=eps, valid=valid,
@@ -280,14 +287,15 @@ def _torques(torque: ArrayLike | Sequence[tuple[float, ArrayLike]],
 @numba.njit(parallel=True, cache=True, nogil=True)
 def _run_samples(t: FloatArray, starts: FloatArray, torques: FloatArray, interval: float,
                  eps_max: float, min_k: float, eps_samples: int, ints: Any, floats: Any,
-                 values: Any, h_ints: Any, h_floats: Any, h_values: Any, body: Any,
+                 values: Any, h_ints: Any, h_floats: Any, h_values: Any, estimate_on: bool,
+                 body: Any,
                  states: FloatArray,
                  paper: FloatArray, estimate: FloatArray, eps: FloatArray,
                  ok: Any) -> None:  # pragma: no cover (compiled)
     """The chain of every sample (:func:`chain.run` per torque piece), in parallel;
     ``floats``, ``values`` (and the higher order's) hold one row per body, ``body[s]``
     that of sample ``s``; ``ok[s]``: every segment of sample ``s`` was a valid
-    perturbation segment."""
+    perturbation segment; ``estimate_on`` False: no error estimate (``estimate`` unused)."""
     t_end = t[-1]
     pieces = starts.shape[0]
     for s in numba.prange(states.shape[0]):
@@ -305,8 +313,8 @@ def _run_samples(t: FloatArray, starts: FloatArray, torques: FloatArray, interva
             limit = min(starts[piece + 1] if piece + 1 < pieces else math.inf, t_end)
             done = chain.run(t, t_end, limit, interval, eps_max, min_k, eps_samples,
                              torques[s, piece], ints, floats[body[s]], values[body[s]],
-                             h_ints, h_floats[body[s]], h_values[body[s]], True, state,
-                             progress, paper[s], estimate[s], inherited, log)
+                             h_ints, h_floats[body[s]], h_values[body[s]], estimate_on,
+                             state, progress, paper[s], estimate[s], inherited, log)
             for i in range(done):
                 largest = max(largest, log[i, 2])
             status = int(progress[2])

@@ -229,7 +229,7 @@ class _Frame:
         fx, fy, fz, fw = frame.quaternion.tolist()
         # column i: e_i (x) frame quaternion, so to_paper @ q = q (x) frame quaternion
         unit = np.eye(4)
-        to_paper = np.array(quat.product(*unit, fx, fy, fz, fw))
+        to_paper = np.array(quat.product(unit[0], unit[1], unit[2], unit[3], fx, fy, fz, fw))
         return cls(frame=frame, compiled=compiled, to_paper=to_paper,
                    packed=kernels.pack_frame(frame.matrix, np.array([fx, fy, fz, fw]),
                                              frame.moments),

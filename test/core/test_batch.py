@@ -107,3 +107,23 @@ def test_bad_input_names_the_argument(kwargs: dict[str, object], match: str) -> 
     with pytest.raises(ValueError, match=match):
         ap.propagate_batch(args.pop("inertia"), args.pop("omega0"), args.pop("q0"),  # type: ignore[arg-type]
                            args.pop("torque"), args.pop("times"), **settings)  # type: ignore[arg-type]
+
+
+def test_without_the_error_estimate() -> None:
+    """error_estimate=False: the same states as with it (the estimate does not feed back),
+    estimate arrays NaN; a fallback sample too."""
+    w, q = _states(12)
+    w[3] = (0.5, 0.4, 1.0)  # eps > eps_max: numerical fallback
+    inertia = np.array([100.0, 120.0, 150.0])
+    torque = np.array([0.1, -0.05, 0.02])
+    with_estimate = ap.propagate_batch(inertia, w, q, torque, TIMES)
+    bare = ap.propagate_batch(inertia, w, q, torque, TIMES, error_estimate=False)
+    np.testing.assert_array_equal(bare.omega, with_estimate.omega)
+    np.testing.assert_array_equal(bare.quaternion, with_estimate.quaternion)
+    np.testing.assert_array_equal(bare.method_used, with_estimate.method_used)
+    assert bare.method_used[3] == "numerical" and bare.method_used[0] == "perturbation"
+    assert np.all(np.isnan(bare.rate_error_estimate))
+    assert np.all(np.isnan(bare.attitude_error_estimate))
+    per_body = ap.propagate_batch(np.tile(inertia, (12, 1)), w, q, torque, TIMES,
+                                  error_estimate=False)
+    np.testing.assert_array_equal(per_body.omega, bare.omega)
