@@ -122,7 +122,7 @@ def _run(tensor: FloatArray, inverse: FloatArray, torque: FloatArray, y0: FloatA
             h_abs = min_step
         rejected = False
         while True:
-            if h_abs < min_step:
+            if not h_abs >= min_step:  # (NaN too: a state that overflowed)
                 return TOO_SMALL, steps
             t_new = t + h_abs
             if t_new > duration:
@@ -167,7 +167,8 @@ def _run(tensor: FloatArray, inverse: FloatArray, torque: FloatArray, y0: FloatA
                     factor = min(1.0, factor)
                 h_abs *= factor
                 break
-            h_abs *= max(_MIN_FACTOR, _SAFETY * error ** _EXPONENT)
+            h_abs *= (max(_MIN_FACTOR, _SAFETY * error ** _EXPONENT) if error == error
+                      else _MIN_FACTOR)  # NaN error: shrink, then fail as too small
             rejected = True
         steps += 1
         if i < n and times[i] <= t_new:

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from attitude_predictor.core import budget as work
 from attitude_predictor.core import dop853, reference
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.rigid_body import (
@@ -67,7 +68,6 @@ TorqueSchedule = list[tuple[float, FloatArray]]
 # constants xi, eta, zeta of eqs. (10)-(12) and kappa grow as 1/K (Iz close to Ix or Iy).
 MIN_NUTATION_RATIO = 0.01
 _EPS_SAMPLES = 65
-_MAX_SEGMENTS = 1_000_000
 _LOG_ROWS = 256  # segments per compiled call
 
 
@@ -104,10 +104,11 @@ class PropagationResult:
     or ``"mixed"``.
 
     ``rate_error_estimate`` (rad/s) and ``attitude_error_estimate`` (rad), per point:
-    the size of the first neglected order, i.e. the difference to the solution of higher
-    order (rates two orders up, attitude one) rectified from the same states, accumulated over
-    the segments before (a restart inherits the error of the state it starts from);
-    zero on numerical segments. ``None`` when the propagator was built with
+    the size of the neglected orders, i.e. the distance to the solution of higher order
+    (rates two orders up, attitude one) chained over the same segments from its own
+    states (:mod:`attitude_predictor.core.series.chain`), so that the rates' error
+    feeding the attitude and the growth over chained segments are in it; held constant
+    over numerical segments. ``None`` when the propagator was built with
     ``error_estimate=False``.
     """
 
@@ -150,6 +151,9 @@ def _unit_quaternion(q: ArrayLike, name: str) -> FloatArray:
         norm = math.sqrt(x * x + y * y + z * z + w * w)
         if abs(norm - 1.0) <= _UNIT_TOLERANCE:  # False for a non-finite component
             return np.array((x / norm, y / norm, z / norm, w / norm))
+    if arr is not None and arr.shape != (4,):
+        raise quat.QuaternionError(f"{name} must be one quaternion of 4 components "
+                                   f"(x, y, z, w), got shape {arr.shape}")
     return quat.as_unit(q, name=name, tolerance=_UNIT_TOLERANCE)
 
 
@@ -174,10 +178,13 @@ def normalize_schedule(torque: ArrayLike | Sequence[tuple[float, ArrayLike]]) ->
     for i, entry in enumerate(torque):
         try:
             start_raw, value = entry
+            if isinstance(start_raw, (bool, np.bool_)) or not isinstance(
+                    start_raw, (int, float, np.integer, np.floating)):
+                raise TypeError(f"t_start is {type(start_raw).__name__}")
             start = float(start_raw)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"torque schedule entry {i} must be (t_start, (Tx, Ty, Tz)), "
-                             f"got {entry!r}") from exc
+            raise ValueError(f"torque schedule entry {i} must be (t_start, (Tx, Ty, Tz)) with "
+                             f"t_start a number of seconds, got {entry!r}") from exc
         if not math.isfinite(start):
             raise ValueError(f"torque schedule entry {i}: t_start must be finite, got {start}")
         if start < previous:
@@ -194,16 +201,21 @@ def normalize_schedule(torque: ArrayLike | Sequence[tuple[float, ArrayLike]]) ->
 
 
 def _times(times: ArrayLike) -> FloatArray:
+    if times is None or isinstance(times, (str, bytes, bool, np.bool_)):
+        raise ValueError("times must be numbers (s after the epoch, >= 0, non-decreasing), "
+                         f"got {times!r}")
     try:
         arr = np.asarray(times, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"times must be numbers, got {times!r}") from exc
+        raise ValueError("times must be numbers (s after the epoch, >= 0, non-decreasing), "
+                         f"got {times!r}") from exc
     arr = np.ascontiguousarray(arr if arr.ndim == 1 else np.atleast_1d(arr))
     if arr.ndim != 1 or arr.size == 0:
         raise ValueError(f"times must be a non-empty 1-D sequence, got shape {arr.shape}")
     problem = kernels.check_times(arr)
     if problem == 1:
-        raise ValueError("times must be finite")
+        bad = arr[~np.isfinite(arr)]
+        raise ValueError(f"times must be finite, got {float(bad[0]) if bad.size else arr}")
     if problem == 2:
         raise ValueError(f"times are seconds after the epoch and must be >= 0, got {arr[0]}")
     if problem == 3:
@@ -319,6 +331,11 @@ class Propagator:
             return self._numerical(entry, w0, q_start, schedule_p, t, torques_p)
         # self.compiled raises the error of a spin about the intermediate axis
         compiled = self.compiled(frame) if frame.spin_kind == "intermediate" else entry.compiled
+        w_paper = w0 @ frame.matrix
+        if compiled is not None and w_paper[2] > 0.0:
+            work.check_segments(spin=float(w_paper[2]), big_k=compiled.constants.big_k,
+                                iz=compiled.constants.iz, schedule=schedule_p,
+                                t_end=float(t[-1]), rectify_interval=self.rectify_interval)
         paper, segments, estimate = self._chain(frame, compiled, w0 @ frame.matrix,
                                                 entry.to_paper @ q_start, schedule_p, t)
         return self._result(entry, t, paper, np.array(starts), torques_p, segments,
@@ -378,7 +395,9 @@ class Propagator:
         paper = np.empty((n, 8))
         higher = self._higher(compiled) if self.error_estimate else None
         estimate = np.zeros((n, 2)) if self.error_estimate else None
-        inherited = np.zeros(2)  # estimate at the start of the segment
+        # the companion chain (rates, quaternion), the estimate's offset and its last value
+        companion = np.zeros(chain.COMPANION_SIZE)
+        companion[:3], companion[3:7] = w, q
         t_end = float(t[-1])
         segments: list[SegmentReport] = []
         budget = self.max_steps
@@ -403,7 +422,7 @@ class Propagator:
                                  _EPS_SAMPLES, torque, plan.ints, plan.floats, plan.values,
                                  h_plan.ints, h_plan.floats, h_plan.values, higher is not None,
                                  state, progress, paper,
-                                 paper[:, :2] if estimate is None else estimate, inherited,
+                                 paper[:, :2] if estimate is None else estimate, companion,
                                  log)
                 segments.extend(SegmentReport(start=a, end=b, method="perturbation", eps=e,
                                               axial_spin_change=x)
@@ -421,6 +440,8 @@ class Propagator:
             upper = n if final else int(np.searchsorted(t, limit, side="left"))
             rows = paper[lower:upper]
             local = np.append(t[lower:upper] - start, limit - start)
+            work.probe_steps(np.diag(frame.moments), state[:3], state[3:7], torque,
+                             limit - start, budget)
             sol = dop853.integrate_segment(np.diag(frame.moments), state[:3], state[3:7],
                                               torque, limit - start, local, max_steps=budget)
             budget -= sol.steps
@@ -428,8 +449,8 @@ class Propagator:
             rows[:, 7] = state[7] + sol.rate_integral[:-1, 2]
             state[:3], state[3:7] = sol.omega[-1], sol.quaternion[-1]
             state[7] += float(sol.rate_integral[-1, 2])
-            if estimate is not None:
-                estimate[lower:upper] = inherited  # the reference adds ~rtol only
+            if estimate is not None:  # the reference adds ~rtol only; the companion restarts
+                chain.numerical_segment(companion, state, estimate[lower:upper])
             segments.append(SegmentReport(start=start, end=limit, method="numerical", eps=eps,
                                           axial_spin_change=axial))
             self._check_segments(segments)
@@ -439,9 +460,10 @@ class Propagator:
 
     @staticmethod
     def _check_segments(segments: list[SegmentReport]) -> None:
-        if len(segments) > _MAX_SEGMENTS:
-            raise ValueError(f"propagation needs more than {_MAX_SEGMENTS} segments: "
-                             "horizon too long for the rectify_interval")
+        if len(segments) > work.MAX_SEGMENTS:
+            raise work.SegmentBudgetExceeded(
+                f"propagation needs more than {work.MAX_SEGMENTS} segments: horizon too "
+                "long for the rectify_interval")
 
     def _higher(self, compiled: CompiledSolution | None) -> CompiledSolution | None:
         """The estimate's reference: two orders higher in rates (with no axial torque the
@@ -457,6 +479,8 @@ class Propagator:
                    schedule: TorqueSchedule, t: FloatArray,
                    torques: FloatArray) -> PropagationResult:
         frame = entry.frame
+        work.probe_steps(np.diag(frame.moments), w0 @ frame.matrix, entry.to_paper @ q0,
+                         schedule[0][1], float(t[-1]), self.max_steps)
         sol = dop853.integrate(np.diag(frame.moments), w0 @ frame.matrix,
                                   entry.to_paper @ q0, schedule, t, max_steps=self.max_steps)
         spin = sol.omega[:, 2]

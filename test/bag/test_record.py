@@ -126,8 +126,9 @@ def test_offered_qos_profiles_are_the_publishers(bags: dict[str, Path], storage:
     info = _metadata(bags[f"noisy-{storage}"])
     profiles = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
                 for t in info["topics_with_message_count"]}
-    expected = {  # simulator_node (sensor data, truth depth 50), torque_profile_node
-        IMU_TOPIC: ("best_effort", "volatile", 5),
+    expected = {  # simulator_node (imu: system default as Fast DDS offers it; truth depth
+        # 50), torque_profile_node
+        IMU_TOPIC: ("reliable", "transient_local", 1),
         TRUTH_TOPIC: ("reliable", "volatile", 50),
         TORQUE_TOPIC: ("reliable", "transient_local", 2),
         TF_TOPIC: ("reliable", "volatile", 100),  # tf2_ros.TransformBroadcaster
@@ -220,7 +221,8 @@ def test_mcap_reads_back_with_an_independent_reader(bags: dict[str, Path],
         info = _metadata(bag)
         profiles = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
                     for t in info["topics_with_message_count"]}
-        offered = {IMU_TOPIC: m.offered_qos(reliability="best_effort", depth=5),
+        offered = {IMU_TOPIC: m.offered_qos(reliability="reliable",
+                                            durability="transient_local", depth=1),
                    TRUTH_TOPIC: m.offered_qos(reliability="reliable", depth=50),
                    TORQUE_TOPIC: m.offered_qos(reliability="reliable",
                                                durability="transient_local", depth=2),

@@ -110,3 +110,17 @@ def test_numerical_method_runs_the_compiled_integrator() -> None:
         quat.multiply(quat.conjugate(ref.quaternion), result.quaternion)[
             :, :3], axis=1)))
     assert angle.max() < 1e-9
+
+
+def test_overflowing_state_fails_instead_of_looping() -> None:
+    """A state that overflows (absurd rates) ends in StepBudgetExceeded, as SciPy's
+    solver fails, never in an endless step-size loop on NaN."""
+    tensor = np.diag([1.0, 2.0, 3.0])
+    with pytest.raises(StepBudgetExceeded):
+        dop853.integrate_segment(tensor, np.array([1e154, -1e154, 1e154]),
+                                 np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), 10.0,
+                                 np.array([10.0]), max_steps=10_000)
+    with pytest.raises(StepBudgetExceeded):
+        dop853.integrate_segment(tensor, np.array([np.nan, 0.0, 1.0]),
+                                 np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), 1.0,
+                                 np.array([1.0]))

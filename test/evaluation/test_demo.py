@@ -57,7 +57,7 @@ def test_noise_free_numerical_loop_matches_truth(tmp_path: Path) -> None:
         # rtol 1e-11 from the same state (exact IMU): they agree to integration error
         # (measured 2e-11 rad, 8e-14 rad/s over 10 s); a stamp or torque-plan mismatch
         # would show as >= 1e-3.
-        assert score.attitude_error_max_rad < 1e-8
-        assert score.rate_error_max_rad_s < 1e-10
+        assert max(score.attitude_error) < 1e-8
+        assert max(score.rate_error) < 1e-10
     assert result.truth_samples >= 141  # 10 Hz over the 2 s lead-in and the 12 s, both ends
     assert result.spin_start == pytest.approx(1.1519173063162573, abs=1e-12)
