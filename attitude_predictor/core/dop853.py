@@ -53,7 +53,7 @@ _N = 10  # rates, quaternion, rate integral
 OK, BUDGET, TOO_SMALL = 0, 1, 2  # status of _run
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _rhs(tensor: FloatArray, inverse: FloatArray, torque: FloatArray, y: FloatArray,
          out: FloatArray) -> None:
     wx, wy, wz = y[0], y[1], y[2]
@@ -63,7 +63,7 @@ def _rhs(tensor: FloatArray, inverse: FloatArray, torque: FloatArray, y: FloatAr
     out[7], out[8], out[9] = wx, wy, wz
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _rms(x: FloatArray, scale: FloatArray) -> float:
     total = 0.0
     for j in range(_N):
@@ -72,7 +72,7 @@ def _rms(x: FloatArray, scale: FloatArray) -> float:
     return math.sqrt(total / _N)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")  # IEEE: inf/NaN, no ZeroDivisionError
 def _run(tensor: FloatArray, inverse: FloatArray, torque: FloatArray, y0: FloatArray,
          duration: float, times: FloatArray, rtol: float, atol: float, max_steps: int,
          out: FloatArray, end: FloatArray) -> tuple[int, int]:
@@ -184,7 +184,7 @@ def _run(tensor: FloatArray, inverse: FloatArray, torque: FloatArray, y0: FloatA
     return OK, steps
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _dense(tensor: FloatArray, inverse: FloatArray, torque: FloatArray, k: FloatArray,
            y_old: FloatArray, y_new: FloatArray, t_old: float, h: float, times: FloatArray,
            first: int, out: FloatArray, work: FloatArray) -> None:

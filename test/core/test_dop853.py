@@ -124,3 +124,13 @@ def test_overflowing_state_fails_instead_of_looping() -> None:
         dop853.integrate_segment(tensor, np.array([np.nan, 0.0, 1.0]),
                                  np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), 1.0,
                                  np.array([1.0]))
+
+
+def test_absurd_body_fails_with_the_budget_error() -> None:
+    """An inertia of 1e-300 kg m^2 (accelerations ~1e299): the initial step underflows to
+    zero; IEEE arithmetic then fails the integration, never a ZeroDivisionError."""
+    tensor = np.diag([1e-300, 1e-300, 1e-300])
+    with pytest.raises(StepBudgetExceeded):
+        dop853.integrate_segment(tensor, np.array([0.1, 0.0, 1.0]),
+                                 np.array([0.0, 0.0, 0.0, 1.0]), np.array([0.1, 0.0, 0.0]),
+                                 0.01, np.array([0.01]), max_steps=800)
