@@ -24,7 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from attitude_predictor.core import reference
+from attitude_predictor.core import dop853, reference
 
 __all__ = [
     "MAX_SEGMENTS",
@@ -113,8 +113,8 @@ def probe_steps(tensor: FloatArray, omega: FloatArray, quaternion: FloatArray,
     try:
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore", RuntimeWarning)  # overflow of absurd input
-            reference.integrate_segment(tensor, omega, quaternion, torque, window,
-                                        np.array([window]), max_steps=probe_budget)
+            dop853.integrate_segment(tensor, omega, quaternion, torque, window,
+                                     np.array([window]), max_steps=probe_budget)
     except reference.StepBudgetExceeded:
         rate = float(np.linalg.norm(omega))
         raise reference.StepBudgetExceeded(
