@@ -3,8 +3,9 @@
 Used by ``simulator_node`` and by ``attitude-predictor record``; imports no ROS.
 
 * :class:`RigidBodySimulator` holds the true state (body rates, attitude, time) and
-  advances it with the numerical reference (:func:`~attitude_predictor.core.reference.
-  integrate_segment`, DOP853) in the body frame the inertia is given in. Torque is a
+  advances it with the compiled DOP853 (:func:`~attitude_predictor.core.dop853.
+  integrate_segment`, the method and step control of the numerical reference) in the
+  body frame the inertia is given in. Torque is a
   zero-order hold of time-stamped commands: a command takes effect at its stamp (a
   step is split there) and holds until the next. A command stamped before the
   simulator's time cannot rewrite the past: it takes effect at once and is counted
@@ -29,8 +30,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from attitude_predictor.core import dop853, reference
 from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core import reference
 from attitude_predictor.core.rigid_body import RigidBody
 from attitude_predictor.core.scenario import Scenario
 
@@ -253,7 +254,7 @@ class RigidBodySimulator:
             upper = int(np.searchsorted(t, stop, side="right"))
             duration = stop - self._time
             local = np.clip(t[done:upper] - self._time, 0.0, duration)
-            seg = reference.integrate_segment(
+            seg = dop853.integrate_segment(
                 self._body.tensor, self._omega, self._quaternion, self._torque, duration,
                 local, rtol=self._rtol, atol=self._atol, max_steps=self._max_steps)
             omega[done:upper], quaternion[done:upper] = seg.omega, seg.quaternion
