@@ -12,7 +12,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.integrate import DOP853
 
 from attitude_predictor.core import quaternion as quat
 
@@ -98,6 +97,8 @@ def integrate_segment(
     out[:] = y0
     if duration <= 0.0:
         return _solution(out, y0, 0)
+    from scipy.integrate import DOP853  # here: scipy.integrate costs ~1 s of import
+
     solver = DOP853(_rhs(tensor, torque), 0.0, y0, duration, rtol=rtol, atol=atol)
     steps = 0
     i = int(np.searchsorted(times, 0.0, side="right"))
