@@ -1,49 +1,44 @@
-"""(d) predictor_node latency, in process: IMU in, rectified state and forecast out.
+"""(d) predictor_node latency and start-up: a feeder process publishes Imu, the node answers.
 
-A feeder thread publishes ``sensor_msgs/Imu`` on ``imu`` at a fixed rate (stamps on the
-schedule, published when the wall clock reaches them: no orientation, so each
-rectification also propagates the attitude from the previous one), the node
-(``attitude_predictor``, default forecast: 101 points at ``forecast_rate`` 10 Hz) spins
-in a single-threaded executor in another thread. Probes on the node record, per
-message, the time the callback starts (receipt), the time the predictor has the
-rectified state, and the time ``~/forecast`` has been handed to the middleware, plus
-the callback's CPU time. The first ``warm_up_s`` are left out of the statistics.
+Latency (:func:`node_latency`): a feeder in a separate process
+(:mod:`attitude_predictor.bench.imu_feeder`) publishes ``sensor_msgs/Imu`` on ``imu`` at a
+fixed rate (best effort, no orientation: each rectification also propagates the attitude
+from the previous one), its header stamp the wall clock (``time.time_ns``) when it
+publishes. The node (``attitude_predictor``, the defaults of ``config/predictor.yaml``:
+error estimate on, 101-point forecasts at 10 Hz) spins in this process in the executor
+its own ``main`` uses (:func:`attitude_predictor.ros.predictor_node.make_executor`), in a
+thread. Its public ``latency_probe`` records, per message, the wall clock when the
+predictor has the rectified state and when ``~/forecast`` has been handed to the
+middleware: latency = that minus the stamp, i.e. from the feeder's publish time (the
+transport included). Lost = published (the feeder's count) - rectified; the node's own
+loss counters (sequence numbers, QoS events, stamp gaps) are reported too. The first
+``warm_up_s`` are left out of the latency statistics (not of the losses).
+
+Start-up (:func:`node_startup`): the real ``predictor_node`` executable started with
+``--params-file config/predictor.yaml``; from just before the process is started to the
+first ``~/forecast`` received here after the first IMU message (published every 20 ms
+from the moment the node's subscription is seen).
 """
 
 from __future__ import annotations
 
+import json
+import os
+import shutil
 import statistics
+import subprocess
+import sys
+import tempfile
 import threading
 import time
-from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from attitude_predictor.bench import common
 
-__all__ = ["node_latency"]
-
-_NS = 1e-9
-
-
-@dataclass
-class _Record:
-    stamp_ns: int
-    published: int  # perf_counter_ns when the feeder published it
-    receipt: int = 0
-    rectified: int = 0
-    forecast: int = 0  # 0: no forecast for this message
-    build: int = 0  # ns spent building the forecast messages
-    done: int = 0
-    cpu: int = 0  # thread CPU ns of the callback
-
-
-@dataclass
-class _Probe:
-    published: dict[int, int] = field(default_factory=dict)
-    records: list[_Record] = field(default_factory=list)
-    current: _Record | None = None
+__all__ = ["node_latency", "node_startup"]
 
 
 def _percentile(values: list[float], q: float) -> float:
@@ -55,152 +50,186 @@ def _summary(values_ms: list[float]) -> dict[str, float]:
             "max_ms": max(values_ms) if values_ms else float("nan"), "count": len(values_ms)}
 
 
+def _ros_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return env
+
+
 def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbation",
                  case: common.Case = common.CASES[0], warm_up_s: float = 0.3) -> dict[str, Any]:
     """Run the node for ``duration_s`` at ``rate_hz``; latency statistics (JSON-ready)."""
     import rclpy  # ROS only here: the other sections run without it
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.utilities import try_shutdown
-    from sensor_msgs.msg import Imu  # type: ignore[import-untyped, unused-ignore]
 
     from attitude_predictor.core.propagation import Propagator
-    from attitude_predictor.ros.predictor_node import PredictorNode
-
-    probe = _Probe()
-
-    class TimedNode(PredictorNode):
-        """The node with probes around its IMU callback, rectification and publishing."""
-
-        def __init__(self, **kwargs: Any) -> None:
-            super().__init__(**kwargs)
-            predictor, forecast_pub = self.predictor, self._forecast_pub
-            add_imu, publish = predictor.add_imu, forecast_pub.publish
-            build = self._messages.build
-
-            def timed_add_imu(measurement: Any, **kw: Any) -> Any:
-                outcome = add_imu(measurement, **kw)
-                if probe.current is not None:
-                    probe.current.rectified = time.perf_counter_ns()
-                return outcome
-
-            def timed_publish(msg: Any) -> None:
-                publish(msg)
-                if probe.current is not None:
-                    probe.current.forecast = time.perf_counter_ns()
-
-            def timed_build(forecast: Any) -> Any:
-                start = time.perf_counter_ns()
-                messages = build(forecast)
-                if probe.current is not None:
-                    probe.current.build = time.perf_counter_ns() - start
-                return messages
-
-            predictor.add_imu = timed_add_imu  # type: ignore[method-assign]
-            forecast_pub.publish = timed_publish  # type: ignore[method-assign]
-            self._messages.build = timed_build  # type: ignore[method-assign]
-
-        def _on_imu(self, msg: Any) -> None:
-            receipt, cpu = time.perf_counter_ns(), time.thread_time_ns()
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            record = _Record(stamp_ns=stamp, published=probe.published.get(stamp, 0),
-                             receipt=receipt)
-            probe.current = record
-            super()._on_imu(msg)
-            probe.current = None
-            record.done = time.perf_counter_ns()
-            record.cpu = time.thread_time_ns() - cpu
-            probe.records.append(record)
+    from attitude_predictor.ros.predictor_node import PredictorNode, make_executor
 
     count = round(rate_hz * duration_s)
     period = 1.0 / rate_hz
     truth = Propagator(case.inertia).propagate(case.omega0, case.q0, case.torque,
                                                np.arange(count) * period)
+    rectified: dict[int, int] = {}
+    forecast: dict[int, int] = {}
+    clock = time.time_ns
+
+    def probe(event: str, stamp: int | None) -> None:
+        if stamp is not None:
+            (rectified if event == "rectified" else forecast)[stamp] = clock()
+
     context = Context()
     rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    nodes: list[Any] = []
-    try:
-        overrides = {"inertia": [float(v) for v in case.inertia], "method": method,
-                     "initial_attitude": [float(v) for v in case.q0]}
-        node = TimedNode(context=context, parameter_overrides=[
-            Parameter(name, value=value)  # type: ignore[no-untyped-call, unused-ignore]
-            for name, value in overrides.items()])
-        feeder = rclpy.create_node("bench_imu_feeder", context=context)
-        nodes = [node, feeder]
-        qos = QoSProfile(  # type: ignore[no-untyped-call, unused-ignore]
-            depth=10, history=HistoryPolicy.KEEP_LAST,
-            reliability=ReliabilityPolicy.BEST_EFFORT)
-        publisher = feeder.create_publisher(Imu, "imu", qos)
-        executor.add_node(node)
-        spinner.start()
-        deadline = time.monotonic() + 5.0  # wait for discovery
-        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
-            time.sleep(0.01)
-        cpu_start = time.process_time()
-        wall_start = time.perf_counter()
-        epoch = node.get_clock().now().nanoseconds
-        msg = Imu()
-        msg.orientation_covariance[0] = -1.0  # no orientation: rates only
-        for k in range(count):
-            due = wall_start + k * period
-            pause = due - time.perf_counter()
-            if pause > 0.0:
-                time.sleep(pause)
-            stamp = epoch + round(k * period * 1e9)
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-            wx, wy, wz = truth.omega[k].tolist()
-            msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = wx, wy, wz
-            probe.published[stamp] = time.perf_counter_ns()
-            publisher.publish(msg)
-        time.sleep(0.2)  # let the last ones arrive
-        wall = time.perf_counter() - wall_start
-        cpu_total = time.process_time() - cpu_start
-        counters = node.predictor.counters()
-    finally:
-        executor.shutdown()
-        if spinner.is_alive():
-            spinner.join(timeout=5.0)
-        for each in nodes:
-            each.destroy_node()
-        try_shutdown(context=context)
-    return _statistics(probe, count=count, rate_hz=rate_hz, method=method, wall_s=wall,
-                       cpu_s=cpu_total, warm_up_s=warm_up_s, counters=counters)
+    executor = make_executor(context)
+    spinning = threading.Event()
+    spinning.set()
 
+    def spin() -> None:  # spin_once loops: the thread that spins also stops spinning
+        while spinning.is_set() and context.ok():
+            executor.spin_once(timeout_sec=0.05)
 
-def _statistics(probe: _Probe, *, count: int, rate_hz: float, method: str, wall_s: float,
-                cpu_s: float, warm_up_s: float, counters: Any) -> dict[str, Any]:
-    records = probe.records
-    first_stamp = min((r.stamp_ns for r in records), default=0)
-    kept = [r for r in records if r.stamp_ns - first_stamp >= warm_up_s * 1e9]
-    rectify = [(r.rectified - r.receipt) * 1e-6 for r in kept if r.rectified]
-    forecast = [(r.forecast - r.receipt) * 1e-6 for r in kept if r.forecast]
-    build = [r.build * 1e-6 for r in kept if r.forecast]
-    transport = [(r.receipt - r.published) * 1e-6 for r in kept if r.published]
-    cpu = [r.cpu * 1e-3 for r in kept]
-    quarter = max(1, len(transport) // 4)
-    growth = (statistics.median(transport[-quarter:]) - statistics.median(transport[:quarter])
-              if transport else float("nan"))
+    spinner = threading.Thread(target=spin, daemon=True)
+    node: Any = None
+    with tempfile.TemporaryDirectory(prefix="attitude_predictor_bench_") as folder:
+        rates = Path(folder) / "rates.npy"
+        np.save(rates, np.asarray(truth.omega, dtype=np.float64))
+        try:
+            overrides = {"inertia": [float(v) for v in case.inertia], "method": method,
+                         "initial_attitude": [float(v) for v in case.q0]}
+            node = PredictorNode(context=context, parameter_overrides=[
+                Parameter(name, value=value)  # type: ignore[no-untyped-call, unused-ignore]
+                for name, value in overrides.items()])
+            node.latency_probe = probe
+            executor.add_node(node)
+            spinner.start()
+            cpu_start = time.process_time()
+            wall_start = time.perf_counter()
+            feeder = subprocess.run(
+                [sys.executable, "-m", "attitude_predictor.bench.imu_feeder",
+                 "--rate", repr(rate_hz), "--rates-file", str(rates)],
+                env=_ros_env(), capture_output=True, text=True, timeout=duration_s + 120.0,
+                check=False)
+            if feeder.returncode != 0:
+                raise RuntimeError(f"imu feeder failed ({feeder.returncode}): "
+                                   f"{feeder.stderr.strip()[-600:]}")
+            fed = json.loads(feeder.stdout.strip().splitlines()[-1])
+            deadline = time.monotonic() + 2.0  # let the last ones arrive
+            while len(rectified) < fed["published"] and time.monotonic() < deadline:
+                time.sleep(0.05)
+            wall = time.perf_counter() - wall_start
+            cpu_total = time.process_time() - cpu_start
+            counters = node.predictor.counters()
+        finally:
+            spinning.clear()  # (an EventsExecutor's shutdown or wake from another
+            if spinner.is_alive():  # thread waits for its spin to end)
+                spinner.join(timeout=10.0)
+            executor.shutdown()
+            if node is not None:
+                node.destroy_node()
+            try_shutdown(context=context)
+    first = fed["first_stamp_ns"]
+    kept = {s: t for s, t in rectified.items() if s - first >= warm_up_s * 1e9}
+    rectify_ms = [(t - s) * 1e-6 for s, t in sorted(kept.items())]
+    forecast_ms = [(t - s) * 1e-6 for s, t in sorted(forecast.items())
+                   if s - first >= warm_up_s * 1e9]
+    quarter = max(1, len(rectify_ms) // 4)
+    growth = (statistics.median(rectify_ms[-quarter:]) - statistics.median(rectify_ms[:quarter])
+              if rectify_ms else float("nan"))
+    published = int(fed["published"])
+    lost = published - len(rectified)
     return {
         "method": method,
         "imu_rate_hz": rate_hz,
-        "published": count,
-        "received": len(records),
-        "lost": count - len(records),
-        "rectify_latency": _summary(rectify),
-        "forecast_latency": _summary(forecast),
-        "forecast_message_build": _summary(build),
-        "publish_to_receipt": _summary(transport),
-        "callback_cpu_us_mean": statistics.fmean(cpu) if cpu else float("nan"),
-        "callback_cpu_us_p99": _percentile(cpu, 99),
-        "process_cpu_us_per_message": cpu_s / max(count, 1) * 1e6,
-        "wall_s": wall_s,
-        # last quarter's median transport latency minus the first quarter's: a backlog grows it
+        "executor": type(executor).__name__,
+        "published": published,
+        "received": len(rectified),
+        "lost": lost,
+        "lost_counted_by_node": int(counters.lost),
+        "lost_sequence": int(counters.lost_sequence),
+        "lost_qos": int(counters.lost_qos),
+        "lost_gaps": int(counters.lost_gaps),
+        "rectify_latency": _summary(rectify_ms),
+        "forecast_latency": _summary(forecast_ms),
+        "feeder_late_p99_ms": float(fed["late_p99_ms"]),
+        "process_cpu_us_per_message": cpu_total / max(published, 1) * 1e6,
+        "wall_s": wall,
+        # last quarter's median latency minus the first quarter's: a backlog grows it
         "queue_growth_ms": growth,
-        "queue_growth": bool(growth > 1.0 or count - len(records) > 0),
+        "queue_growth": bool(growth > 1.0 or lost > 0),
         "accepted_imu": int(counters.inputs["imu"].accepted),
-        "forecasts": sum(1 for r in records if r.forecast),
+        "forecasts": len(forecast),
+        "qos_depth": int(node.config.qos_depth),
+        "definition": "feeder publish time (the header stamp, wall clock, written by a "
+                      "feeder in a separate process) to the rectified state / to ~/forecast "
+                      "handed to the middleware; the node in its own main's executor",
     }
+
+
+def node_startup(*, timeout_s: float = 120.0) -> dict[str, Any]:
+    """Start the real ``predictor_node``; seconds to its first forecast (JSON-ready)."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import qos_profile_sensor_data
+    from rclpy.utilities import try_shutdown
+    from sensor_msgs.msg import Imu  # type: ignore[import-untyped, unused-ignore]
+    from trajectory_msgs.msg import MultiDOFJointTrajectory  # type: ignore[import-untyped, unused-ignore]
+
+    executable = shutil.which("predictor_node") or str(Path(sys.prefix) / "bin" /
+                                                      "predictor_node")
+    params = Path(__file__).resolve().parents[2] / "config" / "predictor.yaml"
+    cmd = [executable, "--ros-args"] + (["--params-file", str(params)] if params.is_file()
+                                        else [])
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("bench_startup_probe", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    received: list[float] = []
+    first_imu: list[float] = []
+    node.create_subscription(MultiDOFJointTrajectory, "/attitude_predictor/forecast",
+                             lambda _msg: received.append(time.perf_counter()), 10)
+    publisher = node.create_publisher(Imu, "imu", qos_profile_sensor_data)
+    load = list(os.getloadavg())
+    with tempfile.TemporaryFile() as sink:
+        started = time.perf_counter()
+        proc = subprocess.Popen(cmd, env=_ros_env(), stdout=sink, stderr=subprocess.STDOUT)
+        try:
+            next_publish = 0.0
+            while not received:
+                if proc.poll() is not None or time.perf_counter() - started > timeout_s:
+                    sink.seek(0)
+                    raise RuntimeError("predictor_node gave no forecast "
+                                       f"(exit {proc.poll()}): {sink.read()[-600:]!r}")
+                now = time.perf_counter()
+                if publisher.get_subscription_count() > 0 and now >= next_publish:
+                    msg = Imu()
+                    stamp = time.time_ns()
+                    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
+                    msg.header.frame_id = "base_link"
+                    msg.angular_velocity.z = 1.15
+                    msg.orientation_covariance[0] = -1.0
+                    publisher.publish(msg)
+                    if not first_imu:
+                        first_imu.append(now)
+                    next_publish = now + 0.02
+                executor.spin_once(timeout_sec=0.005)
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            executor.shutdown()
+            node.destroy_node()
+            try_shutdown(context=context)
+    return {"startup_s": received[0] - started,
+            "first_imu_after_start_s": first_imu[0] - started if first_imu else None,
+            "first_forecast_after_first_imu_s": received[0] - first_imu[0]
+            if first_imu else None,
+            "executable": executable, "load_average": load,
+            "definition": "process start (Popen) to the first ~/forecast received after "
+                          "the first IMU message (Imu every 20 ms once the node subscribed),"
+                          " --params-file config/predictor.yaml, warm compile cache"}

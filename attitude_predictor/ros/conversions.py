@@ -1,6 +1,8 @@
 """Message <-> core-type conversions for the nodes (and the replay).
 
-Inputs are read by attribute only (``msg.header.stamp.sec``, ``msg.angular_velocity.x``,
+Inputs are raw CDR bytes (the node's ``raw=True`` subscriptions, decoded by
+:mod:`attitude_predictor.ros.codec` without building a message object) or messages, read
+by attribute only (``msg.header.stamp.sec``, ``msg.angular_velocity.x``,
 ...), so the same functions take rclpy messages and the ``rosbags`` deserialised ones.
 They build the predictor's records (:class:`~attitude_predictor.core.online.intake.
 ImuMeasurement`, :class:`~attitude_predictor.core.online.intake.TorqueCommand`) with
@@ -55,6 +57,7 @@ from attitude_predictor.core.online import (
     TorqueCommand,
     stamp_ns,
 )
+from attitude_predictor.ros import codec
 
 __all__ = [
     "PREDICTION_STATUS",
@@ -139,8 +142,10 @@ def quaternion_msg(q: Sequence[float] | Any) -> Quaternion:
 
 
 def imu_input(msg: Any) -> ImuMeasurement:
-    """The predictor's record of an Imu message (no validation beyond the stamp's
-    range: the predictor decides)."""
+    """The predictor's record of an Imu message or its CDR bytes (no validation beyond
+    the stamp's range: the predictor decides)."""
+    if isinstance(msg, (bytes, bytearray, memoryview)):
+        return codec.decode_imu(msg)
     w, q = msg.angular_velocity, msg.orientation
     return ImuMeasurement(
         stamp_ns=stamp_to_ns(msg.header.stamp), frame_id=str(msg.header.frame_id),
@@ -161,7 +166,10 @@ def _covariance(values: Any) -> tuple[float, ...]:
 
 def torque_input(msg: Any, *, late_joiner: bool = False) -> TorqueCommand:
     """The predictor's record of a WrenchStamped message (force ignored);
-    ``late_joiner``: delivered by transient-local durability after the node started."""
+    ``late_joiner``: delivered by transient-local durability after the node started.
+    ``msg`` may be the message's CDR bytes."""
+    if isinstance(msg, (bytes, bytearray, memoryview)):
+        return codec.decode_wrench(msg, late_joiner=late_joiner)
     t = msg.wrench.torque
     return TorqueCommand(stamp_ns=stamp_to_ns(msg.header.stamp),
                          frame_id=str(msg.header.frame_id),

@@ -116,14 +116,23 @@ from attitude_predictor.core.online import (
     ParameterSpec,
     PredictorConfig,
 )
+from attitude_predictor.ros import codec
 from attitude_predictor.ros import conversions as conv
 
-__all__ = ["NODE_NAME", "ConfigurationError", "PredictorNode", "main"]
+__all__ = ["NODE_NAME", "ConfigurationError", "LatencyProbe", "PredictorNode", "main",
+           "make_executor"]
 
 NODE_NAME = "attitude_predictor"
 _NAMES = frozenset(spec.name for spec in PARAMETERS)
 _LOG_EVERY_S = 10.0  # one log line per reason per this many (wall) seconds
 _DIAGNOSTICS_PERIOD_S = 1.0
+
+
+LatencyProbe = Callable[[str, int | None], None]
+"""``probe(event, stamp_ns)``: called on the executor thread right after an IMU message of
+header stamp ``stamp_ns`` is rectified (``event`` ``"rectified"``, also for a rejected one)
+and right after its forecast was handed to the middleware (``"forecast"``). It reads its
+own clock; keep it short (it runs on the hot path)."""
 
 
 class ConfigurationError(ValueError):
@@ -173,8 +182,10 @@ class PredictorNode(Node):
         self._config = config
         self._predictor = OnlinePredictor(config)
         self._predictor.warm_up()
-        self._messages = conv.ForecastMessages(body_frame_id=config.body_frame_id,
-                                               inertial_frame_id=config.inertial_frame_id)
+        self._encoder = codec.ForecastEncoder(body_frame_id=config.body_frame_id,
+                                              inertial_frame_id=config.inertial_frame_id,
+                                              spin_joint=conv.SPIN_JOINT)
+        self.latency_probe: LatencyProbe | None = None  # see LatencyProbe (benchmarks)
         self._last_forecast: Forecast | None = None
         self._last_log: dict[str, float] = {}
         self._last_failures = 0
@@ -243,7 +254,11 @@ class PredictorNode(Node):
 
     def _subscribe(self, msg_type: Any, topic: str, callback: Any, qos: QoSProfile,
                    source: str) -> None:
-        """A subscription with a message-lost event handler where the middleware has one."""
+        """A subscription with a message-lost event handler where the middleware has one.
+
+        Raw: the callback gets the CDR bytes, decoded by :mod:`attitude_predictor.ros.codec`
+        straight into the predictor's record (no message object is built).
+        """
         def guarded(msg: Any, info: Any) -> None:  # (two parameters: with message info)
             self._guarded(callback, msg, info)
 
@@ -257,12 +272,12 @@ class PredictorNode(Node):
                 message_lost=lambda info: self._guarded(on_lost, info))
             try:
                 self._subscriptions_by_input[source] = self.create_subscription(
-                    msg_type, topic, handler, qos, event_callbacks=events)
+                    msg_type, topic, handler, qos, event_callbacks=events, raw=True)
                 return
             except UnsupportedEventTypeError:
                 self.message_lost_events = False
         self._subscriptions_by_input[source] = self.create_subscription(
-            msg_type, topic, handler, qos)
+            msg_type, topic, handler, qos, raw=True)
 
     def _track_sequence(self, source: str, info: Any) -> None:
         """Count a jump in the publication sequence number as lost messages.
@@ -282,28 +297,36 @@ class PredictorNode(Node):
         if last is not None and seq > last + 1:
             self._predictor.note_lost(seq - last - 1, source=source, kind="sequence")
 
-    def _on_imu_message(self, msg: Imu, info: Any) -> None:
+    def _on_imu_message(self, msg: bytes, info: Any) -> None:
         self._track_sequence(IMU, info)
         self._on_imu(msg)
 
-    def _on_torque_message(self, msg: WrenchStamped, info: Any) -> None:
+    def _on_torque_message(self, msg: bytes, info: Any) -> None:
         self._track_sequence(TORQUE, info)
         self._on_torque(msg)
 
-    def _on_imu(self, msg: Imu) -> None:
-        outcome = conv.feed_imu(self._predictor, msg, now_ns=self.now_ns())
-        self._report("imu", outcome)
+    def _on_imu(self, msg: Imu | bytes) -> None:
+        """An Imu message (or its CDR bytes): rectify, then forecast when one is due."""
+        measurement = conv.imu_input(msg)
+        outcome = self._predictor.add_imu(measurement, now_ns=self.now_ns())
+        probe = self.latency_probe
+        if probe is not None:
+            probe("rectified", measurement.stamp_ns)
+        if outcome.reason is not None or outcome.renormalized or outcome.reset:
+            self._report("imu", outcome)
         if outcome.accepted and outcome.forecast_due:
             forecast = self._predictor.forecast()
             if forecast is not None:
                 self._last_forecast = forecast
-                multi, spin = self._messages.build(forecast)
+                multi, spin = self._encoder.encode(forecast)  # bytes: no message objects
                 if forecast.attitude_known:  # its rotations would be placeholders
                     self._forecast_pub.publish(multi)
                 self._spin_pub.publish(spin)
+                if probe is not None:
+                    probe("forecast", measurement.stamp_ns)
         self._report_failures()
 
-    def _on_torque(self, msg: WrenchStamped, *, late_joiner: bool = False) -> None:
+    def _on_torque(self, msg: WrenchStamped | bytes, *, late_joiner: bool = False) -> None:
         """A torque command; ``late_joiner``: delivered by transient-local durability
         (a subscription of that durability) to this node after it was published."""
         outcome = conv.feed_torque(self._predictor, msg, now_ns=self.now_ns(),
@@ -328,7 +351,7 @@ class PredictorNode(Node):
                 + f": predictor reset ({outcome.reset_reason})", warn=False)
 
     def _report_failures(self) -> None:
-        failures = self._predictor.counters().propagation_failures
+        failures = self._predictor.propagation_failure_count
         if failures != self._last_failures:
             self._last_failures = failures
             self._log_throttled("propagation_failed", "propagation failed, last good state "
@@ -449,6 +472,19 @@ def _held_stderr() -> Iterator[list[bool]]:
                 sys.stderr.flush()
 
 
+def make_executor(context: Any = None) -> Any:
+    """The executor :func:`main` spins the node in: rclpy's ``SingleThreadedExecutor``.
+
+    Not the ``EventsExecutor`` of this rclpy (``rclpy.experimental``): it fails every
+    callback that takes the message info (``SystemError: null argument to internal
+    routine``), and the node needs the info's publication sequence numbers to count
+    lost messages. The node itself runs in any executor.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+
+    return SingleThreadedExecutor(context=context)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the node: ``ros2 run attitude_predictor predictor_node [--ros-args ...]``."""
     with _held_stderr() as drop:
@@ -473,7 +509,9 @@ def main(args: list[str] | None = None) -> int:
             text = exc.args[0] if exc.args else exc
             print(f"{NODE_NAME}: invalid parameter: {_one_line(str(text))}", file=sys.stderr)
             return 2
-        rclpy.spin(node)
+        executor = make_executor(node.context)
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

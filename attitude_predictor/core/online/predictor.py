@@ -382,6 +382,11 @@ class OnlinePredictor:
         return self._monitor.snapshot()
 
     @property
+    def propagation_failure_count(self) -> int:
+        """``counters().propagation_failures`` without the snapshot (per-message checks)."""
+        return self._monitor.propagation_failures
+
+    @property
     def last_failure(self) -> str | None:
         return self._monitor.last_failure
 
