@@ -77,8 +77,10 @@ STORAGES: dict[str, StoragePlugin] = {"mcap": StoragePlugin.MCAP,
                                       "sqlite3": StoragePlugin.SQLITE3}
 Storage = Literal["mcap", "sqlite3"]
 
-# Depths offered by the nodes (rclpy's sensor-data profile keeps 5).
-_SENSOR_DATA_DEPTH = 5
+# What the nodes offer. simulator_node publishes imu with the system-default profile
+# (REP-2003), which rmw_fastrtps_cpp offers as reliable, transient-local, keep last 1
+# (Fast DDS's own defaults: what a subscriber sees in the graph).
+_IMU_DEPTH = 1
 _TRUTH_DEPTH = 50
 _TF_DEPTH = 100  # tf2_ros.TransformBroadcaster
 # Bounds of a recording: the simulator samples one second of each grid at a time, so
@@ -212,7 +214,7 @@ def record_bag(
                 reliability="reliable", durability="transient_local",
                 depth=max(1, len(scenario.torque_schedule))))
             imu_conn = connect(IMU_TOPIC, m.IMU, m.offered_qos(
-                reliability="best_effort", depth=_SENSOR_DATA_DEPTH))
+                reliability="reliable", durability="transient_local", depth=_IMU_DEPTH))
             truth_conn = connect(TRUTH_TOPIC, m.ODOMETRY, m.offered_qos(
                 reliability="reliable", depth=_TRUTH_DEPTH))
             tf_conn = connect(TF_TOPIC, m.TF_MESSAGE, m.offered_qos(

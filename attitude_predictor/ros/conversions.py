@@ -18,8 +18,14 @@ the reuse ~0.2 ms; serialisation in ``publish`` is on top of that). Messages it 
 are overwritten by its next call: publish (or copy) them first.
 
 Odometry (``~/odometry``): the predictor knows attitude and body rates only. Position and
-linear velocity are zero and marked unknown the REP-145 way: their diagonal covariance
-entries are -1 (``pose.covariance[0] == -1``, ``twist.covariance[0] == -1``). The
+linear velocity are zero and unknown: their diagonal covariance entries are
+:data:`UNKNOWN_VARIANCE` = 1e12 (m^2 and m^2/s^2, a standard deviation of 1000 km and
+1000 km/s). Finite, because nav_msgs/Odometry has no "not provided" marker (the -1 of
+sensor_msgs/Imu is not a convention there: filters such as robot_localization take
+absolute values and would read -1 as known to 1 m); large, so that any filter fusing it
+gives it no weight against a real position source (the square of 1000 km outweighs
+any orbit-determination error by orders of magnitude, and 1e12 is still far from the
+float64 range so products with it stay finite). The
 orientation diagonal (``pose.covariance[21, 28, 35]``) is the square of the forecast's
 attitude truncation-error estimate at the stamp (rad^2) and the angular-rate diagonal
 (``twist.covariance[21, 28, 35]``) the square of its rate estimate (rad^2/s^2): how far
@@ -85,7 +91,8 @@ __all__ = [
 PREDICTION_STATUS = "attitude_predictor: prediction"
 SPIN_STATUS = "attitude_predictor: spin rate"
 SPIN_JOINT = "spin"
-_UNKNOWN = -1.0  # REP-145: "not provided"
+#: Variance of the unknown position (m^2) and linear velocity (m^2/s^2) in ``~/odometry``.
+UNKNOWN_VARIANCE = 1.0e12
 
 
 # --- stamps and small types ------------------------------------------------------------------
@@ -183,7 +190,8 @@ def feed_imu(predictor: OnlinePredictor, msg: Any, *, now_ns: int) -> Outcome:
 
 def feed_torque(predictor: OnlinePredictor, msg: Any, *, now_ns: int,
                 late_joiner: bool = False) -> Outcome:
-    """Give a WrenchStamped torque command to the predictor."""
+    """Give a WrenchStamped torque command to the predictor; ``late_joiner``: it came by
+    the transient-local route (kept by its publisher for nodes that start later)."""
     return predictor.add_torque_command(torque_input(msg, late_joiner=late_joiner),
                                         now_ns=now_ns)
 
@@ -275,8 +283,8 @@ def odometry_msg(state: State, *, inertial_frame_id: str, body_frame_id: str) ->
     pose_cov = [0.0] * 36
     twist_cov = [0.0] * 36
     for i in (0, 7, 14):  # x, y, z diagonal entries
-        pose_cov[i] = _UNKNOWN
-        twist_cov[i] = _UNKNOWN
+        pose_cov[i] = UNKNOWN_VARIANCE
+        twist_cov[i] = UNKNOWN_VARIANCE
     attitude_var = _finite_square(state.attitude_error_estimate)
     rate_var = _finite_square(state.rate_error_estimate)
     for i in (21, 28, 35):  # rotation about x, y, z diagonal entries
