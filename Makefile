@@ -27,6 +27,7 @@ $(STAMP): requirements.txt setup.py setup.cfg
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -r requirements.txt
 	$(BIN)/python -m pip install --no-deps --no-build-isolation -e .
+	$(BIN)/python -m attitude_predictor.compile_cache
 	@touch $@
 
 test: venv

@@ -1,11 +1,32 @@
 """Build script for the attitude_predictor ROS 2 (ament_python) package."""
 
 import os
+import subprocess
+import sys
 
 from setuptools import find_packages, setup
+from setuptools.command.install import install
 
 PACKAGE_NAME = "attitude_predictor"
 
+
+class InstallWithCompileCache(install):
+    """install, then build the numba compile cache of the installed copy (numba keys it
+    on the source path and mtime: the checkout's cache does not serve it). A failure
+    only means the first node start compiles; ATTITUDE_PREDICTOR_NO_COMPILE_CACHE=1
+    skips it."""
+
+    def run(self) -> None:
+        super().run()
+        if os.environ.get("ATTITUDE_PREDICTOR_NO_COMPILE_CACHE") == "1":
+            return
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+            [self.install_lib, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
+        result = subprocess.run([sys.executable, "-m", PACKAGE_NAME + ".compile_cache"],
+                                env=env, cwd=self.install_lib, check=False)
+        if result.returncode != 0:
+            print("attitude_predictor: compile cache not built (the first start compiles)",
+                  file=sys.stderr)
 
 def config_data_files(root: str = "config") -> list[tuple[str, list[str]]]:
     """Install every file under ``config/`` (recursively) to share/<pkg>/config/..."""
@@ -44,6 +65,7 @@ setup(
     maintainer_email="maintainer@example.com",
     description="On-line attitude prediction (van der Ha 1985 perturbation solution) for ROS 2",
     license="Apache-2.0",
+    cmdclass={"install": InstallWithCompileCache},
     entry_points={
         "console_scripts": [
             "attitude-predictor = attitude_predictor.cli:main",

@@ -119,9 +119,8 @@ from attitude_predictor.core.online import (
     Outcome,
     PredictorConfig,
 )
-from attitude_predictor.ros import codec
+from attitude_predictor.ros import codec, params
 from attitude_predictor.ros import conversions as conv
-from attitude_predictor.ros import params
 from attitude_predictor.ros.runner import run
 
 __all__ = ["LATE_JOINER_QOS", "NODE_NAME", "TABLE", "ConfigurationError", "LatencyProbe",

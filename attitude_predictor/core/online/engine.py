@@ -79,7 +79,7 @@ class Engine:
             return None
         arrays = (result.omega, result.quaternion, result.angular_acceleration,
                   result.spin_rate, result.spin_angle, result.spin_axis)
-        if not all(np.all(np.isfinite(a)) for a in arrays):
+        if not all(np.isfinite(a).all() for a in arrays):
             self.fail("propagation returned non-finite numbers")
             return None
         return result

@@ -50,6 +50,10 @@ FloatArray = NDArray[np.float64]
 _ZERO = np.zeros(3)
 
 
+def _stamp(entry: Rectification) -> int:
+    return entry.stamp_ns
+
+
 class TorqueSchedule:
     """Torque commands sorted by stamp (integer ns)."""
 
@@ -170,7 +174,7 @@ class History:
         reach = entries[-1].stamp_ns - seconds_to_ns(
             config.max_command_latency + config.future_tolerance)
         # keep the latest rectification at or before `reach`, and everything after
-        drop = bisect.bisect_right([e.stamp_ns for e in entries], reach) - 1
+        drop = bisect.bisect_right(entries, reach, key=_stamp) - 1  # O(log n) per message
         drop = max(drop, len(entries) - config.history_limit)
         if drop > 0:
             del entries[:drop]

@@ -1,0 +1,64 @@
+"""Build the compile caches a node start needs: ``python -m attitude_predictor.compile_cache``.
+
+Run at set-up (``make venv``; ``colcon build`` runs it against the installed copy through
+``setup.py``'s install step), so the first node start loads machine code instead of
+compiling it (15-95 s on a loaded 2-core machine).
+
+Two caches:
+
+* numba's, for every ``cache=True`` kernel: files ``*.nbi`` / ``*.nbc`` in the
+  ``__pycache__`` folder next to each kernel's source file (``NUMBA_CACHE_DIR``, when
+  set, instead). numba keys them on the source file's path and modification time, so
+  the editable checkout (``make venv``) and a colcon install (its own copy of the
+  sources, ``install/attitude_predictor/lib/python3.*/site-packages``) each have their
+  own, built by their own set-up step. Stale (a source edited since, or a different
+  numba): numba compiles the kernel again on first use and rewrites the entry, once.
+  Unwritable folder: numba falls back to its user-wide cache
+  (``$NUMBA_CACHE_DIR`` / ``~/.cache/numba`` style locators) and compiles once per process
+  where none is writable.
+* the series structures (:func:`attitude_predictor.core.series.structure.cache_directory`:
+  ``$ATTITUDE_PREDICTOR_CACHE`` or ``~/.cache/attitude_predictor``, keyed by the
+  derivation's source, shared by every copy of the same version). Unwritable: traced
+  again per process (about a second), no failure.
+
+What it runs: the predictor of ``config/predictor.yaml``'s defaults (error estimate
+on, 101-point forecasts) through its warm-up, a few measurements, a forecast and a
+state, the path of a node's first forecast.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+__all__ = ["build", "main"]
+
+
+def build() -> float:
+    """Compile (or load) everything a node's first forecast uses; seconds it took."""
+    started = time.perf_counter()
+    from attitude_predictor.core.online import ImuMeasurement, OnlinePredictor, PredictorConfig
+
+    predictor = OnlinePredictor(PredictorConfig.from_mapping({}))
+    predictor.warm_up()
+    stamp = 1_765_000_000_000_000_000
+    for k in range(3):
+        t = stamp + k * 1_000_000
+        predictor.add_imu(ImuMeasurement(stamp_ns=t, rates=(0.01, 0.02, 1.15),
+                                         orientation_known=False), now_ns=t)
+    predictor.forecast()
+    predictor.state_at_ns(stamp + 3_000_000)
+    return time.perf_counter() - started
+
+
+def main() -> int:
+    seconds = build()
+    import attitude_predictor
+
+    print(f"attitude_predictor compile cache ready for {attitude_predictor.__file__} "
+          f"({seconds:.1f} s)", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
