@@ -46,6 +46,10 @@ KEYS = (
     "batch_points_per_s_all_cores",
     "batch_speedup_vs_compiled_rk4",
     "fallback_forecast_ms",
+    # the node section (attitude_predictor.bench.node)
+    "node_lost_1khz",
+    "node_lost_2khz",
+    "node_startup_s",
 )
 
 
@@ -61,8 +65,8 @@ class BenchConfig:
     growth_points: tuple[int, ...] = (10, 100, 1_000, 10_000, 100_000)
     growth_periods: tuple[int, ...] = (1, 3, 10, 30, 100)
     node_runs: tuple[tuple[str, float, float], ...] = (  # method, IMU Hz, seconds
-        ("perturbation", 100.0, 10.0), ("perturbation", 1000.0, 10.0),
-        ("numerical", 100.0, 5.0), ("numerical", 1000.0, 5.0))
+        ("perturbation", 1000.0, 60.0), ("perturbation", 2000.0, 60.0),
+        ("perturbation", 100.0, 10.0), ("numerical", 100.0, 5.0), ("numerical", 1000.0, 5.0))
     node_warm_up_s: float = 0.3
     order_variant: bool = True  # also the other attitude order (1 or 2; details only)
     plan_samples: int = 72  # torque angles scanned by the planning benchmark
@@ -73,8 +77,8 @@ FULL = BenchConfig()
 QUICK = BenchConfig(repeats=5, min_time=0.02, batch_states=2_000, batch_subsample=5,
                     batch_repeats=2, growth_points=(10, 100, 1_000, 10_000),
                     growth_periods=(1, 10),
-                    node_runs=(("perturbation", 100.0, 1.0), ("perturbation", 1000.0, 2.0),
-                               ("numerical", 100.0, 1.0), ("numerical", 1000.0, 1.0)),
+                    node_runs=(("perturbation", 1000.0, 10.0), ("perturbation", 2000.0, 10.0),
+                               ("numerical", 100.0, 1.0)),
                     order_variant=False, plan_samples=24, plan_repeats=2)
 
 
@@ -168,6 +172,12 @@ def run_bench(config: BenchConfig, *, log: Callable[[str], None] | None = None
     node_runs = _node_runs(node.node_latency, config)
     fast = next((r for r in node_runs if r.get("method") == "perturbation"
                  and r.get("imu_rate_hz") == 1000.0 and "error" not in r), None)
+    double = next((r for r in node_runs if r.get("method") == "perturbation"
+                   and r.get("imu_rate_hz") == 2000.0 and "error" not in r), None)
+    try:
+        startup: dict[str, Any] = node.node_startup()
+    except Exception as exc:  # a ROS problem must not lose the other sections
+        startup = {"error": f"{type(exc).__name__}: {exc}", "startup_s": math.nan}
     environment["load_average_end"] = _load()
 
     single_definition = (
@@ -211,9 +221,16 @@ def run_bench(config: BenchConfig, *, log: Callable[[str], None] | None = None
         "node_p99_forecast_ms_1khz": (fast["forecast_latency"]["p99_ms"] if fast
                                       else math.nan),
         "node_p99_forecast_ms_1khz_detail": {
-            "run": fast, "definition": "receipt (IMU callback start) to ~/forecast handed "
-            "to the middleware, forecasts of 101 points at forecast_rate 10 Hz",
+            "run": fast, "definition": "feeder publish time (header stamp, wall clock, a "
+            "feeder in a separate process) to ~/forecast handed to the middleware, forecasts "
+            "of 101 points at forecast_rate 10 Hz, error estimate on",
             "environment": environment},
+        "node_lost_1khz": float(fast["lost"]) if fast else math.nan,
+        "node_lost_1khz_detail": {"run": fast, "environment": environment},
+        "node_lost_2khz": float(double["lost"]) if double else math.nan,
+        "node_lost_2khz_detail": {"run": double, "environment": environment},
+        "node_startup_s": float(startup["startup_s"]),
+        "node_startup_s_detail": {**startup, "environment": environment},
     }
     from attitude_predictor.bench import plan
     results.update(plan.plan_bench(samples=config.plan_samples, repeats=config.plan_repeats,
@@ -308,5 +325,5 @@ def _print_table(results: dict[str, Any], *, command: str) -> None:
               f"{run['rectify_latency']['p50_ms']:.2f}/{run['rectify_latency']['p99_ms']:.2f} ms,"
               f" forecast p50/p99 {run['forecast_latency']['p50_ms']:.2f}/"
               f"{run['forecast_latency']['p99_ms']:.2f} ms, cpu/msg "
-              f"{run['callback_cpu_us_mean']:.0f} us, lost {run['lost']}, queue growth "
+              f"{run['process_cpu_us_per_message']:.0f} us, lost {run['lost']}, queue growth "
               f"{run['queue_growth']}")

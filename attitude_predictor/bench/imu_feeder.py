@@ -28,6 +28,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     import rclpy
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.utilities import try_shutdown
     from sensor_msgs.msg import Imu  # type: ignore[import-untyped, unused-ignore]
 
     rates = np.load(args.rates_file).tolist()
@@ -65,8 +66,8 @@ def main(argv: list[str] | None = None) -> int:
             first = stamp
     print(json.dumps({"published": len(rates), "first_stamp_ns": first,
                       "late_p99_ms": float(np.percentile(late, 99)) * 1e3 if late else 0.0}))
-    node.destroy_node()
-    rclpy.try_shutdown()
+    node.destroy_node()  # type: ignore[no-untyped-call, unused-ignore]
+    try_shutdown()
     return 0
 
 

@@ -223,7 +223,7 @@ def node_startup(*, timeout_s: float = 120.0) -> dict[str, Any]:
                 proc.kill()
                 proc.wait()
             executor.shutdown()
-            node.destroy_node()
+            node.destroy_node()  # type: ignore[no-untyped-call, unused-ignore]
             try_shutdown(context=context)
     return {"startup_s": received[0] - started,
             "first_imu_after_start_s": first_imu[0] - started if first_imu else None,

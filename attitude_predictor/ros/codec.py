@@ -171,7 +171,9 @@ def _multi_template(times: Sequence[float], frame: str, joint: str) -> _Template
     w.u32(1)
     w.string(joint)
     w.u32(len(times))
-    rotation, rate, acceleration = [], [], []
+    rotation: list[int] = []
+    rate: list[int] = []
+    acceleration: list[int] = []
     for t in times:
         w.u32(1)  # transforms
         rotation.append(w.doubles(7) + 3)  # translation, rotation (x y z w)
@@ -194,7 +196,9 @@ def _spin_template(times: Sequence[float], frame: str, joint: str) -> _Template:
     w.u32(1)
     w.string(joint)
     w.u32(len(times))
-    angle, rate, acceleration = [], [], []
+    angle: list[int] = []
+    rate: list[int] = []
+    acceleration: list[int] = []
     for t in times:
         for column in (angle, rate, acceleration):
             w.u32(1)

@@ -31,9 +31,11 @@ REPO = Path(__file__).resolve().parents[2]
 PACKAGE = "attitude_predictor"
 EXECUTABLES = ("predictor_node", "simulator_node", "torque_profile_node")
 VENV = Path(sys.prefix)
-# s of wall time before a wait gives up (a failure, not a timing assertion); a fresh
-# install compiles the numba kernels on first use (~20 s on a loaded 2-core machine).
-WAIT = 120.0
+# s of wall time before a wait gives up (a safety limit, not a timing assertion: the
+# waits end on a condition). The colcon build leaves a compile cache for the installed
+# copy (a start loads it in seconds); the limit still covers a stale cache's full compile
+# (95 s measured on a loaded 2-core machine) with margin.
+WAIT = 300.0
 
 
 @pytest.fixture(scope="module")
@@ -157,3 +159,14 @@ def test_predictor_node_started_like_ros2_run_publishes_a_forecast(
     assert forecast.points[0].velocities[0].angular.z == pytest.approx(1.15, abs=1e-9)
     assert proc.returncode == 0, f"exit code {proc.returncode} after SIGINT:\n{output}"
     assert "Traceback" not in output
+
+
+def test_the_install_carries_its_own_compile_cache(install: Path) -> None:
+    # numba keys its cache on the source path and mtime: the colcon build (setup.py's
+    # install step, attitude_predictor.compile_cache) writes one next to the installed
+    # copy's kernels, so the first start of the installed node loads instead of compiling
+    site = sorted((install / PACKAGE).glob("lib/python3*/site-packages"))[0]
+    kernels = site / PACKAGE / "core" / "series"
+    index = sorted((kernels / "__pycache__").glob("kernels.*.nbi"))
+    assert index, f"no numba cache for the installed kernels under {kernels / '__pycache__'}"
+    assert sorted((kernels / "__pycache__").glob("kernels.*.nbc")), "index without code"
