@@ -292,6 +292,7 @@ class PredictorNode(Node):
         """
         def guarded(msg: Any, info: Any) -> None:  # (two parameters: with message info)
             self._guarded(callback, msg, info)
+            self._drain(source, callback)
 
         handler: Any = guarded  # (rclpy's stubs type a callback of one parameter)
 
@@ -309,6 +310,25 @@ class PredictorNode(Node):
                 self.message_lost_events = False
         self._subscriptions_by_input[source] = self.create_subscription(
             msg_type, topic, handler, qos, raw=True)
+
+    def _drain(self, source: str, callback: Callable[[Any, Any], None]) -> None:
+        """Take what else is queued on this input now (at most ``qos_depth`` messages) in
+        the same callback, in order: a node that fell behind catches up without paying an
+        executor round per message (rclpy's ``SingleThreadedExecutor`` costs a few hundred
+        microseconds of CPU per callback, more than the rectification itself). Each
+        message gets its own guard, sequence check and outcome, as from the executor."""
+        subscription = self._subscriptions_by_input.get(source)
+        if subscription is None:
+            return
+        for _ in range(self._config.qos_depth):
+            try:
+                with subscription.handle:
+                    taken = subscription.handle.take_message(subscription.msg_type, True)
+            except Exception:  # destroyed meanwhile (InvalidHandle): the executor's turn
+                return
+            if taken is None:
+                return
+            self._guarded(callback, taken[0], taken[1])
 
     def _track_sequence(self, source: str, info: Any) -> None:
         """Count a jump in the publication sequence number as lost messages.
