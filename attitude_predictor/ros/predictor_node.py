@@ -203,7 +203,6 @@ class PredictorNode(Node):
         self._config = config
         self._settings = settings
         self._predictor = OnlinePredictor(config)
-        self._predictor.warm_up()
         self._encoder = codec.ForecastEncoder(body_frame_id=config.body_frame_id,
                                               inertial_frame_id=config.inertial_frame_id,
                                               spin_joint=conv.SPIN_JOINT)
@@ -250,6 +249,9 @@ class PredictorNode(Node):
             1.0 / config.publish_rate, lambda: self._guarded(self._on_publish))
         self._diagnostics_timer = self.create_timer(
             settings.diagnostics_period, lambda: self._guarded(self._on_diagnostics))
+        # last: the endpoints above are being discovered (in the middleware's threads)
+        # while the compiled kernels load (about a second at start-up)
+        self._predictor.warm_up()
 
     # --- access for tests and tools --------------------------------------------------------
 
