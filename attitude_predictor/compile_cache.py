@@ -31,7 +31,25 @@ from __future__ import annotations
 import sys
 import time
 
-__all__ = ["build", "main"]
+__all__ = ["build", "compiled_kernels", "main"]
+
+
+def compiled_kernels() -> tuple[int, str | None]:
+    """(kernels this process compiled instead of loading from the cache, the cache
+    folder of the first such kernel): 0 with a warm cache."""
+    from numba.core.registry import CPUDispatcher
+
+    count, folder = 0, None
+    for name, module in list(sys.modules.items()):
+        if not name.startswith("attitude_predictor") or module is None:
+            continue
+        for value in list(vars(module).values()):
+            if isinstance(value, CPUDispatcher):
+                misses = sum(value.stats.cache_misses.values())
+                if misses:
+                    count += misses
+                    folder = folder or value.stats.cache_path
+    return count, folder
 
 
 def build() -> float:

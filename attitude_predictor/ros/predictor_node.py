@@ -111,6 +111,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import Imu  # type: ignore[import-untyped, unused-ignore]
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory  # type: ignore[import-untyped, unused-ignore]
 
+from attitude_predictor import compile_cache
 from attitude_predictor.core.online import (
     IMU,
     TORQUE,
@@ -135,6 +136,7 @@ LATE_JOINER_QOS = QoSProfile(  # type: ignore[no-untyped-call, unused-ignore]
     history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _CONFIG_NAMES = frozenset(f.name for f in dataclasses.fields(PredictorConfig))
+_COMPILE_REPORTED: list[bool] = []  # the compile-at-start line is logged once
 _LOG_EVERY_S = 10.0  # one log line per reason per this many (wall) seconds
 
 #: The error class of every parameter refusal (one class for all nodes).
@@ -251,7 +253,15 @@ class PredictorNode(Node):
             settings.diagnostics_period, lambda: self._guarded(self._on_diagnostics))
         # last: the endpoints above are being discovered (in the middleware's threads)
         # while the compiled kernels load (about a second at start-up)
+        started = time.perf_counter()
         self._predictor.warm_up()
+        compiled, folder = compile_cache.compiled_kernels()
+        if compiled and not _COMPILE_REPORTED:
+            _COMPILE_REPORTED.append(True)  # once per process
+            self._log().info(
+                f"compile cache stale or unwritable ({folder}): {compiled} kernels "
+                f"compiled at start ({time.perf_counter() - started:.1f} s); "
+                "python -m attitude_predictor.compile_cache rebuilds it")
 
     # --- access for tests and tools --------------------------------------------------------
 
