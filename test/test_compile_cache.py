@@ -24,7 +24,10 @@ def _compiled(env: dict[str, str]) -> tuple[int, str | None]:
 
 def test_a_new_process_loads_every_kernel_from_the_set_up_cache() -> None:
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    assert _compiled(env) == (0, None)  # make venv ran attitude_predictor.compile_cache
+    # the set-up step (make venv runs it; a no-op when the cache is current) ...
+    subprocess.run([sys.executable, "-m", "attitude_predictor.compile_cache"], env=env,
+                   capture_output=True, timeout=900, check=True)
+    assert _compiled(env) == (0, None)  # ... then a new process compiles nothing
 
 
 @pytest.mark.slow
