@@ -78,6 +78,12 @@ Losses (messages that never reached a callback), counted three ways that overlap
   rule, the same in the bag replay; it undercounts when the node is so far behind
   that it never takes two consecutive messages).
 
+Hot path: ``imu`` and ``torque_cmd`` are raw subscriptions whose CDR bytes
+:mod:`attitude_predictor.ros.codec` reads straight into the predictor's records; the
+trajectories are written into serialised templates and published as bytes; a callback
+also takes what else is queued on its input (up to ``qos_depth``), so a backlog costs one
+executor round. ``latency_probe`` (:data:`LatencyProbe`) is the public timing hook.
+
 No TF is broadcast (there is no tf2 on PyPI); the odometry carries the attitude.
 
 Parameters: :data:`TABLE` (:mod:`attitude_predictor.ros.params`; defaults and ranges);
