@@ -78,6 +78,12 @@ Losses (messages that never reached a callback), counted three ways that overlap
   rule, the same in the bag replay; it undercounts when the node is so far behind
   that it never takes two consecutive messages).
 
+Hot path: ``imu`` and ``torque_cmd`` are raw subscriptions whose CDR bytes
+:mod:`attitude_predictor.ros.codec` reads straight into the predictor's records; the
+trajectories are written into serialised templates and published as bytes; a callback
+also takes what else is queued on its input (up to ``qos_depth``), so a backlog costs one
+executor round. ``latency_probe`` (:data:`LatencyProbe`) is the public timing hook.
+
 No TF is broadcast (there is no tf2 on PyPI); the odometry carries the attitude.
 
 Parameters: :data:`TABLE` (:mod:`attitude_predictor.ros.params`; defaults and ranges);
@@ -111,6 +117,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import Imu  # type: ignore[import-untyped, unused-ignore]
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory  # type: ignore[import-untyped, unused-ignore]
 
+from attitude_predictor import compile_cache
 from attitude_predictor.core.online import (
     IMU,
     TORQUE,
@@ -119,12 +126,13 @@ from attitude_predictor.core.online import (
     Outcome,
     PredictorConfig,
 )
+from attitude_predictor.ros import codec, params
 from attitude_predictor.ros import conversions as conv
-from attitude_predictor.ros import params
 from attitude_predictor.ros.runner import run
 
-__all__ = ["LATE_JOINER_QOS", "NODE_NAME", "TABLE", "ConfigurationError", "NodeSettings",
-           "PredictorNode", "main", "preview_topic", "status_prefix"]
+__all__ = ["LATE_JOINER_QOS", "NODE_NAME", "TABLE", "ConfigurationError", "LatencyProbe",
+           "NodeSettings", "PredictorNode", "main", "make_executor", "preview_topic",
+           "status_prefix"]
 
 NODE_NAME = "attitude_predictor"
 TABLE = params.predictor_table()
@@ -134,10 +142,18 @@ LATE_JOINER_QOS = QoSProfile(  # type: ignore[no-untyped-call, unused-ignore]
     history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _CONFIG_NAMES = frozenset(f.name for f in dataclasses.fields(PredictorConfig))
+_COMPILE_REPORTED: list[bool] = []  # the compile-at-start line is logged once
 _LOG_EVERY_S = 10.0  # one log line per reason per this many (wall) seconds
 
 #: The error class of every parameter refusal (one class for all nodes).
 ConfigurationError = params.ParameterError
+
+
+LatencyProbe = Callable[[str, int | None], None]
+"""``probe(event, stamp_ns)``: called on the executor thread right after an IMU message of
+header stamp ``stamp_ns`` is rectified (``event`` ``"rectified"``, also for a rejected one)
+and right after its forecast was handed to the middleware (``"forecast"``). It reads its
+own clock; keep it short (it runs on the hot path)."""
 
 
 @dataclass(frozen=True)
@@ -195,9 +211,10 @@ class PredictorNode(Node):
         self._config = config
         self._settings = settings
         self._predictor = OnlinePredictor(config)
-        self._predictor.warm_up()
-        self._messages = conv.ForecastMessages(body_frame_id=config.body_frame_id,
-                                               inertial_frame_id=config.inertial_frame_id)
+        self._encoder = codec.ForecastEncoder(body_frame_id=config.body_frame_id,
+                                              inertial_frame_id=config.inertial_frame_id,
+                                              spin_joint=conv.SPIN_JOINT)
+        self.latency_probe: LatencyProbe | None = None  # see LatencyProbe (benchmarks)
         self._last_forecast: Forecast | None = None
         self._last_log: dict[str, float] = {}
         self._last_failures = 0
@@ -240,6 +257,17 @@ class PredictorNode(Node):
             1.0 / config.publish_rate, lambda: self._guarded(self._on_publish))
         self._diagnostics_timer = self.create_timer(
             settings.diagnostics_period, lambda: self._guarded(self._on_diagnostics))
+        # last: the endpoints above are being discovered (in the middleware's threads)
+        # while the compiled kernels load (about a second at start-up)
+        started = time.perf_counter()
+        self._predictor.warm_up()
+        compiled, folder = compile_cache.compiled_kernels()
+        if compiled and not _COMPILE_REPORTED:
+            _COMPILE_REPORTED.append(True)  # once per process
+            self._log().info(
+                f"compile cache stale or unwritable ({folder}): {compiled} kernels "
+                f"compiled at start ({time.perf_counter() - started:.1f} s); "
+                "python -m attitude_predictor.compile_cache rebuilds it")
 
     # --- access for tests and tools --------------------------------------------------------
 
@@ -275,9 +303,14 @@ class PredictorNode(Node):
 
     def _subscribe(self, msg_type: Any, topic: str, callback: Any, qos: QoSProfile,
                    source: str) -> None:
-        """A subscription with a message-lost event handler where the middleware has one."""
+        """A subscription with a message-lost event handler where the middleware has one.
+
+        Raw: the callback gets the CDR bytes, decoded by :mod:`attitude_predictor.ros.codec`
+        straight into the predictor's record (no message object is built).
+        """
         def guarded(msg: Any, info: Any) -> None:  # (two parameters: with message info)
             self._guarded(callback, msg, info)
+            self._drain(source, callback)
 
         handler: Any = guarded  # (rclpy's stubs type a callback of one parameter)
 
@@ -289,12 +322,31 @@ class PredictorNode(Node):
                 message_lost=lambda info: self._guarded(on_lost, info))
             try:
                 self._subscriptions_by_input[source] = self.create_subscription(
-                    msg_type, topic, handler, qos, event_callbacks=events)
+                    msg_type, topic, handler, qos, event_callbacks=events, raw=True)
                 return
             except UnsupportedEventTypeError:
                 self.message_lost_events = False
         self._subscriptions_by_input[source] = self.create_subscription(
-            msg_type, topic, handler, qos)
+            msg_type, topic, handler, qos, raw=True)
+
+    def _drain(self, source: str, callback: Callable[[Any, Any], None]) -> None:
+        """Take what else is queued on this input now (at most ``qos_depth`` messages) in
+        the same callback, in order: a node that fell behind catches up without paying an
+        executor round per message (rclpy's ``SingleThreadedExecutor`` costs a few hundred
+        microseconds of CPU per callback, more than the rectification itself). Each
+        message gets its own guard, sequence check and outcome, as from the executor."""
+        subscription = self._subscriptions_by_input.get(source)
+        if subscription is None:
+            return
+        for _ in range(self._config.qos_depth):
+            try:
+                with subscription.handle:
+                    taken = subscription.handle.take_message(subscription.msg_type, True)
+            except Exception:  # destroyed meanwhile (InvalidHandle): the executor's turn
+                return
+            if taken is None:
+                return
+            self._guarded(callback, taken[0], taken[1])
 
     def _track_sequence(self, source: str, info: Any) -> None:
         """Count a jump in the publication sequence number as lost messages.
@@ -314,11 +366,11 @@ class PredictorNode(Node):
         if last is not None and seq > last + 1:
             self._predictor.note_lost(seq - last - 1, source=source, kind="sequence")
 
-    def _on_imu_message(self, msg: Imu, info: Any) -> None:
+    def _on_imu_message(self, msg: bytes, info: Any) -> None:
         self._track_sequence(IMU, info)
         self._on_imu(msg)
 
-    def _on_torque_message(self, msg: WrenchStamped, info: Any) -> None:
+    def _on_torque_message(self, msg: bytes, info: Any) -> None:
         self._track_sequence(TORQUE, info)
         self._on_torque(msg)
 
@@ -326,20 +378,28 @@ class PredictorNode(Node):
         self.late_joiner_commands += 1
         self._on_torque(msg, late_joiner=True)
 
-    def _on_imu(self, msg: Imu) -> None:
-        outcome = conv.feed_imu(self._predictor, msg, now_ns=self.now_ns())
-        self._report("imu", outcome)
+    def _on_imu(self, msg: Imu | bytes) -> None:
+        """An Imu message (or its CDR bytes): rectify, then forecast when one is due."""
+        measurement = conv.imu_input(msg)
+        outcome = self._predictor.add_imu(measurement, now_ns=self.now_ns())
+        probe = self.latency_probe
+        if probe is not None:
+            probe("rectified", measurement.stamp_ns)
+        if outcome.reason is not None or outcome.renormalized or outcome.reset:
+            self._report("imu", outcome)
         if outcome.accepted and outcome.forecast_due:
             forecast = self._predictor.forecast()
             if forecast is not None:
                 self._last_forecast = forecast
-                multi, spin = self._messages.build(forecast)
+                multi, spin = self._encoder.encode(forecast)  # bytes: no message objects
                 if forecast.attitude_known:  # its rotations would be placeholders
                     self._forecast_pub.publish(multi)
                 self._spin_pub.publish(spin)
+                if probe is not None:
+                    probe("forecast", measurement.stamp_ns)
         self._report_failures()
 
-    def _on_torque(self, msg: WrenchStamped, *, late_joiner: bool = False) -> None:
+    def _on_torque(self, msg: WrenchStamped | bytes, *, late_joiner: bool = False) -> None:
         """A torque command; ``late_joiner``: delivered by transient-local durability
         (a subscription of that durability) to this node after it was published."""
         outcome = conv.feed_torque(self._predictor, msg, now_ns=self.now_ns(),
@@ -364,7 +424,7 @@ class PredictorNode(Node):
                 + f": predictor reset ({outcome.reset_reason})", warn=False)
 
     def _report_failures(self) -> None:
-        failures = self._predictor.counters().propagation_failures
+        failures = self._predictor.propagation_failure_count
         if failures != self._last_failures:
             self._last_failures = failures
             self._log_throttled("propagation_failed", "propagation failed, last good state "
@@ -467,6 +527,19 @@ class PredictorNode(Node):
 
 def _one_line(text: str) -> str:
     return " ".join(str(text).split())
+
+
+def make_executor(context: Any = None) -> Any:
+    """An executor like the one :func:`main` spins the node in (``SingleThreadedExecutor``).
+
+    Not the ``EventsExecutor`` of this rclpy (``rclpy.experimental``): it fails every
+    callback that takes the message info (``SystemError: null argument to internal
+    routine``), and the node needs the info's publication sequence numbers to count
+    lost messages. The node itself runs in any executor.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+
+    return SingleThreadedExecutor(context=context)
 
 
 def main(args: list[str] | None = None) -> int:
