@@ -53,7 +53,8 @@ def compiled_kernels() -> tuple[int, str | None]:
 
 
 def build() -> float:
-    """Compile (or load) everything a node's first forecast uses; seconds it took."""
+    """Compile (or load) everything a node's first forecast, a fallback and the batch path
+    use; seconds it took."""
     started = time.perf_counter()
     from attitude_predictor.core.online import ImuMeasurement, OnlinePredictor, PredictorConfig
 
@@ -66,6 +67,13 @@ def build() -> float:
                                          orientation_known=False), now_ns=t)
     predictor.forecast()
     predictor.state_at_ns(stamp + 3_000_000)
+    # a tumble (eps > eps_max): the compiled DOP853 of the fallback; and the batch path
+    import attitude_predictor as ap
+
+    ap.propagate((100.0, 120.0, 150.0), (4.0, 3.0, 10.0), (0.0, 0.0, 0.0, 1.0),
+                 (0.0, 0.0, 0.0), [0.0, 0.05, 0.1])
+    ap.propagate_batch((100.0, 120.0, 150.0), [(0.02, -0.01, 1.0), (0.01, 0.02, 1.1)],
+                       (0.0, 0.0, 0.0, 1.0), (0.1, -0.05, 0.02), [0.0, 1.0, 2.0])
     return time.perf_counter() - started
 
 
