@@ -117,6 +117,13 @@ class PropagationResult:
     segments: tuple[SegmentReport, ...]
     rate_error_estimate: FloatArray | None = None
     attitude_error_estimate: FloatArray | None = None
+    # forecast uncertainty (attitude_predictor.core.covariance): (N, 3, 3) covariances of
+    # the true state about this prediction (rates rad^2/s^2; attitude rad^2 of dtheta,
+    # q_true = quaternion (x) Exp(dtheta), body frame) and where they are trustworthy (N,);
+    # None without uncertainty input
+    rate_covariance: FloatArray | None = None
+    attitude_covariance: FloatArray | None = None
+    covariance_valid: NDArray[np.bool_] | None = None
 
 
 def _vector(value: ArrayLike, name: str) -> FloatArray:
@@ -525,6 +532,10 @@ def propagate(
     rectify_interval: float | None = None,
     spin_axis: str | None = None,
     eps_max: float = 0.2,
+    omega0_covariance: ArrayLike | None = None,
+    q0_covariance: ArrayLike | None = None,
+    inertia_stddev: ArrayLike | float | None = None,
+    torque_stddev: tuple[float, float] | None = None,
 ) -> PropagationResult:
     """Predict rates and attitude of a rigid body under body-fixed torque.
 
@@ -538,14 +549,31 @@ def propagate(
     ``"auto"`` (largest rate component) or ``"x"``/``"y"``/``"z"``. Segments with
     ``eps > eps_max`` fall back to the numerical propagator.
 
+    Forecast uncertainty (all ``None``: none computed): ``omega0_covariance`` 3x3
+    rad^2/s^2 (body frame), ``q0_covariance`` 3x3 rad^2 of ``dtheta`` with
+    ``q_true = q0 (x) Exp(dtheta)`` (body frame), ``inertia_stddev`` three kg m^2 (one
+    per principal moment) or one relative 1-sigma, ``torque_stddev`` ``(magnitude,
+    direction)`` (relative, rad; per schedule entry). They give the result's
+    ``rate_covariance``, ``attitude_covariance`` and ``covariance_valid``
+    (:mod:`attitude_predictor.core.covariance`).
+
     Raises ``ValueError`` (and its subclasses ``InertiaError``, ``QuaternionError``,
-    ``IntermediateAxisSpinError``) for bad input, ``StepBudgetExceeded`` if the
-    numerical propagator runs away.
+    ``IntermediateAxisSpinError``, ``UncertaintyError``) for bad input,
+    ``StepBudgetExceeded`` if the numerical propagator runs away.
     """
     settings = {"method": method, "rate_order": rate_order, "attitude_order": attitude_order,
                 "rectify_interval": rectify_interval, "spin_axis": spin_axis,
                 "eps_max": eps_max}
-    return _propagator(inertia, settings).propagate(omega0, q0, torque, times)
+    result = _propagator(inertia, settings).propagate(omega0, q0, torque, times)
+    if (omega0_covariance is None and q0_covariance is None and inertia_stddev is None
+            and torque_stddev is None):
+        return result
+    from attitude_predictor.core import covariance
+
+    return covariance.with_covariance(
+        result, inertia=inertia, omega0=omega0, q0=q0, torque=torque, settings=settings,
+        omega0_covariance=omega0_covariance, q0_covariance=q0_covariance,
+        inertia_stddev=inertia_stddev, torque_stddev=torque_stddev)
 
 
 # The settings of propagate() (and of propagate_batch), with their defaults above.

@@ -1,0 +1,499 @@
+"""Forecast covariance: how uncertain a predicted rate and attitude are.
+
+The inputs' uncertainty is the model of :mod:`attitude_predictor.core.uncertainty`
+(initial rates, initial attitude, principal moments, torque magnitude and direction of
+every schedule entry). The outputs, per output time, are the covariances of the true
+state about the returned nominal prediction:
+
+* ``rate_covariance`` ``(N, 3, 3)`` rad^2/s^2 of ``omega_true - omega_pred``, body frame;
+* ``attitude_covariance`` ``(N, 3, 3)`` rad^2 of ``dtheta`` with
+  ``q_true = q_pred (x) Exp(dtheta)``, body frame.
+
+Method (README "Forecast uncertainty"):
+
+* **Initial attitude, exactly.** The torque is body-fixed, so the rates and the attitude
+  increment ``dq(t) = q0^-1 (x) q(t)`` do not depend on ``q0``. An initial error
+  ``q0 (x) Exp(a)`` is therefore ``Exp(C(dq)^T a)`` at time ``t``: its covariance
+  ``C(dq)^T P_q0 C(dq)`` is exact, for any size, at no propagation cost.
+* **Rates, inertia and torque by sigma points.** For each independent input direction
+  ``v`` (a principal direction of ``omega0_covariance`` scaled by its 1-sigma, one
+  principal moment, and per non-zero schedule entry the torque magnitude and the two
+  perpendicular direction components) the solution is run from ``+sqrt(3) v`` and
+  ``-sqrt(3) v``; the second moment of the deviations from the nominal run, weight 1/6
+  each, is ``J P J^T`` for a linear map and adds the squared bias ``(3/4) (v'Hv)^2``
+  of a quadratic one exactly as a Gaussian input gives it (the fourth moment of a
+  normal variable is 3 sigma^4).
+* **Truncation floor.** The forecast's truncation-error estimate ``e`` (rates, attitude)
+  enters as ``e^2 I``: no axis is reported as known better than the series is.
+
+``covariance_valid`` flags the points where the second-order picture breaks: the
+quadratic part of a sigma pair, ``(d+ + d-) / 2``, larger than
+:data:`NONLINEARITY_LIMIT` times its linear part ``(d+ - d-) / 2`` (then the spread is
+no longer Gaussian and the covariance no longer describes it), or an attitude 1-sigma
+above :data:`MAX_ATTITUDE_SIGMA` (the rotation vector is no longer a small-angle
+description). The covariance is still reported there.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import OrderedDict
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core import uncertainty as unc
+from attitude_predictor.core.series import chain, kernels
+
+if TYPE_CHECKING:
+    from attitude_predictor.core.propagation import PropagationResult
+
+__all__ = [
+    "MAX_ATTITUDE_SIGMA",
+    "NONLINEARITY_LIMIT",
+    "SIGMA_SCALE",
+    "ForecastCovariance",
+    "SigmaPoint",
+    "error_rotation_vector",
+    "forecast_covariance",
+    "sigma_points",
+    "with_covariance",
+]
+
+FloatArray = NDArray[np.float64]
+
+SIGMA_SCALE = math.sqrt(3.0)  # sigma points at +-sqrt(3) 1-sigma, weight 1/6 each
+NONLINEARITY_LIMIT = 0.5  # quadratic over linear part of a sigma pair (see module doc)
+MAX_ATTITUDE_SIGMA = 0.5  # rad: beyond this the rotation vector is no small error
+_LOG_ROWS = 64
+
+
+@dataclass(frozen=True)
+class SigmaPoint:
+    """One perturbed input: initial rates ``(3,)``, inertia (as the body is given, or
+    ``None`` for the nominal body) and torque values per schedule entry ``(P, 3)``."""
+
+    omega0: FloatArray
+    inertia: FloatArray | None
+    torques: FloatArray
+
+
+@dataclass(frozen=True)
+class ForecastCovariance:
+    """Covariances about the nominal prediction (module docstring), ``(N, 3, 3)`` each,
+    and ``covariance_valid`` ``(N,)``."""
+
+    rate_covariance: FloatArray
+    attitude_covariance: FloatArray
+    covariance_valid: NDArray[np.bool_]
+
+
+def error_rotation_vector(q_pred: ArrayLike, q_true: ArrayLike) -> FloatArray:
+    """``dtheta`` ``(..., 3)`` rad with ``q_true = q_pred (x) Exp(dtheta)`` (body frame;
+    the shorter of the two rotations)."""
+    d = quat.multiply(quat.conjugate(np.asarray(q_pred, dtype=np.float64)),
+                      np.asarray(q_true, dtype=np.float64))
+    d = np.where(d[..., 3:4] < 0.0, -d, d)
+    s = np.linalg.norm(d[..., :3], axis=-1)
+    angle = 2.0 * np.arctan2(s, d[..., 3])
+    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0)
+    return np.asarray(d[..., :3] * scale[..., None], dtype=np.float64)
+
+
+def sigma_points(model: unc.UncertaintyModel, inertia: ArrayLike, omega0: ArrayLike,
+                 torques: ArrayLike) -> list[SigmaPoint]:
+    """The sigma points of rates, inertia and torque (pairs: ``+``, then ``-``), only
+    along directions of non-zero 1-sigma. ``torques`` ``(P, 3)``: the schedule's values."""
+    w0 = np.asarray(omega0, dtype=np.float64)
+    values = np.asarray(torques, dtype=np.float64)
+    points: list[SigmaPoint] = []
+    if model.omega0_covariance is not None:
+        eigen, vectors = np.linalg.eigh(model.omega0_covariance)
+        for k in range(3):
+            if eigen[k] > 0.0:
+                step = SIGMA_SCALE * math.sqrt(float(eigen[k])) * vectors[:, k]
+                points += [SigmaPoint(w0 + step, None, values),
+                           SigmaPoint(w0 - step, None, values)]
+    if model.inertia_stddev is not None:
+        moments, _ = unc.principal_decomposition(inertia)
+        sigma = (moments * model.inertia_stddev[0] if model.inertia_relative
+                 else model.inertia_stddev)
+        for k in range(3):
+            if sigma[k] > 0.0:
+                deviates = np.zeros((2, 3))
+                deviates[:, k] = (SIGMA_SCALE * sigma[k], -SIGMA_SCALE * sigma[k])
+                for body in unc.apply_inertia(inertia, absolute=deviates):
+                    points.append(SigmaPoint(w0, body, values))
+    torque = model.torque_stddev
+    if torque is not None:
+        for entry in range(len(values)):
+            if not np.any(values[entry] != 0.0):
+                continue  # a zero torque stays zero
+            kinds: list[dict[str, Any]] = []
+            if torque.magnitude > 0.0:
+                kinds += [{"magnitude": np.array([sign * SIGMA_SCALE * torque.magnitude])}
+                          for sign in (1.0, -1.0)]
+            if torque.direction > 0.0:
+                for axis in range(2):
+                    for sign in (1.0, -1.0):
+                        direction = np.zeros((1, 2))
+                        direction[0, axis] = sign * SIGMA_SCALE * torque.direction
+                        kinds.append({"direction": direction})
+            for kind in kinds:
+                perturbed = values.copy()
+                perturbed[entry] = unc.apply_torque(values[entry], **kind)[0]
+                points.append(SigmaPoint(w0, None, perturbed))
+    return points
+
+
+def forecast_covariance(
+    *,
+    model: unc.UncertaintyModel,
+    inertia: ArrayLike,
+    omega0: ArrayLike,
+    q0: ArrayLike,
+    schedule: Sequence[tuple[float, FloatArray]],
+    times: FloatArray,
+    nominal_omega: FloatArray,
+    nominal_quaternion: FloatArray,
+    rate_error_estimate: FloatArray | None,
+    attitude_error_estimate: FloatArray | None,
+    settings: dict[str, Any],
+) -> ForecastCovariance:
+    """The covariances of a forecast whose nominal states are ``nominal_omega``
+    ``(N, 3)`` and ``nominal_quaternion`` ``(N, 4)`` at ``times`` (module docstring).
+    ``schedule``: the normalised torque schedule; ``settings``: :func:`propagate`'s."""
+    n = len(times)
+    w0 = np.asarray(omega0, dtype=np.float64)
+    start_q = np.asarray(q0, dtype=np.float64)
+    values = np.array([v for _, v in schedule])
+    starts = np.array([s for s, _ in schedule], dtype=np.float64)
+    fixed = _sigma_set(model, np.asarray(inertia, dtype=np.float64), values, settings)
+    offsets = _rate_offsets(model)
+    covariances = np.zeros((2, n, 3, 3))
+    linear = np.zeros((2, n))
+    quadratic = np.zeros((2, n))
+    count = len(offsets) + len(fixed.body)
+    if count:
+        bodies = np.concatenate([np.zeros(len(offsets), dtype=np.int64), fixed.body])
+        rate_offsets = np.concatenate([offsets, np.zeros((len(fixed.body), 3))])
+        torques = np.concatenate([np.broadcast_to(values, (len(offsets), *values.shape)),
+                                  fixed.torques])
+        omega, quaternion = _run_set(fixed, bodies=bodies, omega0=w0 + rate_offsets,
+                                     torques=torques, q0=start_q, starts=starts, times=times)
+        _moments(omega, quaternion, nominal_omega, nominal_quaternion,
+                 1.0 / (2.0 * SIGMA_SCALE**2), covariances, linear, quadratic)
+    zero = np.zeros(n)
+    _finish(start_q, nominal_quaternion,
+            np.zeros((3, 3)) if model.q0_covariance is None else model.q0_covariance,
+            zero if rate_error_estimate is None else rate_error_estimate,
+            zero if attitude_error_estimate is None else attitude_error_estimate,
+            covariances)
+    rate_cov, att_cov = covariances[0], covariances[1]
+    # a quadratic part under the numbers' floor (1e-12 of the state) is rounding
+    valid = np.all(quadratic <= NONLINEARITY_LIMIT * linear + 1e-12, axis=0)
+    # the largest eigenvalue is at most the trace
+    valid &= np.trace(att_cov, axis1=1, axis2=2) <= MAX_ATTITUDE_SIGMA**2
+    return ForecastCovariance(rate_covariance=rate_cov, attitude_covariance=att_cov,
+                              covariance_valid=valid)
+
+
+def _rate_offsets(model: unc.UncertaintyModel) -> FloatArray:
+    """The initial-rate sigma offsets ``(2r, 3)`` (pairs ``+``, ``-``), r the rank of
+    ``omega0_covariance``."""
+    if model.omega0_covariance is None:
+        return np.zeros((0, 3))
+    eigen, vectors = np.linalg.eigh(model.omega0_covariance)
+    keep = eigen > 0.0
+    steps = (SIGMA_SCALE * np.sqrt(eigen[keep]) * vectors[:, keep]).T
+    return np.asarray(np.stack([steps, -steps], axis=1).reshape(-1, 3), dtype=np.float64)
+
+
+def with_covariance(
+    result: PropagationResult,
+    *,
+    inertia: ArrayLike,
+    omega0: ArrayLike,
+    q0: ArrayLike,
+    torque: ArrayLike | Sequence[tuple[float, ArrayLike]],
+    settings: dict[str, Any],
+    omega0_covariance: ArrayLike | None = None,
+    q0_covariance: ArrayLike | None = None,
+    inertia_stddev: ArrayLike | float | None = None,
+    torque_stddev: tuple[float, float] | unc.TorqueStddev | None = None,
+) -> PropagationResult:
+    """``result`` (the nominal forecast of these inputs) with its covariances filled in
+    (:func:`forecast_covariance`); the inputs' uncertainty as :func:`propagate` takes it."""
+    from attitude_predictor.core import propagation as prop
+
+    model = unc.UncertaintyModel.build(
+        omega0_covariance=omega0_covariance, q0_covariance=q0_covariance,
+        inertia_stddev=inertia_stddev, torque_stddev=torque_stddev)
+    cov = forecast_covariance(
+        model=model, inertia=np.asarray(inertia, dtype=np.float64),
+        omega0=np.asarray(omega0, dtype=np.float64), q0=prop._unit_quaternion(q0, "q0"),
+        schedule=prop.normalize_schedule(torque), times=result.times,
+        nominal_omega=result.omega, nominal_quaternion=result.quaternion,
+        rate_error_estimate=result.rate_error_estimate,
+        attitude_error_estimate=result.attitude_error_estimate, settings=settings)
+    return replace(result, rate_covariance=cov.rate_covariance,
+                   attitude_covariance=cov.attitude_covariance,
+                   covariance_valid=cov.covariance_valid)
+
+
+@dataclass(frozen=True)
+class _SigmaSet:
+    """The inertia and torque sigma points of one body, model and torque values: each
+    point's body (index into ``bodies``, 0 the nominal) and torques ``(S, P, 3)``; the
+    bodies' propagators (no error estimate of their own), and per frame key the
+    points' paper-frame data (:meth:`frames`)."""
+
+    bodies: list[Any]
+    body: NDArray[np.int64]
+    torques: FloatArray
+    axes: FloatArray  # (B, 3, 3): each body's principal axes
+    fixed_index: int | None  # the spin axis when the settings name one
+    _frames: dict[bytes, Any]
+
+
+_SETS: OrderedDict[bytes, _SigmaSet] = OrderedDict()
+_SETS_KEPT = 16
+_SETS_LOCK = threading.Lock()
+
+
+def _sigma_set(model: unc.UncertaintyModel, inertia: FloatArray, values: FloatArray,
+               settings: dict[str, Any]) -> _SigmaSet:
+    """The inertia and torque points of :func:`sigma_points` as a :class:`_SigmaSet`,
+    cached (a forecast of the same body, model and torque reuses it)."""
+    from attitude_predictor.core import propagation as prop
+
+    key = b"|".join([inertia.tobytes(), bytes(str(inertia.shape), "ascii"), values.tobytes(),
+                     bytes(repr(sorted(settings.items())), "utf-8"),
+                     bytes(repr((model.inertia_relative, model.torque_stddev)), "utf-8"),
+                     b"-" if model.inertia_stddev is None else model.inertia_stddev.tobytes()])
+    with _SETS_LOCK:
+        found = _SETS.get(key)
+        if found is not None:
+            _SETS.move_to_end(key)
+            return found
+    points = sigma_points(replace(model, omega0_covariance=None), inertia, np.zeros(3), values)
+    bare = {**settings, "error_estimate": False}
+    bodies = [prop._propagator(inertia, bare)]
+    index = []
+    for point in points:
+        if point.inertia is None:
+            index.append(0)
+        else:
+            index.append(len(bodies))
+            bodies.append(prop.Propagator(point.inertia, **bare))
+    made = _SigmaSet(bodies=bodies, body=np.array(index, dtype=np.int64),
+                     torques=np.array([p.torques for p in points]).reshape(
+                         len(points), *values.shape),
+                     axes=np.array([b.body.axes for b in bodies]),
+                     fixed_index=bodies[0]._fixed_spin_index, _frames={})
+    with _SETS_LOCK:
+        _SETS[key] = made
+        while len(_SETS) > _SETS_KEPT:
+            _SETS.popitem(last=False)
+    return made
+
+
+def _frame_data(sigma: _SigmaSet, bodies: NDArray[np.int64], keys: NDArray[np.int64]
+                ) -> tuple[list[Any], NDArray[np.bool_]]:
+    """Per point: its frame entry (``None``: not a perturbation frame), and whether all
+    entries share the nominal's compiled structure (one kernel call)."""
+    entries: list[Any] = []
+    for b, key in zip(bodies.tolist(), keys.tolist(), strict=True):
+        entry = sigma.bodies[b]._frame_entry(int(key[0]), bool(key[1]))
+        covered = entry.compiled is not None and entry.frame.spin_kind != "intermediate"
+        entries.append(entry if covered else None)
+    ints = {id(e.compiled.plan.ints) for e in entries if e is not None}
+    together = np.array([e is not None and len(ints) == 1 for e in entries])
+    return entries, together
+
+
+def _run_set(sigma: _SigmaSet, *, bodies: NDArray[np.int64], omega0: FloatArray,
+             torques: FloatArray, q0: FloatArray, starts: FloatArray, times: FloatArray
+             ) -> tuple[FloatArray, FloatArray]:
+    """Rates ``(S, N, 3)`` and quaternions ``(S, N, 4)`` of the sigma points (body
+    index, initial rates ``(S, 3)``, torques ``(S, P, 3)``), each what :func:`propagate`
+    gives for it: the points of the perturbation solution run in one compiled call
+    (:func:`_run_points`); a point outside validity, or of a frame the solution does not
+    cover, runs alone with the numerical fallback."""
+    from attitude_predictor.core import propagation as prop
+
+    count, n = len(bodies), len(times)
+    omega, quaternion = np.empty((count, n, 3)), np.empty((count, n, 4))
+    if sigma.bodies[0].method != "perturbation":
+        alone = list(range(count))
+    else:
+        # each point's frame key, as Propagator._frame_keys with its own body's axes
+        principal = np.einsum("si,sij->sj", omega0, sigma.axes[bodies])
+        index = (np.full(count, sigma.fixed_index, dtype=np.int64)
+                 if sigma.fixed_index is not None else np.argmax(np.abs(principal), axis=1))
+        positive = principal[np.arange(count), index] >= 0.0
+        cache_key = bodies.tobytes() + index.tobytes() + positive.tobytes()
+        data = sigma._frames.get(cache_key)
+        if data is None:
+            entries, together = _frame_data(sigma, bodies, np.column_stack([index, positive]))
+            first = next((e for e, ok in zip(entries, together, strict=True) if ok), None)
+            rows = [e if ok else first for e, ok in zip(entries, together, strict=True)]
+            data = sigma._frames[cache_key] = None if first is None else (
+                together, first.compiled.plan.ints,
+                np.array([e.frame.matrix for e in rows]),
+                np.array([e.to_paper for e in rows]),
+                np.array([e.packed for e in rows]),
+                np.array([e.compiled.plan.floats for e in rows]),
+                np.array([e.compiled.plan.values for e in rows]))
+        if data is None:
+            alone = list(range(count))
+        else:
+            together, ints, matrices, to_paper, packed, floats, values = data
+            ok = np.empty(count, dtype=np.bool_)
+            interval = sigma.bodies[0].rectify_interval
+            _run_points(times, starts, torques, omega0, q0,
+                        math.nan if interval is None else interval, sigma.bodies[0].eps_max,
+                        prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES, ints, floats, values,
+                        matrices, to_paper, packed, together, omega, quaternion, ok)
+            alone = np.flatnonzero(~ok).tolist()
+    for i in alone:
+        torque: Any = (torques[i][0] if len(starts) == 1 else
+                       [(float(s), v) for s, v in zip(starts, torques[i], strict=True)])
+        result = sigma.bodies[bodies[i]].propagate(omega0[i], q0, torque, times)
+        omega[i], quaternion[i] = result.omega, result.quaternion
+    return omega, quaternion
+
+
+@numba.njit(cache=True, nogil=True)
+def _run_points(t: FloatArray, starts: FloatArray, torques: FloatArray, omega0: FloatArray,
+                q0: FloatArray, interval: float, eps_max: float, min_k: float,
+                eps_samples: int, ints: Any, floats: Any, values: Any, matrices: Any,
+                to_paper: Any, packed: Any, run: Any, omega: FloatArray,
+                quaternion: FloatArray, ok: Any) -> None:  # pragma: no cover (compiled)
+    """Every sigma point ``s`` with ``run[s]``, one after the other (a forecast's few
+    points are cheaper on one core than starting parallel threads): into its paper
+    frame (``matrices``, ``to_paper``), the chain (:func:`chain.run` per torque piece, no
+    error estimate of its own), back to the body frame (:func:`kernels.body_frame`,
+    ``packed``). ``ok[s]``: run, and every segment was valid."""
+    n = t.shape[0]
+    t_end = t[-1]
+    pieces = starts.shape[0]
+    estimate = np.empty((n, 2))
+    paper = np.empty((n, 8))
+    torque_p = np.empty((pieces, 3))
+    acceleration = np.empty((n, 3))
+    zero = np.zeros((1, 3))
+    first = np.zeros(1)
+    for s in range(omega0.shape[0]):
+        ok[s] = False
+        if not run[s]:
+            continue
+        m = matrices[s]
+        state = np.zeros(8)
+        for j in range(3):
+            state[j] = omega0[s, 0] * m[0, j] + omega0[s, 1] * m[1, j] + omega0[s, 2] * m[2, j]
+        for j in range(4):
+            state[3 + j] = (to_paper[s, j, 0] * q0[0] + to_paper[s, j, 1] * q0[1]
+                            + to_paper[s, j, 2] * q0[2] + to_paper[s, j, 3] * q0[3])
+        for p in range(pieces):
+            for j in range(3):
+                torque_p[p, j] = (torques[s, p, 0] * m[0, j] + torques[s, p, 1] * m[1, j]
+                                  + torques[s, p, 2] * m[2, j])
+        progress = np.zeros(5)
+        inherited = np.zeros(2)
+        log = np.empty((_LOG_ROWS, 4))
+        piece = 0
+        good = False
+        f, v = floats[s], values[s]
+        while True:
+            start = progress[0]
+            while piece + 1 < pieces and starts[piece + 1] <= start:
+                piece += 1
+            limit = min(starts[piece + 1] if piece + 1 < pieces else math.inf, t_end)
+            chain.run(t, t_end, limit, interval, eps_max, min_k, eps_samples, torque_p[piece],
+                      ints, f, v, ints, f, v, False, state, progress, paper, estimate,
+                      inherited, log)
+            status = int(progress[2])
+            if status == chain.DONE:
+                good = True
+                break
+            if status == chain.INVALID:
+                break
+        if good:
+            ok[s] = kernels.body_frame(paper, t, first, zero, packed[s], omega[s],
+                                       quaternion[s], acceleration)
+
+
+@numba.njit(cache=True, nogil=True)
+def _moments(omega: FloatArray, quaternion: FloatArray, nominal_omega: FloatArray,
+             nominal_quaternion: FloatArray, weight: float, covariances: FloatArray,
+             linear: FloatArray, quadratic: FloatArray) -> None:  # pragma: no cover
+    """The weighted second moments ``(2, N, 3, 3)`` (rates, attitude) of the sigma
+    points' deviations from the nominal (attitude: :func:`error_rotation_vector`), and
+    per pair the norms of the linear ``(d+ - d-) / 2`` and quadratic ``(d+ + d-) / 2``
+    parts, the largest over the pairs ``(2, N)``."""
+    d = np.empty((2, 2, 3))
+    for i in range(omega.shape[1]):
+        px, py, pz, pw = (-nominal_quaternion[i, 0], -nominal_quaternion[i, 1],
+                          -nominal_quaternion[i, 2], nominal_quaternion[i, 3])
+        for pair in range(omega.shape[0] // 2):
+            for side in range(2):
+                s = 2 * pair + side
+                for j in range(3):
+                    d[0, side, j] = omega[s, i, j] - nominal_omega[i, j]
+                x, y, z, w = quat.product(px, py, pz, pw, quaternion[s, i, 0],
+                                          quaternion[s, i, 1], quaternion[s, i, 2],
+                                          quaternion[s, i, 3])
+                if w < 0.0:
+                    x, y, z, w = -x, -y, -z, -w
+                sine = math.sqrt(x * x + y * y + z * z)
+                scale = 2.0 * math.atan2(sine, w) / sine if sine > 1e-12 else 2.0
+                d[1, side, 0], d[1, side, 1], d[1, side, 2] = x * scale, y * scale, z * scale
+            for k in range(2):
+                lin = quad = 0.0
+                for j in range(3):
+                    lin += (0.5 * (d[k, 0, j] - d[k, 1, j]))**2
+                    quad += (0.5 * (d[k, 0, j] + d[k, 1, j]))**2
+                    for l in range(3):
+                        covariances[k, i, j, l] += weight * (d[k, 0, j] * d[k, 0, l]
+                                                             + d[k, 1, j] * d[k, 1, l])
+                linear[k, i] = max(linear[k, i], math.sqrt(lin))
+                quadratic[k, i] = max(quadratic[k, i], math.sqrt(quad))
+
+
+@numba.njit(cache=True, nogil=True)
+def _finish(q0: FloatArray, nominal_quaternion: FloatArray, q0_covariance: FloatArray,
+            rate_estimate: FloatArray, attitude_estimate: FloatArray,
+            covariances: FloatArray) -> None:  # pragma: no cover (compiled)
+    """Adds to ``covariances`` ``(2, N, 3, 3)`` the initial attitude's part
+    ``C(dq)^T P_q0 C(dq)``, ``dq = q0^-1 (x) q(t)`` (module docstring), and the
+    truncation floors ``e^2 I``; symmetrises."""
+    c = np.empty((3, 3))
+    for i in range(nominal_quaternion.shape[0]):
+        x, y, z, w = quat.product(-q0[0], -q0[1], -q0[2], q0[3], nominal_quaternion[i, 0],
+                                  nominal_quaternion[i, 1], nominal_quaternion[i, 2],
+                                  nominal_quaternion[i, 3])
+        c[0, 0], c[0, 1], c[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)
+        c[1, 0], c[1, 1], c[1, 2] = 2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)
+        c[2, 0], c[2, 1], c[2, 2] = 2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)
+        for j in range(3):
+            for k in range(3):
+                total = 0.0
+                for a in range(3):
+                    for b in range(3):
+                        total += c[a, j] * q0_covariance[a, b] * c[b, k]
+                covariances[1, i, j, k] += total
+        for j in range(3):
+            covariances[0, i, j, j] += rate_estimate[i] ** 2
+            covariances[1, i, j, j] += attitude_estimate[i] ** 2
+        for kind in range(2):
+            for j in range(3):
+                for k in range(j + 1, 3):
+                    mean = 0.5 * (covariances[kind, i, j, k] + covariances[kind, i, k, j])
+                    covariances[kind, i, j, k] = covariances[kind, i, k, j] = mean
