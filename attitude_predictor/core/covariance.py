@@ -24,14 +24,16 @@ Method (README "Forecast uncertainty"):
   of a quadratic one exactly as a Gaussian input gives it (the fourth moment of a
   normal variable is 3 sigma^4).
 * **Truncation floor.** The forecast's truncation-error estimate ``e`` (rates, attitude)
-  enters as ``e^2 I``: no axis is reported as known better than the series is.
+  is the size of an error vector of unknown direction: it enters as ``(e^2 / 3) I``, the
+  covariance of a vector of length ``e`` spread evenly over the directions.
 
 ``covariance_valid`` flags the points where the second-order picture breaks: the
 quadratic part of a sigma pair, ``(d+ + d-) / 2``, larger than
 :data:`NONLINEARITY_LIMIT` times its linear part ``(d+ - d-) / 2`` (then the spread is
 no longer Gaussian and the covariance no longer describes it), or an attitude 1-sigma
 above :data:`MAX_ATTITUDE_SIGMA` (the rotation vector is no longer a small-angle
-description). The covariance is still reported there.
+description), or a forecast with ``eps`` above :data:`MAX_EPS` (outside the validated
+domain). The covariance is still reported there.
 """
 
 from __future__ import annotations
@@ -56,6 +58,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "MAX_ATTITUDE_SIGMA",
+    "MAX_EPS",
     "NONLINEARITY_LIMIT",
     "SIGMA_SCALE",
     "ForecastCovariance",
@@ -71,6 +74,9 @@ FloatArray = NDArray[np.float64]
 SIGMA_SCALE = math.sqrt(3.0)  # sigma points at +-sqrt(3) 1-sigma, weight 1/6 each
 NONLINEARITY_LIMIT = 0.5  # quadratic over linear part of a sigma pair (see module doc)
 MAX_ATTITUDE_SIGMA = 0.5  # rad: beyond this the rotation vector is no small error
+# largest eps of the validated domain: consistent at eps 0.118, at eps 0.156 the rate
+# covariance measured 25 % over-confident at one nutation period (test_uncertainty_consistency)
+MAX_EPS = 0.12
 _LOG_ROWS = 64
 
 
@@ -244,7 +250,7 @@ def with_covariance(
         attitude_error_estimate=result.attitude_error_estimate, settings=settings)
     return replace(result, rate_covariance=cov.rate_covariance,
                    attitude_covariance=cov.attitude_covariance,
-                   covariance_valid=cov.covariance_valid)
+                   covariance_valid=cov.covariance_valid & (result.eps <= MAX_EPS))
 
 
 @dataclass(frozen=True)
@@ -343,7 +349,8 @@ def _run_set(sigma: _SigmaSet, *, bodies: NDArray[np.int64], omega0: FloatArray,
         if data is None:
             entries, together = _frame_data(sigma, bodies, np.column_stack([index, positive]))
             first = next((e for e, ok in zip(entries, together, strict=True) if ok), None)
-            rows = [e if ok else first for e, ok in zip(entries, together, strict=True)]
+            rows: list[Any] = [e if ok else first
+                               for e, ok in zip(entries, together, strict=True)]
             data = sigma._frames[cache_key] = None if first is None else (
                 together, first.compiled.plan.ints,
                 np.array([e.frame.matrix for e in rows]),
@@ -473,15 +480,18 @@ def _finish(q0: FloatArray, nominal_quaternion: FloatArray, q0_covariance: Float
             covariances: FloatArray) -> None:  # pragma: no cover (compiled)
     """Adds to ``covariances`` ``(2, N, 3, 3)`` the initial attitude's part
     ``C(dq)^T P_q0 C(dq)``, ``dq = q0^-1 (x) q(t)`` (module docstring), and the
-    truncation floors ``e^2 I``; symmetrises."""
+    truncation floors ``(e^2 / 3) I``; symmetrises."""
     c = np.empty((3, 3))
     for i in range(nominal_quaternion.shape[0]):
         x, y, z, w = quat.product(-q0[0], -q0[1], -q0[2], q0[3], nominal_quaternion[i, 0],
                                   nominal_quaternion[i, 1], nominal_quaternion[i, 2],
                                   nominal_quaternion[i, 3])
-        c[0, 0], c[0, 1], c[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)
-        c[1, 0], c[1, 1], c[1, 2] = 2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)
-        c[2, 0], c[2, 1], c[2, 2] = 2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)
+        c[0, 0] = 1 - 2 * (y * y + z * z)
+        c[0, 1], c[0, 2] = 2 * (x * y - z * w), 2 * (x * z + y * w)
+        c[1, 1] = 1 - 2 * (x * x + z * z)
+        c[1, 0], c[1, 2] = 2 * (x * y + z * w), 2 * (y * z - x * w)
+        c[2, 2] = 1 - 2 * (x * x + y * y)
+        c[2, 0], c[2, 1] = 2 * (x * z - y * w), 2 * (y * z + x * w)
         for j in range(3):
             for k in range(3):
                 total = 0.0
@@ -490,8 +500,8 @@ def _finish(q0: FloatArray, nominal_quaternion: FloatArray, q0_covariance: Float
                         total += c[a, j] * q0_covariance[a, b] * c[b, k]
                 covariances[1, i, j, k] += total
         for j in range(3):
-            covariances[0, i, j, j] += rate_estimate[i] ** 2
-            covariances[1, i, j, j] += attitude_estimate[i] ** 2
+            covariances[0, i, j, j] += rate_estimate[i] ** 2 / 3.0
+            covariances[1, i, j, j] += attitude_estimate[i] ** 2 / 3.0
         for kind in range(2):
             for j in range(3):
                 for k in range(j + 1, 3):
