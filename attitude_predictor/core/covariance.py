@@ -210,9 +210,57 @@ def forecast_covariance(
                               covariance_valid=valid)
 
 
+_MODELS: OrderedDict[tuple[object, ...], tuple[unc.UncertaintyModel, FloatArray]] = (
+    OrderedDict())
+_MODELS_KEPT = 64
+
+
+def _model(*given: Any) -> unc.UncertaintyModel:
+    """:meth:`UncertaintyModel.build` of the four inputs, the last few kept (its checks
+    cost more than a sigma point): keyed by value."""
+    return _built(*given)[0]
+
+
+def _built(omega0_covariance: Any, q0_covariance: Any, inertia_stddev: Any,
+           torque_stddev: Any) -> tuple[unc.UncertaintyModel, FloatArray]:
+    """The model and its initial-rate sigma offsets (:func:`_rate_offsets`), cached."""
+    key: tuple[object, ...] | None
+    try:
+        key = tuple((None if v is None else (np.shape(v), np.asarray(v, dtype=np.float64)
+                                             .tobytes()))
+                    for v in (omega0_covariance, q0_covariance, inertia_stddev)) + (
+            None if torque_stddev is None else (type(torque_stddev), repr(torque_stddev)),)
+    except (TypeError, ValueError):
+        key = None  # build says what is wrong
+    with _SETS_LOCK:
+        found = None if key is None else _MODELS.get(key)
+    if found is not None:
+        return found
+    model = unc.UncertaintyModel.build(
+        omega0_covariance=omega0_covariance, q0_covariance=q0_covariance,
+        inertia_stddev=inertia_stddev, torque_stddev=torque_stddev)
+    made = (model, _offsets(model))
+    if key is not None:
+        with _SETS_LOCK:
+            _MODELS[key] = made
+            while len(_MODELS) > _MODELS_KEPT:
+                _MODELS.popitem(last=False)
+    return made
+
+
 def _rate_offsets(model: unc.UncertaintyModel) -> FloatArray:
     """The initial-rate sigma offsets ``(2r, 3)`` (pairs ``+``, ``-``), r the rank of
-    ``omega0_covariance``."""
+    ``omega0_covariance`` (cached for the models :func:`_model` built)."""
+    if model.omega0_covariance is None:
+        return np.zeros((0, 3))
+    with _SETS_LOCK:
+        for built, offsets in _MODELS.values():
+            if built is model:
+                return offsets
+    return _offsets(model)
+
+
+def _offsets(model: unc.UncertaintyModel) -> FloatArray:
     if model.omega0_covariance is None:
         return np.zeros((0, 3))
     eigen, vectors = np.linalg.eigh(model.omega0_covariance)
@@ -238,9 +286,7 @@ def with_covariance(
     (:func:`forecast_covariance`); the inputs' uncertainty as :func:`propagate` takes it."""
     from attitude_predictor.core import propagation as prop
 
-    model = unc.UncertaintyModel.build(
-        omega0_covariance=omega0_covariance, q0_covariance=q0_covariance,
-        inertia_stddev=inertia_stddev, torque_stddev=torque_stddev)
+    model = _model(omega0_covariance, q0_covariance, inertia_stddev, torque_stddev)
     cov = forecast_covariance(
         model=model, inertia=np.asarray(inertia, dtype=np.float64),
         omega0=np.asarray(omega0, dtype=np.float64), q0=prop._unit_quaternion(q0, "q0"),
