@@ -87,6 +87,16 @@ def _speed(config: BenchConfig) -> dict[str, Any]:
 SECTIONS: list[Callable[[BenchConfig], dict[str, Any]]] = [_speed]
 
 
+def _uncertainty(config: BenchConfig) -> dict[str, Any]:
+    from attitude_predictor.bench import uncertainty
+
+    return uncertainty.covariance_overhead(repeats=max(3, min(config.repeats, 7)),
+                                           calls=20 if config is not FULL else 50)
+
+
+SECTIONS.append(_uncertainty)
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true",
                         help="smaller sizes and fewer repeats (under a minute)")

@@ -226,10 +226,11 @@ def _built(omega0_covariance: Any, q0_covariance: Any, inertia_stddev: Any,
     """The model and its initial-rate sigma offsets (:func:`_rate_offsets`), cached."""
     key: tuple[object, ...] | None
     try:
-        key = tuple((None if v is None else (np.shape(v), np.asarray(v, dtype=np.float64)
-                                             .tobytes()))
-                    for v in (omega0_covariance, q0_covariance, inertia_stddev)) + (
-            None if torque_stddev is None else (type(torque_stddev), repr(torque_stddev)),)
+        arrays = [None if v is None else (np.shape(v), np.asarray(v, dtype=np.float64)
+                                          .tobytes())
+                  for v in (omega0_covariance, q0_covariance, inertia_stddev)]
+        key = (*arrays, None if torque_stddev is None
+               else (type(torque_stddev), repr(torque_stddev)))
     except (TypeError, ValueError):
         key = None  # build says what is wrong
     with _SETS_LOCK:

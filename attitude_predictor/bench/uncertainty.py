@@ -1,0 +1,87 @@
+"""Bench section: what a forecast covariance costs (``covariance_forecast_overhead``).
+
+A single default forecast (``propagate()``, 100 points over one nutation period,
+truncation-error estimate on) with every uncertainty input given (initial rates and
+attitude, relative inertia, torque magnitude and direction: 18 sigma points and the
+exact attitude block) against the same forecast without; the key is the larger
+(worse) of the major- and minor-axis ratios of the median times. The details hold the
+measurement-only case (rates and attitude: 6 sigma points), the CPU-time ratios
+(insensitive to other processes on a loaded machine) and the load.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+import attitude_predictor as ap
+from attitude_predictor.bench import common
+
+__all__ = ["UNCERTAINTY", "covariance_overhead"]
+
+# the bench's uncertainty inputs: a gyro of 1e-4 rad/s and a star tracker of 1e-3 rad
+# (1-sigma per axis), inertia 2 %, torque 3 % in magnitude and 1 degree in direction
+UNCERTAINTY: dict[str, Any] = {
+    "omega0_covariance": np.eye(3) * 1e-4**2, "q0_covariance": np.eye(3) * 1e-3**2,
+    "inertia_stddev": 0.02, "torque_stddev": (0.03, 0.0175)}
+MEASUREMENT_ONLY = {k: UNCERTAINTY[k] for k in ("omega0_covariance", "q0_covariance")}
+
+
+def _median_pair(with_fn: Callable[[], object], without_fn: Callable[[], object],
+                 repeats: int, calls: int) -> dict[str, float]:
+    """Median seconds per call (wall and CPU) of both, interleaved repeat by repeat."""
+    with_fn(), without_fn()
+    wall: dict[str, list[float]] = {"with": [], "without": []}
+    cpu: dict[str, list[float]] = {"with": [], "without": []}
+    for _ in range(repeats):
+        for name, fn in (("with", with_fn), ("without", without_fn)):
+            start, start_cpu = time.perf_counter(), time.thread_time()
+            for _ in range(calls):
+                fn()
+            cpu[name].append((time.thread_time() - start_cpu) / calls)
+            wall[name].append((time.perf_counter() - start) / calls)
+    out = {f"{name}_s": float(np.median(v)) for name, v in wall.items()}
+    out.update({f"{name}_cpu_s": float(np.median(v)) for name, v in cpu.items()})
+    out["ratio"] = out["with_s"] / out["without_s"]
+    out["cpu_ratio"] = out["with_cpu_s"] / out["without_cpu_s"]
+    return out
+
+
+def covariance_overhead(*, repeats: int = 7, calls: int = 50) -> dict[str, Any]:
+    """The ``covariance_forecast_overhead`` key and its detail."""
+    load_start = os.getloadavg()
+    cases: dict[str, Any] = {}
+    for case in common.CASES:
+        times = np.linspace(0.0, common.nutation_period(case), 100)
+
+        def without(case: common.Case = case, times: np.ndarray = times) -> object:
+            return ap.propagate(case.inertia, case.omega0, case.q0, case.torque, times)
+
+        def full(case: common.Case = case, times: np.ndarray = times) -> object:
+            return ap.propagate(case.inertia, case.omega0, case.q0, case.torque, times,
+                                **UNCERTAINTY)
+
+        def measurement(case: common.Case = case, times: np.ndarray = times) -> object:
+            return ap.propagate(case.inertia, case.omega0, case.q0, case.torque, times,
+                                **MEASUREMENT_ONLY)
+
+        cases[case.name] = {"all_inputs": _median_pair(full, without, repeats, calls),
+                            "measurement_only": _median_pair(measurement, without, repeats,
+                                                             calls)}
+    worst = max(c["all_inputs"]["ratio"] for c in cases.values())
+    return {
+        "covariance_forecast_overhead": worst,
+        "covariance_forecast_overhead_detail": {
+            "definition": "propagate() with omega0_covariance, q0_covariance, "
+            "inertia_stddev (relative) and torque_stddev over the same call without "
+            "(default settings, 100 points over one nutation period), median seconds "
+            "per call, interleaved; the larger of the major- and minor-axis ratios",
+            "target": 5.0, "uncertainty": {k: np.asarray(v).tolist()
+                                           for k, v in UNCERTAINTY.items()},
+            "cases": cases, "load_average_start": list(load_start),
+            "load_average_end": list(os.getloadavg())},
+    }

@@ -1,0 +1,161 @@
+"""Forecast covariance: API contract, exact parts, and the compiled sigma-point path
+against the public one. Statistical consistency: test_uncertainty_consistency.py."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import attitude_predictor as ap
+from attitude_predictor.core import covariance as cov
+from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core import uncertainty as unc
+
+INERTIA = (100.0, 120.0, 150.0)
+W0 = np.array([0.03, -0.02, 1.0])
+Q0 = quat.normalize(np.array([0.1, -0.2, 0.3, 0.9]))
+TORQUE = np.array([0.02, -0.01, 0.05])
+TIMES = np.linspace(0.0, 40.0, 41)
+ALL = {"omega0_covariance": np.diag([1e-8, 2e-8, 4e-8]),
+       "q0_covariance": np.diag([1e-6, 4e-6, 1e-6]), "inertia_stddev": 0.02,
+       "torque_stddev": (0.03, 0.01)}
+
+
+def test_without_uncertainty_the_result_is_unchanged() -> None:
+    plain = ap.propagate(INERTIA, W0, Q0, TORQUE, TIMES)
+    assert plain.rate_covariance is None and plain.attitude_covariance is None
+    assert plain.covariance_valid is None
+    with_cov = ap.propagate(INERTIA, W0, Q0, TORQUE, TIMES, **ALL)
+    # the nominal prediction stays exactly what it is without uncertainty input
+    assert np.array_equal(with_cov.omega, plain.omega)
+    assert np.array_equal(with_cov.quaternion, plain.quaternion)
+    assert np.array_equal(with_cov.rate_error_estimate, plain.rate_error_estimate)
+
+
+def test_shapes_symmetric_positive_definite() -> None:
+    r = ap.propagate(INERTIA, W0, Q0, TORQUE, TIMES, **ALL)
+    assert r.rate_covariance is not None and r.attitude_covariance is not None
+    assert r.covariance_valid is not None and r.covariance_valid.shape == (len(TIMES),)
+    for c in (r.rate_covariance, r.attitude_covariance):
+        assert c.shape == (len(TIMES), 3, 3)
+        assert np.array_equal(c, np.swapaxes(c, 1, 2))
+        assert np.all(np.linalg.eigvalsh(c) > 0.0)
+    # at the epoch: the input covariances (plus a zero truncation floor), to rounding
+    for got, given in ((r.rate_covariance[0], ALL["omega0_covariance"]),
+                       (r.attitude_covariance[0], ALL["q0_covariance"])):
+        assert np.all(np.abs(got - given) <= 1e-12 * np.max(given))
+
+
+def test_initial_attitude_block_is_exact() -> None:
+    """q_true = q0 Exp(a) gives q_pred^-1 q_true = Exp(C(dq)^T a) at every time, for a
+    large a too; the covariance C^T P C is therefore exact."""
+    p = np.array([[2.0, 0.5, 0.0], [0.5, 1.0, -0.3], [0.0, -0.3, 3.0]]) * 1e-4
+    r = ap.propagate(INERTIA, W0, Q0, TORQUE, TIMES, q0_covariance=p)
+    a = np.array([0.3, -0.2, 0.1])
+    shifted = ap.propagate(INERTIA, W0, unc.apply_attitude(Q0, a[None])[0], TORQUE, TIMES)
+    dq = quat.multiply(quat.conjugate(Q0), r.quaternion)
+    c = quat.to_matrix(dq)
+    expected = np.einsum("nki,k->ni", c, a)
+    assert np.allclose(cov.error_rotation_vector(r.quaternion, shifted.quaternion), expected,
+                       atol=1e-9)
+    assert r.attitude_covariance is not None and r.rate_covariance is not None
+    floor = (np.asarray(r.attitude_error_estimate) ** 2 / 3.0)[:, None, None] * np.eye(3)
+    assert np.allclose(r.attitude_covariance - floor,
+                       np.einsum("nki,kl,nlj->nij", c, p, c), rtol=1e-12, atol=1e-20)
+    # the rates do not depend on the attitude: only the truncation floor
+    rate_floor = (np.asarray(r.rate_error_estimate) ** 2 / 3.0)[:, None, None] * np.eye(3)
+    assert np.allclose(r.rate_covariance, rate_floor, rtol=1e-12, atol=0)
+
+
+def test_small_rate_noise_gives_the_linear_map() -> None:
+    """For a tiny 1-sigma the sigma points give J P J^T: J by central differences at
+    another step agrees to 1e-4 relative (differences of 1e-7 rad/s steps in states of
+    1 rad/s: about 1e-9 rounding against 1e-5 deviations)."""
+    sigma = 1e-5
+    p = np.eye(3) * sigma**2
+    r = ap.propagate(INERTIA, W0, Q0, TORQUE, TIMES, omega0_covariance=p)
+    h = 3e-6
+    jac_rate = np.empty((len(TIMES), 3, 3))
+    jac_att = np.empty((len(TIMES), 3, 3))
+    for k in range(3):
+        step = np.zeros(3)
+        step[k] = h
+        plus = ap.propagate(INERTIA, W0 + step, Q0, TORQUE, TIMES)
+        minus = ap.propagate(INERTIA, W0 - step, Q0, TORQUE, TIMES)
+        jac_rate[:, :, k] = (plus.omega - minus.omega) / (2 * h)
+        jac_att[:, :, k] = (cov.error_rotation_vector(minus.quaternion, plus.quaternion)
+                            / (2 * h))
+    assert r.rate_covariance is not None and r.attitude_covariance is not None
+    floor_r = (np.asarray(r.rate_error_estimate) ** 2 / 3.0)[:, None, None] * np.eye(3)
+    floor_a = (np.asarray(r.attitude_error_estimate) ** 2 / 3.0)[:, None, None] * np.eye(3)
+    for got, jac, floor in ((r.rate_covariance, jac_rate, floor_r),
+                            (r.attitude_covariance, jac_att, floor_a)):
+        want = np.einsum("nik,kl,njl->nij", jac, p, jac)
+        scale = np.trace(want, axis1=1, axis2=2)[:, None, None]
+        assert np.all(np.abs(got - floor - want) <= 1e-4 * scale + 1e-24)
+
+
+def test_compiled_sigma_points_equal_propagate() -> None:
+    """Each sigma point through the compiled run equals propagate() for its inputs."""
+    schedule = [(0.0, TORQUE), (10.0, np.zeros(3)), (25.0, -TORQUE)]
+    model = unc.UncertaintyModel.build(**ALL)
+    values = np.array([v for _, v in ap.core.propagation.normalize_schedule(schedule)])
+    settings = dict(ap.core.propagation._DEFAULTS)
+    points = cov.sigma_points(model, np.asarray(INERTIA), W0, values)
+    # 6 rates, 6 inertia, 2 non-zero entries x (2 magnitude + 4 direction)
+    assert len(points) == 24
+    fixed = cov._sigma_set(model, np.asarray(INERTIA), values, settings)
+    bodies = np.concatenate([np.zeros(6, dtype=np.int64), fixed.body])
+    w0 = np.array([p.omega0 for p in points])
+    torques = np.array([p.torques for p in points])
+    starts = np.array([s for s, _ in ap.core.propagation.normalize_schedule(schedule)])
+    omega, quaternion = cov._run_set(fixed, bodies=bodies, omega0=w0, torques=torques,
+                                     q0=Q0, starts=starts, times=TIMES)
+    for i, point in enumerate(points):
+        body = INERTIA if point.inertia is None else point.inertia
+        ref = ap.propagate(body, point.omega0, Q0,
+                           [(s, v) for s, v in zip(starts, point.torques, strict=True)], TIMES)
+        assert np.max(np.abs(omega[i] - ref.omega)) <= 1e-12 * np.max(np.abs(ref.omega))
+        assert np.max(quat.angle_between(quaternion[i], ref.quaternion)) <= 1e-12
+
+
+def test_zero_torque_entry_has_no_sigma_points() -> None:
+    model = unc.UncertaintyModel.build(torque_stddev=(0.03, 0.01))
+    points = cov.sigma_points(model, np.asarray(INERTIA), W0,
+                              np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]]))
+    assert len(points) == 6
+    assert all(np.all(p.torques[0] == 0.0) for p in points)
+
+
+def test_tensor_inertia_and_numerical_method() -> None:
+    tensor = [[110.0, 4.0, -2.0], [4.0, 95.0, 3.0], [-2.0, 3.0, 140.0]]
+    fast = ap.propagate(tensor, (0.02, 0.0, 0.7), Q0, TORQUE, TIMES[:11], **ALL)
+    slow = ap.propagate(tensor, (0.02, 0.0, 0.7), Q0, TORQUE, TIMES[:11], method="numerical",
+                        **ALL)
+    assert fast.attitude_covariance is not None and slow.attitude_covariance is not None
+    # the same map two ways: covariances agree to the perturbation solution's accuracy
+    # relative to the spread (eps ~ 0.1 over 10 s: a few percent in sigma)
+    for a, b in ((fast.rate_covariance, slow.rate_covariance),
+                 (fast.attitude_covariance, slow.attitude_covariance)):
+        assert a is not None and b is not None
+        sa = np.sqrt(np.trace(a, axis1=1, axis2=2))
+        sb = np.sqrt(np.trace(b, axis1=1, axis2=2))
+        assert np.all(np.abs(sa / sb - 1.0) < 0.05)
+
+
+@pytest.mark.parametrize(("kwargs", "name"), [
+    ({"omega0_covariance": np.eye(2)}, "omega0_covariance"),
+    ({"q0_covariance": -np.eye(3)}, "q0_covariance"),
+    ({"q0_covariance": [[1.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]},
+     "q0_covariance"),
+    ({"inertia_stddev": (1.0, 2.0)}, "inertia_stddev"),
+    ({"inertia_stddev": -0.1}, "inertia_stddev"),
+    ({"torque_stddev": (0.1,)}, "torque_stddev"),
+    ({"torque_stddev": (0.1, math.nan)}, "torque_stddev"),
+])
+def test_bad_uncertainty_input_names_the_argument(kwargs: dict[str, object],
+                                                  name: str) -> None:
+    with pytest.raises(ValueError, match=name):
+        ap.propagate(INERTIA, W0, Q0, TORQUE, TIMES, **kwargs)  # type: ignore[arg-type]
