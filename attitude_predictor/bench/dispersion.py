@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from attitude_predictor.core import reference
 from attitude_predictor.core.scenario import load_scenario
-from attitude_predictor.core.series.perturbation import compile_solution
+from attitude_predictor.core.series.perturbation import clear_solution_cache
 from attitude_predictor.dispersion.chunk import ChunkTask, propagate_inputs
 from attitude_predictor.dispersion.outcomes import OUTCOMES, compute_outcomes
 from attitude_predictor.dispersion.run import plan
@@ -156,7 +156,7 @@ def dispersion_bench(*, samples: int = 400, cluster_samples: int = 800, repeats:
     truth = _dop853(task, inputs, 1e-13)
 
     def perturbation() -> dict[str, FloatArray]:
-        compile_solution.cache_clear()  # every sample is a new body: a cold compile each
+        clear_solution_cache()  # every sample is a new body
         result = propagate_inputs(task, inputs)
         return _outcomes(task, inputs, result.omega, result.quaternion)
 
