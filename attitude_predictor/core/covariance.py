@@ -24,16 +24,21 @@ Method (README "Forecast uncertainty"):
   of a quadratic one exactly as a Gaussian input gives it (the fourth moment of a
   normal variable is 3 sigma^4).
 * **Truncation floor.** The forecast's truncation-error estimate ``e`` (rates, attitude)
-  is the size of an error vector of unknown direction: it enters as ``(e^2 / 3) I``, the
-  covariance of a vector of length ``e`` spread evenly over the directions.
+  bounds a deterministic error of unknown direction: it enters as ``e^2 I``, which
+  covers ``b b^T`` for any such error ``b`` with ``|b| <= e``.
+* **Bias across inputs.** The second moment about the nominal of a Gaussian input
+  through a map with a diagonal Hessian is ``sum_k M_k + b b^T - sum_k b_k b_k^T``
+  (``M_k`` the pair's moment, ``b_k = (d+ + d-) / 6`` its bias, ``b`` their sum): the
+  cross products of the biases of different inputs are added.
 
-``covariance_valid`` flags the points where the second-order picture breaks: the
-quadratic part of a sigma pair, ``(d+ + d-) / 2``, larger than
-:data:`NONLINEARITY_LIMIT` times its linear part ``(d+ - d-) / 2`` (then the spread is
-no longer Gaussian and the covariance no longer describes it), or an attitude 1-sigma
-above :data:`MAX_ATTITUDE_SIGMA` (the rotation vector is no longer a small-angle
-description), or a forecast with ``eps`` above :data:`MAX_EPS` (outside the validated
-domain). The covariance is still reported there.
+``covariance_valid`` flags the points where the second-order picture breaks (the
+covariance is still reported there): the quadratic part of a sigma pair,
+``(d+ + d-) / 2``, larger than :data:`NONLINEARITY_LIMIT` times its linear part
+``(d+ - d-) / 2``; a nutation-phase 1-sigma (``K`` times the spin angle, from the pairs)
+above :data:`MAX_PHASE_SIGMA` (the periodic response is no longer near-linear, mixed
+terms the pairs do not see grow); an attitude 1-sigma above :data:`MAX_ATTITUDE_SIGMA`
+(the rotation vector is no longer a small-angle description); a forecast with ``eps``
+above :data:`MAX_EPS`. Limits measured: README "Forecast uncertainty".
 """
 
 from __future__ import annotations
@@ -59,6 +64,7 @@ if TYPE_CHECKING:
 __all__ = [
     "MAX_ATTITUDE_SIGMA",
     "MAX_EPS",
+    "MAX_PHASE_SIGMA",
     "NONLINEARITY_LIMIT",
     "SIGMA_SCALE",
     "ForecastCovariance",
@@ -78,6 +84,8 @@ MAX_ATTITUDE_SIGMA = 0.5  # rad: beyond this the rotation vector is no small err
 # covariance measured 25 % over-confident at one nutation period (test_uncertainty_consistency)
 MAX_EPS = 0.12
 _LOG_ROWS = 64
+# nutation phase 1-sigma (rad) above which the periodic response is no longer near-linear
+MAX_PHASE_SIGMA = 0.3
 
 
 @dataclass(frozen=True)
@@ -191,8 +199,11 @@ def forecast_covariance(
         rate_offsets = np.concatenate([offsets, np.zeros((len(fixed.body), 3))])
         torques = np.concatenate([np.broadcast_to(values, (len(offsets), *values.shape)),
                                   fixed.torques])
-        omega, quaternion = _run_set(fixed, bodies=bodies, omega0=w0 + rate_offsets,
-                                     torques=torques, q0=start_q, starts=starts, times=times)
+        omega, quaternion, phase = _run_set(
+            fixed, bodies=bodies, omega0=w0 + rate_offsets, torques=torques, q0=start_q,
+            starts=starts, times=times)
+        # nutation phase 1-sigma: linear part of each pair, (phi+ - phi-) / 2 = sqrt(3) J v
+        spread = np.sqrt(np.sum((0.5 * (phase[0::2] - phase[1::2]))**2, axis=0) / 3.0)
         _moments(omega, quaternion, nominal_omega, nominal_quaternion,
                  1.0 / (2.0 * SIGMA_SCALE**2), covariances, linear, quadratic)
     zero = np.zeros(n)
@@ -204,6 +215,8 @@ def forecast_covariance(
     rate_cov, att_cov = covariances[0], covariances[1]
     # a quadratic part under the numbers' floor (1e-12 of the state) is rounding
     valid = np.all(quadratic <= NONLINEARITY_LIMIT * linear + 1e-12, axis=0)
+    if count:
+        valid &= spread <= MAX_PHASE_SIGMA  # False for NaN
     # the largest eigenvalue is at most the trace
     valid &= np.trace(att_cov, axis1=1, axis2=2) <= MAX_ATTITUDE_SIGMA**2
     return ForecastCovariance(rate_covariance=rate_cov, attitude_covariance=att_cov,
@@ -373,8 +386,9 @@ def _frame_data(sigma: _SigmaSet, bodies: NDArray[np.int64], keys: NDArray[np.in
 
 def _run_set(sigma: _SigmaSet, *, bodies: NDArray[np.int64], omega0: FloatArray,
              torques: FloatArray, q0: FloatArray, starts: FloatArray, times: FloatArray
-             ) -> tuple[FloatArray, FloatArray]:
-    """Rates ``(S, N, 3)`` and quaternions ``(S, N, 4)`` of the sigma points (body
+             ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Rates ``(S, N, 3)``, quaternions ``(S, N, 4)`` and nutation phases ``(S, N)``
+    (``K`` times the spin angle, rad; NaN where ``K`` is not real) of the sigma points (body
     index, initial rates ``(S, 3)``, torques ``(S, P, 3)``), each what :func:`propagate`
     gives for it: the points of the perturbation solution run in one compiled call
     (:func:`_run_points`); a point outside validity, or of a frame the solution does not
@@ -383,6 +397,7 @@ def _run_set(sigma: _SigmaSet, *, bodies: NDArray[np.int64], omega0: FloatArray,
 
     count, n = len(bodies), len(times)
     omega, quaternion = np.empty((count, n, 3)), np.empty((count, n, 4))
+    phase = np.empty((count, n))
     if sigma.bodies[0].method != "perturbation":
         alone = list(range(count))
     else:
@@ -414,14 +429,18 @@ def _run_set(sigma: _SigmaSet, *, bodies: NDArray[np.int64], omega0: FloatArray,
             _run_points(times, starts, torques, omega0, q0,
                         math.nan if interval is None else interval, sigma.bodies[0].eps_max,
                         prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES, ints, floats, values,
-                        matrices, to_paper, packed, together, omega, quaternion, ok)
+                        matrices, to_paper, packed, together, omega, quaternion, phase, ok)
             alone = np.flatnonzero(~ok).tolist()
     for i in alone:
         torque: Any = (torques[i][0] if len(starts) == 1 else
                        [(float(s), v) for s, v in zip(starts, torques[i], strict=True)])
-        result = sigma.bodies[bodies[i]].propagate(omega0[i], q0, torque, times)
+        propagator = sigma.bodies[bodies[i]]
+        result = propagator.propagate(omega0[i], q0, torque, times)
         omega[i], quaternion[i] = result.omega, result.quaternion
-    return omega, quaternion
+        ix, iy, iz = (float(m) for m in propagator.frame_for(omega0[i]).moments)
+        square = (iz - ix) * (iz - iy) / (ix * iy)
+        phase[i] = math.sqrt(square) * result.spin_angle if square > 0.0 else math.nan
+    return omega, quaternion, phase
 
 
 @numba.njit(cache=True, nogil=True)
@@ -429,7 +448,8 @@ def _run_points(t: FloatArray, starts: FloatArray, torques: FloatArray, omega0: 
                 q0: FloatArray, interval: float, eps_max: float, min_k: float,
                 eps_samples: int, ints: Any, floats: Any, values: Any, matrices: Any,
                 to_paper: Any, packed: Any, run: Any, omega: FloatArray,
-                quaternion: FloatArray, ok: Any) -> None:  # pragma: no cover (compiled)
+                quaternion: FloatArray, phase: FloatArray,
+                ok: Any) -> None:  # pragma: no cover (compiled)
     """Every sigma point ``s`` with ``run[s]``, one after the other (a forecast's few
     points are cheaper on one core than starting parallel threads): into its paper
     frame (``matrices``, ``to_paper``), the chain (:func:`chain.run` per torque piece, no
@@ -482,6 +502,8 @@ def _run_points(t: FloatArray, starts: FloatArray, torques: FloatArray, omega0: 
         if good:
             ok[s] = kernels.body_frame(paper, t, first, zero, packed[s], omega[s],
                                        quaternion[s], acceleration)
+            for i in range(n):
+                phase[s, i] = f[0] * paper[i, 7]  # K (floats[0]) times the spin angle
 
 
 @numba.njit(cache=True, nogil=True)
@@ -493,7 +515,9 @@ def _moments(omega: FloatArray, quaternion: FloatArray, nominal_omega: FloatArra
     per pair the norms of the linear ``(d+ - d-) / 2`` and quadratic ``(d+ + d-) / 2``
     parts, the largest over the pairs ``(2, N)``."""
     d = np.empty((2, 2, 3))
+    bias = np.empty((2, 3))
     for i in range(omega.shape[1]):
+        bias[:] = 0.0
         px, py, pz, pw = (-nominal_quaternion[i, 0], -nominal_quaternion[i, 1],
                           -nominal_quaternion[i, 2], nominal_quaternion[i, 3])
         for pair in range(omega.shape[0] // 2):
@@ -515,10 +539,19 @@ def _moments(omega: FloatArray, quaternion: FloatArray, nominal_omega: FloatArra
                     lin += (0.5 * (d[k, 0, j] - d[k, 1, j]))**2
                     quad += (0.5 * (d[k, 0, j] + d[k, 1, j]))**2
                     for l in range(3):
+                        # the pair's second moment, less its own bias term (added back
+                        # with the others' below)
+                        b_j = weight * (d[k, 0, j] + d[k, 1, j])
+                        b_l = weight * (d[k, 0, l] + d[k, 1, l])
                         covariances[k, i, j, l] += weight * (d[k, 0, j] * d[k, 0, l]
-                                                             + d[k, 1, j] * d[k, 1, l])
+                                                             + d[k, 1, j] * d[k, 1, l]) - b_j * b_l
+                    bias[k, j] += weight * (d[k, 0, j] + d[k, 1, j])
                 linear[k, i] = max(linear[k, i], math.sqrt(lin))
                 quadratic[k, i] = max(quadratic[k, i], math.sqrt(quad))
+        for k in range(2):  # the mean's square, all pairs' bias terms together
+            for j in range(3):
+                for l in range(3):
+                    covariances[k, i, j, l] += bias[k, j] * bias[k, l]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -527,7 +560,7 @@ def _finish(q0: FloatArray, nominal_quaternion: FloatArray, q0_covariance: Float
             covariances: FloatArray) -> None:  # pragma: no cover (compiled)
     """Adds to ``covariances`` ``(2, N, 3, 3)`` the initial attitude's part
     ``C(dq)^T P_q0 C(dq)``, ``dq = q0^-1 (x) q(t)`` (module docstring), and the
-    truncation floors ``(e^2 / 3) I``; symmetrises."""
+    truncation floors ``e^2 I``; symmetrises."""
     c = np.empty((3, 3))
     for i in range(nominal_quaternion.shape[0]):
         x, y, z, w = quat.product(-q0[0], -q0[1], -q0[2], q0[3], nominal_quaternion[i, 0],
@@ -547,8 +580,8 @@ def _finish(q0: FloatArray, nominal_quaternion: FloatArray, q0_covariance: Float
                         total += c[a, j] * q0_covariance[a, b] * c[b, k]
                 covariances[1, i, j, k] += total
         for j in range(3):
-            covariances[0, i, j, j] += rate_estimate[i] ** 2 / 3.0
-            covariances[1, i, j, j] += attitude_estimate[i] ** 2 / 3.0
+            covariances[0, i, j, j] += rate_estimate[i] ** 2
+            covariances[1, i, j, j] += attitude_estimate[i] ** 2
         for kind in range(2):
             for j in range(3):
                 for k in range(j + 1, 3):

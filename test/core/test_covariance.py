@@ -61,11 +61,11 @@ def test_initial_attitude_block_is_exact() -> None:
     assert np.allclose(cov.error_rotation_vector(r.quaternion, shifted.quaternion), expected,
                        atol=1e-9)
     assert r.attitude_covariance is not None and r.rate_covariance is not None
-    floor = (np.asarray(r.attitude_error_estimate) ** 2 / 3.0)[:, None, None] * np.eye(3)
+    floor = (np.asarray(r.attitude_error_estimate) ** 2)[:, None, None] * np.eye(3)
     assert np.allclose(r.attitude_covariance - floor,
                        np.einsum("nki,kl,nlj->nij", c, p, c), rtol=1e-12, atol=1e-20)
     # the rates do not depend on the attitude: only the truncation floor
-    rate_floor = (np.asarray(r.rate_error_estimate) ** 2 / 3.0)[:, None, None] * np.eye(3)
+    rate_floor = (np.asarray(r.rate_error_estimate) ** 2)[:, None, None] * np.eye(3)
     assert np.allclose(r.rate_covariance, rate_floor, rtol=1e-12, atol=0)
 
 
@@ -88,8 +88,8 @@ def test_small_rate_noise_gives_the_linear_map() -> None:
         jac_att[:, :, k] = (cov.error_rotation_vector(minus.quaternion, plus.quaternion)
                             / (2 * h))
     assert r.rate_covariance is not None and r.attitude_covariance is not None
-    floor_r = (np.asarray(r.rate_error_estimate) ** 2 / 3.0)[:, None, None] * np.eye(3)
-    floor_a = (np.asarray(r.attitude_error_estimate) ** 2 / 3.0)[:, None, None] * np.eye(3)
+    floor_r = (np.asarray(r.rate_error_estimate) ** 2)[:, None, None] * np.eye(3)
+    floor_a = (np.asarray(r.attitude_error_estimate) ** 2)[:, None, None] * np.eye(3)
     for got, jac, floor in ((r.rate_covariance, jac_rate, floor_r),
                             (r.attitude_covariance, jac_att, floor_a)):
         want = np.einsum("nik,kl,njl->nij", jac, p, jac)
@@ -111,7 +111,7 @@ def test_compiled_sigma_points_equal_propagate() -> None:
     w0 = np.array([p.omega0 for p in points])
     torques = np.array([p.torques for p in points])
     starts = np.array([s for s, _ in ap.core.propagation.normalize_schedule(schedule)])
-    omega, quaternion = cov._run_set(fixed, bodies=bodies, omega0=w0, torques=torques,
+    omega, quaternion, _ = cov._run_set(fixed, bodies=bodies, omega0=w0, torques=torques,
                                      q0=Q0, starts=starts, times=TIMES)
     for i, point in enumerate(points):
         body = INERTIA if point.inertia is None else point.inertia
