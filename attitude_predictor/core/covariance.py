@@ -36,7 +36,8 @@ covariance is still reported there): the quadratic part of a sigma pair,
 ``(d+ + d-) / 2``, larger than :data:`NONLINEARITY_LIMIT` times its linear part
 ``(d+ - d-) / 2``; a nutation-phase 1-sigma (``K`` times the spin angle, from the pairs)
 above :data:`MAX_PHASE_SIGMA` (the periodic response is no longer near-linear, mixed
-terms the pairs do not see grow); an attitude 1-sigma above :data:`MAX_ATTITUDE_SIGMA`
+terms the pairs do not see grow) or, relative to the phase, above
+:data:`MAX_RELATIVE_PHASE_SIGMA` (``K`` so uncertain that the spin-axis type may change); an attitude 1-sigma above :data:`MAX_ATTITUDE_SIGMA`
 (the rotation vector is no longer a small-angle description); a forecast with ``eps``
 above :data:`MAX_EPS`. Limits measured: README "Forecast uncertainty".
 """
@@ -65,6 +66,7 @@ __all__ = [
     "MAX_ATTITUDE_SIGMA",
     "MAX_EPS",
     "MAX_PHASE_SIGMA",
+    "MAX_RELATIVE_PHASE_SIGMA",
     "NONLINEARITY_LIMIT",
     "SIGMA_SCALE",
     "ForecastCovariance",
@@ -86,6 +88,9 @@ MAX_EPS = 0.12
 _LOG_ROWS = 64
 # nutation phase 1-sigma (rad) above which the periodic response is no longer near-linear
 MAX_PHASE_SIGMA = 0.3
+# relative 1-sigma of the nutation phase (that of K, eq. 3) above which the inertia's
+# uncertainty may change the spin-axis type (K^2 within 4 sigma of zero)
+MAX_RELATIVE_PHASE_SIGMA = 0.125
 
 
 @dataclass(frozen=True)
@@ -204,6 +209,9 @@ def forecast_covariance(
             starts=starts, times=times)
         # nutation phase 1-sigma: linear part of each pair, (phi+ - phi-) / 2 = sqrt(3) J v
         spread = np.sqrt(np.sum((0.5 * (phase[0::2] - phase[1::2]))**2, axis=0) / 3.0)
+        centre = np.abs(np.mean(0.5 * (phase[0::2] + phase[1::2]), axis=0))
+        # relative spread ~ that of K: 1/8 puts K^2 4 sigma from 0 (the spin-axis type)
+        relative = np.where(centre > 0.0, spread / np.where(centre > 0.0, centre, 1.0), 0.0)
         _moments(omega, quaternion, nominal_omega, nominal_quaternion,
                  1.0 / (2.0 * SIGMA_SCALE**2), covariances, linear, quadratic)
     zero = np.zeros(n)
@@ -217,6 +225,7 @@ def forecast_covariance(
     valid = np.all(quadratic <= NONLINEARITY_LIMIT * linear + 1e-12, axis=0)
     if count:
         valid &= spread <= MAX_PHASE_SIGMA  # False for NaN
+        valid &= relative <= MAX_RELATIVE_PHASE_SIGMA
     # the largest eigenvalue is at most the trace
     valid &= np.trace(att_cov, axis1=1, axis2=2) <= MAX_ATTITUDE_SIGMA**2
     return ForecastCovariance(rate_covariance=rate_cov, attitude_covariance=att_cov,

@@ -193,7 +193,9 @@ def scores(case: Case, runs: int, seed: int) -> dict[str, np.ndarray]:
                      result.attitude_covariance)
     assert result.rate_error_estimate is not None
     assert result.attitude_error_estimate is not None
-    share = {f"{kind}_floor_share": 3.0 * estimate**2 / np.trace(c, axis1=1, axis2=2)
+    # the floor's mean share over the covariance's principal directions
+    share = {f"{kind}_floor_share": estimate**2 * np.trace(np.linalg.inv(c), axis1=1,
+                                                           axis2=2) / 3.0
              for kind, estimate, c in (
                  ("rate", result.rate_error_estimate, result.rate_covariance),
                  ("attitude", result.attitude_error_estimate, result.attitude_covariance))}
@@ -231,7 +233,7 @@ def test_truth_matches_the_dop853_reference() -> None:
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
 def test_nees_inside_chi_square_interval(case: Case) -> None:
     """Two-sided where the covariance is the inputs' (the truncation floor under 10 % of
-    its trace); where the floor dominates (a bound, up to 3x the true error, README) or
+    it, on average over its principal directions); where the floor dominates (a bound, up to 3x the true error, README) or
     the forecast flags its covariance, it must still not be over-confident."""
     s = scores(case, RUNS, seed=11)
     assert np.all(s["valid"][s["times"] <= 10.0]), (
@@ -263,3 +265,60 @@ def test_large_eps_is_flagged() -> None:
     result = _prediction(LARGE_EPS, _horizons(LARGE_EPS))
     assert result.eps > cov.MAX_EPS
     assert result.covariance_valid is not None and not np.any(result.covariance_valid)
+
+
+def random_cases(seed: int) -> list[Case]:
+    """Bodies spinning about the major and the minor axis (moment ratios 1.1-1.5 and
+    1.1-1.4, triangle inequality), eps 0.02, 0.06 and 0.1, relative inertia 1-sigma
+    0.5 %, 2 % and 5 %, spin 0.3-2 rad/s of either sign, torque ~N(0, 0.02 N m) per
+    axis, gyro 1e-4 or 1e-3 rad/s and attitude 1e-3 or 1e-2 rad, torque 3 % and 1 deg."""
+    rng = np.random.default_rng(seed)
+    cases = []
+    for axis in ("major", "minor"):
+        for eps in (0.02, 0.06, 0.1):
+            for relative in (0.005, 0.02, 0.05):
+                while True:
+                    a = rng.uniform(60, 150)
+                    b = a * rng.uniform(1.1, 1.5)
+                    c = b * rng.uniform(1.1, 1.4)
+                    if c < a + b:
+                        break
+                spin = rng.choice([-1.0, 1.0]) * rng.uniform(0.3, 2.0)
+                angle = rng.uniform(0, 2 * np.pi)
+                omega = (abs(spin) * eps * np.cos(angle), abs(spin) * eps * np.sin(angle),
+                         spin)
+                cases.append(Case(
+                    f"{axis} eps {eps} inertia {relative}", (a, b, c) if axis == "major"
+                    else (c, b, a), omega, tuple(rng.normal(0.0, 0.02, 3)),
+                    rate_sigma=float(rng.choice([1e-4, 1e-3])),
+                    attitude_sigma=float(rng.choice([1e-3, 1e-2])),
+                    inertia_stddev=relative, torque_stddev=(0.03, 0.0175)))
+    return cases
+
+
+@pytest.mark.slow
+def test_random_cases_never_over_confident_where_valid() -> None:
+    """18 random cases x 4 horizons x rates/attitude, 1000 runs each: at every point the
+    forecast marks valid, the mean NEES is under the Bonferroni-widened upper bound;
+    where the inputs' covariance dominates (floor share < 10 %, mean over directions) inside the two-sided
+    interval. Prints the table (README "Forecast uncertainty")."""
+    runs = 1000
+    cases = random_cases(2024)
+    tests = len(cases) * 4 * 2
+    low, high = _mean_interval(runs, tests)
+    failures = []
+    for case in cases:
+        s = scores(case, runs, seed=7)
+        for m, t in enumerate(s["times"]):
+            row = [f"{case.name:28s} t={t:6.1f} valid={int(s['valid'][m])}"]
+            for kind in ("rate", "attitude"):
+                mean = float(np.mean(s[kind][:, m]))
+                share = float(s[f"{kind}_floor_share"][m])
+                row.append(f"{kind} {mean:9.2f} (floor {share:.2f})")
+                if not s["valid"][m]:
+                    continue
+                if mean > high or (share < 0.1 and mean < low):
+                    failures.append((case.name, t, kind, mean, share))
+            print(" ".join(row))
+    print(f"interval [{low:.3f}, {high:.3f}] for {runs} runs, {tests} tests")
+    assert not failures, failures
