@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 from numpy.typing import ArrayLike
 
 from attitude_predictor.core.batch import BatchResult
@@ -21,5 +22,9 @@ __all__ = ["BatchResult", "propagate_batch"]
 def propagate_batch(inertia: ArrayLike, omega0: ArrayLike, q0: ArrayLike,
                     torque: ArrayLike | Sequence[tuple[float, ArrayLike]], times: ArrayLike,
                     **settings: Any) -> BatchResult:
-    """:func:`attitude_predictor.propagate_batch`."""
-    return _propagate_batch(inertia, omega0, q0, torque, times, **settings)
+    """:func:`attitude_predictor.propagate_batch`, one body per sample (moments are passed
+    as diagonal tensors: ``(3, 3)`` would be one tensor shared by three samples)."""
+    bodies = np.asarray(inertia, dtype=np.float64)
+    if bodies.ndim == 2:
+        bodies = bodies[:, :, None] * np.eye(3)[None]
+    return _propagate_batch(bodies, omega0, q0, torque, times, **settings)

@@ -40,7 +40,8 @@ def _symbols(st: dict[str, complex], sign: int) -> list[complex]:
 
 
 def _paper_rates(st: dict[str, complex], kappa: float, tau: np.ndarray) -> dict[str, np.ndarray]:
-    """Eqs. (17), (20), (22)-(27) as printed, constants as corrected in docs/derivation.md (epsilon = 1)."""
+    """Eqs. (17), (20), (22)-(27) as printed, constants as corrected (docs/derivation.md),
+    epsilon = 1."""
     x0, y0, xi, eta, zeta = (float(np.real(st[k])) for k in ("X0", "Y0", "xi", "eta", "zeta"))
     c = complex(xi, eta)
     u_init = complex(x0, y0)
