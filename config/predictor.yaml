@@ -127,6 +127,18 @@ attitude_predictor:
     # weighted: orientation noise stddev used when orientation_covariance is all zero, rad,
     # > 0. [rad] Must be a number >= 0 rad; runtime.
     attitude_measurement_stddev: 0.01
+    # Forecast uncertainty: inertia 1-sigma, one relative number (each principal moment
+    # independently) or 3 kg m^2 (one per principal moment); 0 = exact. Non-zero uncertainty
+    # inputs give the forecast a covariance. [1 or kg m^2] Must be a list of 1 or 3 finite
+    # numbers; runtime.
+    inertia_stddev: [0.0]
+    # Forecast uncertainty: relative 1-sigma of each commanded torque's magnitude (scaled by
+    # 1 + e), >= 0. [1] Must be a number >= 0 1; runtime.
+    torque_magnitude_stddev: 0.0
+    # Forecast uncertainty: 1-sigma of each of the two components perpendicular to a
+    # commanded torque of the small rotation that turns it, rad, >= 0. [rad] Must be a
+    # number >= 0 rad; runtime.
+    torque_direction_stddev: 0.0
     # Automatic order choice: largest estimated attitude error of a forecast, rad; 0 = off
     # (use rate_order, attitude_order, rectify_interval). [rad (0 = off)] Must be a number
     # >= 0 rad (0 = off); runtime.

@@ -24,11 +24,13 @@ absolute values and would read -1 as known to 1 m); large, so that any filter fu
 gives it no weight against a real position source (the square of 1000 km outweighs
 any orbit-determination error by orders of magnitude, and 1e12 is still far from the
 float64 range so products with it stay finite). The
-orientation diagonal (``pose.covariance[21, 28, 35]``) is the square of the forecast's
-attitude truncation-error estimate at the stamp (rad^2) and the angular-rate diagonal
-(``twist.covariance[21, 28, 35]``) the square of its rate estimate (rad^2/s^2): how far
-the series solution may be from the exact one, the same on each axis (measurement
-noise not included); 0 at the rectification itself and on numerical segments.
+orientation block (``pose.covariance`` rows/columns 3-5) is the forecast covariance of
+the attitude at the stamp (rad^2, :mod:`attitude_predictor.core.covariance`: measurement
+noise, inertia and torque uncertainty, the truncation-error estimate as a floor), about
+the header frame's axes; the angular-rate block (``twist.covariance`` rows/columns 3-5)
+that of the rates (rad^2/s^2), body frame. Where no covariance could be computed, their
+diagonals are the squares of the truncation-error estimates (0 at the rectification
+itself and on numerical segments).
 ``header.frame_id`` is the inertial frame, ``child_frame_id`` the body
 frame, ``twist`` is in the body frame (as nav_msgs/Odometry defines it).
 """
@@ -39,6 +41,7 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
+import numpy as np
 from builtin_interfaces.msg import Duration, Time  # type: ignore[import-untyped, unused-ignore]
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # type: ignore[import-untyped, unused-ignore]
 from geometry_msgs.msg import Quaternion, QuaternionStamped, Transform, Twist, Vector3  # type: ignore[import-untyped, unused-ignore]
@@ -50,6 +53,7 @@ from trajectory_msgs.msg import (  # type: ignore[import-untyped, unused-ignore]
     MultiDOFJointTrajectoryPoint,
 )
 
+from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.online import (
     REASONS,
     RESET_REASONS,
@@ -282,6 +286,15 @@ def odometry_msg(state: State, *, inertial_frame_id: str, body_frame_id: str) ->
     for i in (21, 28, 35):  # rotation about x, y, z diagonal entries
         pose_cov[i] = attitude_var
         twist_cov[i] = rate_var
+    if state.attitude_covariance is not None and state.rate_covariance is not None:
+        # the forecast covariance: attitude about the header frame's axes (dtheta_I =
+        # C dtheta_body), rates in the body frame (the twist's, child_frame_id)
+        c = quat.to_matrix(state.quaternion)
+        blocks = ((pose_cov, c @ state.attitude_covariance @ c.T),
+                  (twist_cov, state.rate_covariance))
+        for cov, block in blocks:
+            for r, row in enumerate(block.tolist()):
+                cov[6 * (3 + r) + 3:6 * (3 + r) + 6] = row
     msg.pose.covariance = pose_cov
     msg.twist.covariance = twist_cov
     return msg
@@ -326,7 +339,10 @@ def prediction_status(predictor: OnlinePredictor, forecast: Forecast | None, *,
     ``rate_error_estimate_rad_s`` (the largest truncation-error estimate over the last
     forecast), ``order_used`` ("rate_order,attitude_order") and
     ``rectify_interval_used`` (s) it was computed with (the automatic choice when
-    tolerances are set), ``rectification`` (reset or weighted).
+    tolerances are set), ``rectification`` (reset or weighted),
+    ``attitude_sigma_at_horizon_rad`` and ``rate_sigma_at_horizon_rad_s`` (the largest
+    predicted 1-sigma at the forecast horizon, from the forecast covariance) and
+    ``covariance_valid_at_horizon``.
 
     Level: ERROR when the last measurement is older than ``stale_error_after``; WARN when
     older than ``stale_warn_after``, before the first measurement, while the attitude
@@ -390,8 +406,22 @@ def prediction_status(predictor: OnlinePredictor, forecast: Forecast | None, *,
          if forecast else "none"),
         ("rectify_interval_used", _number(forecast.rectify_interval) if forecast else "none"),
         ("rectification", cfg.rectification),
+        ("attitude_sigma_at_horizon_rad", _sigma(forecast.attitude_covariance)
+         if forecast else "none"),
+        ("rate_sigma_at_horizon_rad_s", _sigma(forecast.rate_covariance)
+         if forecast else "none"),
+        ("covariance_valid_at_horizon", str(bool(forecast.covariance_valid[-1])).lower()
+         if forecast is not None and forecast.covariance_valid is not None else "none"),
     ])
     return _status(PREDICTION_STATUS, level, message, hardware_id, values)
+
+
+def _sigma(covariance: Any) -> str:
+    """The largest 1-sigma (square root of the largest eigenvalue) of a forecast's
+    covariance at its last point ("none" without a covariance)."""
+    if covariance is None or len(covariance) == 0:
+        return "none"
+    return _number(math.sqrt(max(0.0, float(np.max(np.linalg.eigvalsh(covariance[-1]))))))
 
 
 def _estimate(values: Any) -> str:

@@ -257,7 +257,7 @@ _PREDICTOR_CHOICES = {"spin_axis": ("auto", "x", "y", "z"),
                       "method": ("perturbation", "numerical"),
                       "rectification": ("reset", "weighted")}
 # (inertia: the configuration states its own rule, "3 principal moments or ...")
-_PREDICTOR_SIZES = {"initial_attitude": (4,), "imu_to_body": (4,)}
+_PREDICTOR_SIZES = {"initial_attitude": (4,), "imu_to_body": (4,), "inertia_stddev": (1, 3)}
 # Node-level limits beyond the configuration's own rules: a timer period must fit the
 # middleware's int64 nanoseconds and stay a useful output rate.
 _PREDICTOR_NODE_LIMITS: dict[str, dict[str, Any]] = {

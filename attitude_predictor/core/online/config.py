@@ -238,6 +238,17 @@ class PredictorConfig:
     attitude_measurement_stddev: float = field(default=1.0e-2, metadata=_float(
         "weighted: orientation noise stddev used when orientation_covariance is "
         "all zero, rad, > 0.", unit="rad", above=True))
+    inertia_stddev: tuple[float, ...] = field(default=(0.0,), metadata=_meta(
+        "float_array", "Forecast uncertainty: inertia 1-sigma, one relative number (each "
+        "principal moment independently) or 3 kg m^2 (one per principal moment); "
+        "0 = exact. Non-zero uncertainty inputs give the forecast a covariance.",
+        unit="1 or kg m^2", length=(1, 3)))
+    torque_magnitude_stddev: float = field(default=0.0, metadata=_float(
+        "Forecast uncertainty: relative 1-sigma of each commanded torque's magnitude "
+        "(scaled by 1 + e), >= 0.", unit="1"))
+    torque_direction_stddev: float = field(default=0.0, metadata=_float(
+        "Forecast uncertainty: 1-sigma of each of the two components perpendicular to a "
+        "commanded torque of the small rotation that turns it, rad, >= 0.", unit="rad"))
     attitude_tolerance_rad: float = field(default=0.0, metadata=_float(
         "Automatic order choice: largest estimated attitude error of a forecast, "
         "rad; 0 = off (use rate_order, attitude_order, rectify_interval).",
@@ -296,6 +307,17 @@ class PredictorConfig:
         """The fields whose change invalidates the predictor's state."""
         return tuple(getattr(self, f.name) for f in dataclasses.fields(self)
                      if f.metadata["physics"])
+
+    def uncertainty(self) -> dict[str, Any]:
+        """The inertia and torque arguments of ``propagate()`` these parameters give
+        (empty: none): ``inertia_stddev`` (None when all zero), ``torque_stddev``."""
+        out: dict[str, Any] = {}
+        if any(self.inertia_stddev):
+            out["inertia_stddev"] = (self.inertia_stddev[0] if len(self.inertia_stddev) == 1
+                                     else self.inertia_stddev)
+        if self.torque_magnitude_stddev or self.torque_direction_stddev:
+            out["torque_stddev"] = (self.torque_magnitude_stddev, self.torque_direction_stddev)
+        return out
 
     def make_propagator(self, method: Method | None = None) -> Propagator:
         """The :class:`Propagator` for these settings (``method`` overrides)."""
@@ -379,6 +401,11 @@ def _check_array(name: str, meta: Mapping[str, Any], value: Any) -> tuple[float,
         raise ConfigError(f"{name}: must be finite numbers, got {list(numbers)}")
     if meta["length"] == (4,):
         return _unit_quaternion(name, numbers)
+    if meta["length"] and len(numbers) not in meta["length"]:
+        raise ConfigError(f"{name}: must be {' or '.join(map(str, meta['length']))} numbers, "
+                          f"got {len(numbers)}")
+    if name == "inertia_stddev" and min(numbers) < 0.0:
+        raise ConfigError(f"{name}: must be numbers >= 0, got {list(numbers)}")
     return numbers
 
 

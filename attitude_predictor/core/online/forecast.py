@@ -51,6 +51,9 @@ class State:
     attitude_error_estimate: float = 0.0
     stamp_ns: int = 0
     attitude_known: bool = True
+    # forecast uncertainty at the stamp, body frame (as Forecast's); None: not computed
+    rate_covariance: FloatArray | None = None
+    attitude_covariance: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -95,6 +98,12 @@ class Forecast:
     rectify_interval: float = 0.0
     epoch_ns: int = 0
     attitude_known: bool = True
+    # forecast uncertainty (attitude_predictor.core.covariance), (N, 3, 3) each, body
+    # frame: rates rad^2/s^2, attitude rad^2 of dtheta with q_true = q (x) Exp(dtheta);
+    # (N,) where they are trustworthy. None: not computed
+    rate_covariance: FloatArray | None = None
+    attitude_covariance: FloatArray | None = None
+    covariance_valid: NDArray[np.bool_] | None = None
 
 
 def assemble(choice: Choice, config: PredictorConfig, *, epoch_ns: int,

@@ -197,6 +197,10 @@ class CheckedImu:
     renormalized: bool
     rate_noise: FloatArray  # (3,) rad^2/s^2 (weighted update)
     attitude_noise: float  # rad^2
+    # the measurement's covariances, body frame (forecast uncertainty): (3, 3) rad^2/s^2
+    # and (3, 3) rad^2 of the body-frame error rotation; parameters where not provided
+    rate_covariance: FloatArray | None = None
+    attitude_covariance: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -271,17 +275,25 @@ def check_imu(m: ImuMeasurement, config: PredictorConfig) -> CheckedImu | Reject
     rate_noise = _variances(m.angular_velocity_covariance, config.rate_measurement_stddev)
     attitude_noise = sum(_variances(m.orientation_covariance,
                                     config.attitude_measurement_stddev).tolist()) / 3.0
+    rate_matrix = covariance_matrix(m.angular_velocity_covariance,
+                                    config.rate_measurement_stddev)
+    attitude_matrix = covariance_matrix(m.orientation_covariance,
+                                        config.attitude_measurement_stddev)
     if rotate:
         w = quat.rotate(config.imu_to_body, w)
         matrix = quat.to_matrix(config.imu_to_body)
         rate_noise = np.einsum("ij,j,ij->i", matrix, rate_noise, matrix)  # diag(M R M^T)
+        # REP-145: both covariances are about the message frame's axes
+        rate_matrix = matrix @ rate_matrix @ matrix.T
+        attitude_matrix = matrix @ attitude_matrix @ matrix.T
         if q_in is not None:
             q_in = quat.multiply(q_in, quat.conjugate(config.imu_to_body))
     assert m.stamp_ns is not None
     return CheckedImu(stamp_ns=int(m.stamp_ns), omega=np.asarray(w, dtype=np.float64),
                       orientation=None if q_in is None else np.asarray(q_in, np.float64),
                       renormalized=renormalized, rate_noise=rate_noise,
-                      attitude_noise=attitude_noise)
+                      attitude_noise=attitude_noise, rate_covariance=rate_matrix,
+                      attitude_covariance=attitude_matrix)
 
 
 def check_command(c: TorqueCommand, config: PredictorConfig,
@@ -337,6 +349,25 @@ def _variances(covariance: Sequence[float] | FloatArray | None, stddev: float) -
         return fallback
     diagonal = values[[0, 4, 8]]
     return np.where((diagonal > 0.0) & (diagonal < _MAX_VARIANCE), diagonal, fallback)
+
+
+def covariance_matrix(covariance: Sequence[float] | FloatArray | None,
+                      stddev: float) -> FloatArray:
+    """A row-major 3x3 covariance as a symmetric positive semi-definite matrix; where it
+    is not provided, or not such a matrix (asymmetric, an eigenvalue below zero), the
+    diagonal of :func:`_variances` (``stddev**2`` where that is not provided)."""
+    diagonal = np.diag(_variances(covariance, stddev))
+    values = _floats(covariance, 9) if covariance is not None and len(covariance) else None
+    if values is None or values[0] == -1.0 or not np.any(values):
+        return diagonal
+    matrix = values.reshape(3, 3)
+    scale = float(np.max(np.abs(np.diag(matrix))))
+    if not (0.0 < scale < _MAX_VARIANCE) or np.max(np.abs(matrix - matrix.T)) > 1e-9 * scale:
+        return diagonal
+    if float(np.min(np.linalg.eigvalsh(matrix))) < -1e-12 * scale or np.any(
+            np.diag(matrix) <= 0.0):
+        return diagonal
+    return np.asarray(0.5 * (matrix + matrix.T), dtype=np.float64)
 
 
 # A variance at or above this (1e12 rad^2, 1e6 rad/s stddev) carries no information: the

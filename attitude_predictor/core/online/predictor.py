@@ -62,10 +62,10 @@ from attitude_predictor.core.online.intake import (
     TorqueCommand,
 )
 from attitude_predictor.core.online.monitor import RESET_GAP, RESET_TIME_JUMP, Counters, Monitor
-from attitude_predictor.core.online.order import OrderChooser
+from attitude_predictor.core.online.order import Choice, OrderChooser
 from attitude_predictor.core.online.schedule import History, TorqueSchedule
 from attitude_predictor.core.online.update import Rectification, make_update
-from attitude_predictor.core.propagation import PropagationResult
+from attitude_predictor.core.propagation import PropagationResult, Propagator
 
 __all__ = ["MeasurementStatus", "OnlinePredictor", "Outcome"]
 
@@ -202,6 +202,8 @@ class OnlinePredictor:
                                                self._monitor.last_failure or ""))
         if reset_reason == RESET_GAP and checked.orientation is None:
             entry = dataclasses.replace(entry, attitude_known=False)
+        entry = _with_covariances(entry, previous, checked.rate_covariance,
+                                  checked.attitude_covariance, cfg)
         self._history.append(entry, cfg, self._schedule)
         self._invalidate()
         self._accept(IMU, now_ns)
@@ -298,8 +300,9 @@ class OnlinePredictor:
             if choice is None:
                 return None
             self._monitor.forecasts += 1
-            self._forecast_cache = assemble(choice, self._config, epoch_ns=last.stamp_ns,
-                                            attitude_known=last.attitude_known)
+            forecast = assemble(choice, self._config, epoch_ns=last.stamp_ns,
+                                attitude_known=last.attitude_known)
+            self._forecast_cache = self._covariance(forecast, choice, last)
         return self._forecast_cache
 
     @property
@@ -334,7 +337,10 @@ class OnlinePredictor:
         if dt_ns <= 0:
             torque = self._schedule.torque_at(last.stamp_ns)
             acc = self._engine.propagator.body.angular_acceleration(last.omega, torque)
-            state = epoch_state(last, t_ns, np.asarray(acc, dtype=np.float64))
+            state = dataclasses.replace(
+                epoch_state(last, t_ns, np.asarray(acc, dtype=np.float64)),
+                rate_covariance=last.rate_covariance,
+                attitude_covariance=last.attitude_covariance)
         else:
             schedule = self._relative(last.stamp_ns)
             propagator = self._orders.state_propagator(last.stamp_ns, last.omega, last.q,
@@ -344,6 +350,8 @@ class OnlinePredictor:
             if result is None:
                 return None
             state = predicted_state(result, t_ns, attitude_known=last.attitude_known)
+            assert propagator is not None
+            state = self._state_covariance(state, result, propagator, last, schedule)
         if not finite_state(state):
             self._engine.fail("non-finite state")
             return None
@@ -399,6 +407,56 @@ class OnlinePredictor:
 
     # --- internals -------------------------------------------------------------------------
 
+    def _state_covariance(self, state: State, result: PropagationResult,
+                          propagator: Propagator, last: Rectification,
+                          schedule: list[tuple[float, FloatArray]]) -> State:
+        """``state`` (the last point of ``result``) with its covariances."""
+        rate, attitude, _ = self._covariances(result, propagator, last, schedule)
+        if rate is None or attitude is None:
+            return state
+        return dataclasses.replace(state, rate_covariance=rate[-1],
+                                   attitude_covariance=attitude[-1])
+
+    def _covariances(self, result: PropagationResult, propagator: Propagator,
+                     last: Rectification, schedule: list[tuple[float, FloatArray]]
+                     ) -> tuple[FloatArray | None, FloatArray | None,
+                                NDArray[np.bool_] | None]:
+        """The covariances of a propagation from ``last`` (rates, attitude, valid), from
+        the state's and the configured inertia and torque uncertainty; None (the failure
+        noted in ``last_failure``) if they cannot be computed."""
+        from attitude_predictor.core import covariance
+
+        if last.rate_covariance is None or last.attitude_covariance is None:
+            return None, None, None
+        p = propagator
+        settings = {"method": p.method, "rate_order": p.rate_order,
+                    "attitude_order": p.attitude_order, "rectify_interval": p.rectify_interval,
+                    "spin_axis": p.spin_axis, "eps_max": p.eps_max}
+        try:
+            out = covariance.with_covariance(
+                result, inertia=self._config.inertia, omega0=last.omega, q0=last.q,
+                torque=schedule, settings=settings, omega0_covariance=last.rate_covariance,
+                q0_covariance=last.attitude_covariance, **self._config.uncertainty())
+        except (ValueError, ArithmeticError) as exc:
+            self._monitor.last_failure = f"forecast covariance: {exc}"
+            return None, None, None
+        rate, attitude = out.rate_covariance, out.attitude_covariance
+        if (rate is None or attitude is None or not np.all(np.isfinite(rate))
+                or not np.all(np.isfinite(attitude))):
+            self._monitor.last_failure = "forecast covariance: not finite"
+            return None, None, None
+        return rate, attitude, out.covariance_valid
+
+    def _covariance(self, forecast: Forecast, choice: Choice,
+                    last: Rectification) -> Forecast:
+        """``forecast`` with its covariances (:meth:`_covariances`), or as it is."""
+        rate, attitude, valid = self._covariances(choice.result, choice.propagator, last,
+                                                  self._relative(last.stamp_ns))
+        if rate is None:
+            return forecast
+        return dataclasses.replace(forecast, rate_covariance=rate,
+                                   attitude_covariance=attitude, covariance_valid=valid)
+
     def _reject(self, name: str, rejection: Rejection) -> Outcome:
         self._monitor.reject(name, rejection.reason)
         return Outcome(accepted=False, reason=rejection.reason, detail=rejection.detail)
@@ -431,6 +489,37 @@ class OnlinePredictor:
                                       np.array([dt]))
 
     def _redo(self, entry: Rectification, previous: Rectification) -> Rectification | None:
-        return self._update.update(entry.stamp_ns, entry.measured_omega, entry.measured_q,
-                                   previous, rate_noise=entry.rate_noise,
-                                   attitude_noise=entry.attitude_noise)
+        redone = self._update.update(entry.stamp_ns, entry.measured_omega, entry.measured_q,
+                                     previous, rate_noise=entry.rate_noise,
+                                     attitude_noise=entry.attitude_noise)
+        return None if redone is None else _with_covariances(
+            redone, previous, entry.measured_rate_covariance,
+            entry.measured_attitude_covariance, self._config)
+
+
+def _with_covariances(entry: Rectification, previous: Rectification | None,
+                      rate: FloatArray | None, attitude: FloatArray | None,
+                      config: PredictorConfig) -> Rectification:
+    """``entry`` with the state's covariances (the forecast's initial uncertainty):
+    ``weighted``: the update's variances; ``reset``: the measurement's rates, and the
+    measurement's attitude where it gave one, else the previous state's attitude
+    covariance grown by its rate covariance times the step squared (first order), and
+    ``attitude_measurement_stddev`` squared for an attitude that is ``initial_attitude``."""
+    eye = np.eye(3)
+    floor = config.attitude_measurement_stddev ** 2 * eye
+    if entry.rate_variance is not None:  # weighted
+        rate_cov = np.diag(entry.rate_variance)
+        att_cov = entry.attitude_variance * eye if entry.attitude_variance > 0.0 else floor
+    else:
+        rate_cov = rate if rate is not None else np.diag(entry.rate_noise)
+        if entry.measured_q is not None and attitude is not None:
+            att_cov = attitude
+        elif (previous is not None and previous.attitude_covariance is not None
+              and previous.rate_covariance is not None):
+            dt = (entry.stamp_ns - previous.stamp_ns) / 1e9
+            att_cov = previous.attitude_covariance + previous.rate_covariance * dt * dt
+        else:
+            att_cov = floor
+    return dataclasses.replace(entry, rate_covariance=rate_cov, attitude_covariance=att_cov,
+                               measured_rate_covariance=rate,
+                               measured_attitude_covariance=attitude)

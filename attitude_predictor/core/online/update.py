@@ -59,6 +59,12 @@ class Rectification:
     rate_variance: FloatArray | None = None  # weighted: the state's, after the update
     attitude_variance: float = 0.0  # rad^2
     attitude_known: bool = True
+    # the state's covariances (forecast uncertainty), body frame: rates (3, 3) rad^2/s^2,
+    # attitude (3, 3) rad^2 of the error rotation; None: not known
+    rate_covariance: FloatArray | None = None
+    attitude_covariance: FloatArray | None = None
+    measured_rate_covariance: FloatArray | None = None  # the measurement's, as given
+    measured_attitude_covariance: FloatArray | None = None
 
     @property
     def stamp(self) -> float:
