@@ -313,7 +313,9 @@ def forecast_record(forecast: Forecast) -> ForecastRecord:
     """The arrays of a core :class:`Forecast` that are scored."""
     return ForecastRecord(epoch=forecast.epoch, times=forecast.times,
                           quaternion=forecast.quaternion, omega=forecast.omega,
-                          spin_rate=forecast.spin_rate, spin_axis=forecast.spin_axis)
+                          spin_rate=forecast.spin_rate, spin_axis=forecast.spin_axis,
+                          rate_covariance=forecast.rate_covariance,
+                          attitude_covariance=forecast.attitude_covariance)
 
 
 def input_summary(counters: InputCounters) -> dict[str, Any]:

@@ -4,8 +4,11 @@
 ``{count, accepted, rejected: {reason: count}}``, reasons as in ``/diagnostics``),
 ``predictor`` (the parameters used), ``horizons`` (a list of ``{horizon_s, samples,
 attitude_error_rms_rad, attitude_error_max_rad, rate_error_rms_rad_s,
-rate_error_max_rad_s, spin_rate_error_max_rad_s}``; attitude keys ``null`` without
-attitude truth, every error ``null`` for a horizon with no sample), plus ``mode``
+rate_error_max_rad_s, spin_rate_error_max_rad_s, attitude_nees_mean, rate_nees_mean}``;
+attitude keys ``null`` without attitude truth, every error ``null`` for a horizon with no
+sample; the NEES means (3 dof, of the reference about the forecast with the forecast
+covariance: about 3 when the covariance is right) ``null`` when the forecasts carry no
+covariance, e.g. through the node), plus ``mode``
 (``offline`` or ``through_node``), ``reference`` (``truth`` or ``imu``), ``topics``
 (the topics used, role -> name or null), ``topics_used`` (role -> ``{topic, type,
 chosen_by}``: how each was chosen), ``forecasts`` (how many were scored) and ``plots``

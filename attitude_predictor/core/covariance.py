@@ -37,9 +37,10 @@ covariance is still reported there): the quadratic part of a sigma pair,
 ``(d+ - d-) / 2``; a nutation-phase 1-sigma (``K`` times the spin angle, from the pairs)
 above :data:`MAX_PHASE_SIGMA` (the periodic response is no longer near-linear, mixed
 terms the pairs do not see grow) or, relative to the phase, above
-:data:`MAX_RELATIVE_PHASE_SIGMA` (``K`` so uncertain that the spin-axis type may change); an attitude 1-sigma above :data:`MAX_ATTITUDE_SIGMA`
-(the rotation vector is no longer a small-angle description); a forecast with ``eps``
-above :data:`MAX_EPS`. Limits measured: README "Forecast uncertainty".
+:data:`MAX_RELATIVE_PHASE_SIGMA` (``K`` so uncertain that the spin-axis type may
+change); an attitude 1-sigma above :data:`MAX_ATTITUDE_SIGMA` (the rotation vector is
+no longer a small-angle description); a forecast with ``eps`` above :data:`MAX_EPS`.
+Limits measured: README "Forecast uncertainty".
 """
 
 from __future__ import annotations

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core.covariance import error_rotation_vector
 
 __all__ = [
     "MAX_GAP_FACTOR",
@@ -34,6 +35,8 @@ __all__ = [
     "Reference",
     "Scorer",
     "interpolate_reference",
+    "nees",
+    "sample_covariance",
     "sample_forecast",
     "spin_axis_from_forecast",
 ]
@@ -57,6 +60,10 @@ class ForecastRecord:
     omega: FloatArray
     spin_rate: FloatArray
     spin_axis: FloatArray
+    # the forecast covariance (N, 3, 3): rates rad^2/s^2, attitude rad^2 of dtheta with
+    # q_true = q (x) Exp(dtheta), body frame; None: the forecast carried none
+    rate_covariance: FloatArray | None = None
+    attitude_covariance: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -146,6 +153,34 @@ def sample_forecast(record: ForecastRecord, horizon: float
     return np.asarray(q, dtype=np.float64), np.asarray(w, dtype=np.float64), s
 
 
+def sample_covariance(record: ForecastRecord, horizon: float
+                      ) -> tuple[FloatArray, FloatArray] | None:
+    """The forecast covariances (rates, attitude) at ``horizon`` s after its epoch,
+    linear between points (a convex combination: still a covariance); None without them
+    or beyond the last point."""
+    rate, attitude, times = record.rate_covariance, record.attitude_covariance, record.times
+    if (rate is None or attitude is None or times.size == 0 or horizon < times[0]
+            or horizon > times[-1] * (1.0 + _ON_GRID)):
+        return None
+    i = min(max(int(np.searchsorted(times, horizon, side="left")), 1), times.size - 1)
+    if times.size == 1:
+        return rate[0].copy(), attitude[0].copy()
+    t0, t1 = float(times[i - 1]), float(times[i])
+    frac = min(max((horizon - t0) / (t1 - t0), 0.0), 1.0) if t1 > t0 else 1.0
+    return (np.asarray(rate[i - 1] + frac * (rate[i] - rate[i - 1]), dtype=np.float64),
+            np.asarray(attitude[i - 1] + frac * (attitude[i] - attitude[i - 1]),
+                       dtype=np.float64))
+
+
+def nees(error: ArrayLike, covariance: ArrayLike) -> float:
+    """Normalised estimation error squared ``e^T P^-1 e`` (``inf`` for a singular P)."""
+    e = np.asarray(error, dtype=np.float64)
+    try:
+        return float(e @ np.linalg.solve(np.asarray(covariance, dtype=np.float64), e))
+    except np.linalg.LinAlgError:
+        return math.inf
+
+
 def spin_axis_from_forecast(principal_axes: ArrayLike, omega: ArrayLike,
                             spin_rate: ArrayLike) -> FloatArray:
     """The signed principal axis ``a`` (body frame) with ``omega . a`` closest to the spin
@@ -175,6 +210,9 @@ class HorizonScore:
     predicted_spin_rate: list[float] = field(default_factory=list)
     reference_spin_rate: list[float] = field(default_factory=list)
     has_attitude: bool = False
+    # NEES (3 dof) of the reference about the forecast, where the forecast has a covariance
+    rate_nees: list[float] = field(default_factory=list)
+    attitude_nees: list[float] = field(default_factory=list)
 
     @property
     def samples(self) -> int:
@@ -202,6 +240,9 @@ class HorizonScore:
             "rate_error_rms_rad_s": rms(self.rate_error),
             "rate_error_max_rad_s": peak(self.rate_error),
             "spin_rate_error_max_rad_s": peak(self.spin_rate_error),
+            "attitude_nees_mean": (float(np.mean(self.attitude_nees))
+                                   if self.attitude_nees and self.has_attitude else None),
+            "rate_nees_mean": float(np.mean(self.rate_nees)) if self.rate_nees else None,
         }
 
 
@@ -217,6 +258,7 @@ class Scorer:
         self._epochs: list[float] = []
         self._axes: list[FloatArray] = []
         self._samples: list[list[tuple[FloatArray, FloatArray, float] | None]] = []
+        self._covariances: list[list[tuple[FloatArray, FloatArray] | None]] = []
         self.forecasts = 0
 
     def add(self, record: ForecastRecord) -> None:
@@ -224,6 +266,7 @@ class Scorer:
         self._epochs.append(record.epoch)
         self._axes.append(np.asarray(record.spin_axis, dtype=np.float64))
         self._samples.append([sample_forecast(record, h) for h in self.horizons])
+        self._covariances.append([sample_covariance(record, h) for h in self.horizons])
 
     def score(self, reference: Reference) -> list[HorizonScore]:
         scores = []
@@ -248,5 +291,11 @@ class Scorer:
                     if q_ref is not None:
                         result.attitude_error.append(float(quat.angle_between(q_ref[j],
                                                                               q_pred)))
+                    covariances = self._covariances[i][k]
+                    if covariances is not None:
+                        result.rate_nees.append(nees(w_ref[j] - w_pred, covariances[0]))
+                        if q_ref is not None:
+                            result.attitude_nees.append(nees(
+                                error_rotation_vector(q_pred, q_ref[j]), covariances[1]))
             scores.append(result)
         return scores

@@ -62,7 +62,8 @@ from attitude_predictor.core.simulation import ImuModel, ImuNoise, RigidBodySimu
 
 Cli = Callable[[Sequence[str]], CliResult]
 HORIZON_KEYS = {"horizon_s", "samples", "attitude_error_rms_rad", "attitude_error_max_rad",
-                "rate_error_rms_rad_s", "rate_error_max_rad_s", "spin_rate_error_max_rad_s"}
+                "rate_error_rms_rad_s", "rate_error_max_rad_s", "spin_rate_error_max_rad_s",
+                "attitude_nees_mean", "rate_nees_mean"}
 PNG = b"\x89PNG\r\n\x1a\n"
 EXACT_BOUND = 1e-8  # see the module doc
 LOW, HIGH = 0.6, 1.4  # see the module doc
@@ -143,6 +144,8 @@ def test_report_files_and_keys(bags: dict[str, Path], tmp_path: Path, cli: Cli) 
     assert [row["horizon_s"] for row in report["horizons"]] == [1.0, 5.0, 12.0]
     for row in report["horizons"]:
         assert set(row) == HORIZON_KEYS
+        # offline forecasts carry a covariance: the NEES means are numbers
+        assert row["rate_nees_mean"] > 0 and row["attitude_nees_mean"] > 0
     for name in (ATTITUDE_PLOT, RATE_PLOT, SPIN_PLOT):
         assert (out / name).read_bytes()[:8] == PNG
     assert report["plots"] == [ATTITUDE_PLOT, RATE_PLOT, SPIN_PLOT]
