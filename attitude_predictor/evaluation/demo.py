@@ -20,6 +20,7 @@ commands are published ``command_lead`` s before their stamp (planned manoeuvres
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import sys
@@ -66,6 +67,14 @@ class HorizonScore:
     attitude_error_max_rad: float
     rate_error_rms_rad_s: float
     rate_error_max_rad_s: float
+    # the forecast covariance at this horizon (from ~/preview/horizon_<H>ms): the rms over
+    # the previews of sqrt(trace P), comparable with the rms error (E|e|^2 = trace P)
+    predicted_attitude_sigma_rad: float = math.nan
+    predicted_rate_sigma_rad_s: float = math.nan
+    # the previews' own errors against truth at the stamps they predict
+    preview_samples: int = 0
+    preview_attitude_error_rms_rad: float = math.nan
+    preview_rate_error_rms_rad_s: float = math.nan
 
 
 @dataclass
@@ -101,6 +110,18 @@ class _Recorder:
         self.forecasts: list[tuple[int, FloatArray, FloatArray, FloatArray]] = []
         self.spin: list[tuple[int, FloatArray, FloatArray]] = []  # epoch ns, offsets, rates
         self.warnings: list[tuple[float, float]] = []  # (stamp, predicted crossing stamp), s
+        # preview horizon -> (stamp ns, quaternion, rates, sqrt trace P_att, sqrt trace P_rate)
+        self.previews: dict[float, list[tuple[int, FloatArray, FloatArray, float, float]]] = {}
+
+    def on_preview(self, horizon: float, msg: Any) -> None:
+        s = msg.header.stamp
+        o, w = msg.pose.pose.orientation, msg.twist.twist.angular
+        pose, twist = list(msg.pose.covariance), list(msg.twist.covariance)
+        att = math.sqrt(max(0.0, pose[21] + pose[28] + pose[35]))  # trace: frame-invariant
+        rate = math.sqrt(max(0.0, twist[21] + twist[28] + twist[35]))
+        self.previews.setdefault(horizon, []).append(
+            (s.sec * _NS + s.nanosec, np.array([o.x, o.y, o.z, o.w]), np.array([w.x, w.y, w.z]),
+             att, rate))
 
     def on_truth(self, msg: Any) -> None:
         s = msg.header.stamp
@@ -178,8 +199,18 @@ def _score(rec: _Recorder, truth: _Truth, horizons: Sequence[float]) -> list[Hor
                 continue
             att.append(float(quat.angle_between(true[0], q[k])))
             rate.append(float(np.linalg.norm(w[k] - true[1])))
+        sig_att, sig_rate, err_att, err_rate = [], [], [], []
+        for stamp, q_p, w_p, s_att, s_rate in rec.previews.get(h, []):
+            true = truth.at(stamp)
+            if true is None:
+                continue
+            sig_att.append(s_att)
+            sig_rate.append(s_rate)
+            err_att.append(float(quat.angle_between(true[0], q_p)))
+            err_rate.append(float(np.linalg.norm(w_p - true[1])))
         scores.append(HorizonScore(h, len(att), _rms(att), max(att, default=math.nan), _rms(rate),
-                                   max(rate, default=math.nan)))
+                                   max(rate, default=math.nan), _rms(sig_att), _rms(sig_rate),
+                                   len(sig_att), _rms(err_att), _rms(err_rate)))
     return scores
 
 
@@ -261,6 +292,17 @@ def print_report(result: DemoResult, out: TextIO) -> None:
         print(f"  {s.horizon_s:8g} {s.samples:8d} {s.attitude_error_rms_rad:11.3e} "
               f"{s.attitude_error_max_rad:11.3e} {s.rate_error_rms_rad_s:11.3e} "
               f"{s.rate_error_max_rad_s:11.3e}", file=out)
+    print("\npredicted 1-sigma (forecast covariance, rms of sqrt(trace P) over the "
+          "~/preview/horizon_<H>ms messages) beside their actual error (rms):", file=out)
+    print(f"  {'horizon':>8} {'samples':>8} {'att. 1-sig':>11} {'att. err':>11} "
+          f"{'rate 1-sig':>11} {'rate err':>11}", file=out)
+    print(f"  {'s':>8} {'':>8} {'rad':>11} {'rad':>11} {'rad/s':>11} {'rad/s':>11}", file=out)
+    for s in result.scores:
+        print(f"  {s.horizon_s:8g} {s.preview_samples:8d} "
+              f"{s.predicted_attitude_sigma_rad:11.3e} "
+              f"{s.preview_attitude_error_rms_rad:11.3e} "
+              f"{s.predicted_rate_sigma_rad_s:11.3e} {s.preview_rate_error_rms_rad_s:11.3e}",
+              file=out)
     print("\nspin-down (spin rate about the principal spin axis):", file=out)
     print(f"  truth at t = 0:{'':24}{result.spin_start:10.6f} rad/s", file=out)
     if burn_end is not None and math.isfinite(result.spin_end_true):
@@ -378,7 +420,7 @@ def closed_loop(
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     rec, wall, setup = _run_nodes(
         scenario, path, variant=variant or "", span=span, rtf=real_time_factor,
-        domain_id=domain_id, horizon=max(horizons), threshold=threshold, imu_rate=imu_rate,
+        domain_id=domain_id, horizons=sorted(horizons), threshold=threshold, imu_rate=imu_rate,
         forecast_rate=forecast_rate, simulator_parameters=dict(simulator_parameters or {}),
         predictor_parameters=dict(predictor_parameters or {}))
     origin_ns = round(_ORIGIN * _NS)
@@ -420,7 +462,8 @@ _MAX_LAG = 0.5  # s of simulation time the simulator may run ahead of the predic
 
 
 def _run_nodes(scenario: Scenario, path: Path, *, variant: str, span: float, rtf: float,
-               domain_id: int | None, horizon: float, threshold: float, imu_rate: float,
+               domain_id: int | None, horizons: Sequence[float], threshold: float,
+               imu_rate: float,
                forecast_rate: float, simulator_parameters: dict[str, Any],
                predictor_parameters: dict[str, Any]) -> tuple[_Recorder, float, str]:
     import rclpy
@@ -442,6 +485,7 @@ def _run_nodes(scenario: Scenario, path: Path, *, variant: str, span: float, rtf
     from attitude_predictor.ros.torque_profile_node import TorqueProfileNode
 
     end = _ORIGIN + span
+    horizon = max(horizons)
     # Truth at >= 10 Hz on a grid holding the IMU's (forecast epochs) and the 0.1 s
     # forecast points: scoring matches stamps, no interpolation.
     truth_rate = imu_rate * math.ceil(10.0 / imu_rate - 1e-9)
@@ -483,7 +527,8 @@ def _run_nodes(scenario: Scenario, path: Path, *, variant: str, span: float, rtf
                 inertia=list(scenario.inertia), spin_axis=scenario.spin_axis,
                 initial_attitude=list(scenario.initial_attitude), use_sim_time=True,
                 forecast_horizon=horizon, forecast_step=0.1, forecast_rate=forecast_rate,
-                spin_rate_min=threshold, publish_rate=1.0, qos_depth=200)
+                spin_rate_min=threshold, publish_rate=1.0, qos_depth=200,
+                preview_horizons=[float(h) for h in horizons])
                 | predictor_parameters))
             nodes.append(predictor)
         except (ParameterError, ConfigurationError, ValueError) as exc:
@@ -497,6 +542,10 @@ def _run_nodes(scenario: Scenario, path: Path, *, variant: str, span: float, rtf
         listener.create_subscription(JointTrajectory, "/attitude_predictor/spin_rate_forecast",
                                      rec.on_spin, 1000)
         listener.create_subscription(DiagnosticArray, "/diagnostics", rec.on_diagnostics, 100)
+        for h in horizons:
+            listener.create_subscription(
+                Odometry, f"/attitude_predictor/preview/horizon_{round(h * 1000.0)}ms",
+                functools.partial(rec.on_preview, h), 1000)
         # The recorder spins in its own executor and thread: an executor takes one message
         # per subscription per wake-up, and the nodes' executor is busy.
         recorder_executor.add_node(listener)

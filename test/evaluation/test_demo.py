@@ -29,11 +29,24 @@ def test_demo_prints_the_report_and_writes_the_plot(tmp_path: Path) -> None:
     text = out.getvalue()
     assert code == 0, text
     assert "forecast error against truth" in text
-    rows = {float(m[1]): [float(v) for v in m[2].split()]
-            for m in re.finditer(r"^\s+(\d+(?:\.\d+)?)\s+(\d+\s+\S+\s+\S+\s+\S+\s+\S+)\s*$",
-                                 text, re.MULTILINE)}
+    errors, sigmas = text.split("predicted 1-sigma")
+
+    def table(part: str) -> dict[float, list[float]]:
+        return {float(m[1]): [float(v) for v in m[2].split()]
+                for m in re.finditer(r"^\s+(\d+(?:\.\d+)?)\s+(\d+\s+\S+\s+\S+\s+\S+\s+\S+)\s*$",
+                                     part, re.MULTILINE)}
+
+    rows = table(errors)
+    predicted = table(sigmas.split("spin-down")[0])
+    assert set(predicted) == {1.0, 5.0, 10.0}
+    for count, att_sigma, att_error, rate_sigma, rate_error in predicted.values():
+        assert count >= 1  # previews at publish_rate 1 Hz while now + H is forecast
+        # the covariance is not over-confident: with E|e|^2 = trace P, an rms error of
+        # 3x the rms sqrt(trace P) is a chi-square (3 dof) tail < 1e-5 even for 1 sample
+        assert 0.0 < att_error < 3.0 * att_sigma and 0.0 < rate_error < 3.0 * rate_sigma
     assert set(rows) == {1.0, 5.0, 10.0}
     samples, att_rms, _, rate_rms, _ = rows[1.0]
+    assert predicted[1.0][0] >= 5
     assert samples >= 10  # 1 Hz forecasts over 15 s, each scored at 1 s
     # Noise-dominated at 1 s: orientation noise 1e-3 rad per axis (~1.7e-3 rad angle),
     # gyro 5e-4 rad/s per axis (~8.7e-4 rad/s); measured 2.6e-3 rad and 8.8e-4 rad/s.
