@@ -233,7 +233,8 @@ def test_truth_matches_the_dop853_reference() -> None:
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
 def test_nees_inside_chi_square_interval(case: Case) -> None:
     """Two-sided where the covariance is the inputs' (the truncation floor under 10 % of
-    it, on average over its principal directions); where the floor dominates (a bound, up to 3x the true error, README) or
+    it, on average over its principal directions); where the floor dominates (a bound,
+    up to 3x the true error, README) or
     the forecast flags its covariance, it must still not be over-confident."""
     s = scores(case, RUNS, seed=11)
     assert np.all(s["valid"][s["times"] <= 10.0]), (
@@ -300,7 +301,8 @@ def random_cases(seed: int) -> list[Case]:
 def test_random_cases_never_over_confident_where_valid() -> None:
     """18 random cases x 4 horizons x rates/attitude, 1000 runs each: at every point the
     forecast marks valid, the mean NEES is under the Bonferroni-widened upper bound;
-    where the inputs' covariance dominates (floor share < 10 %, mean over directions) inside the two-sided
+    where the inputs' covariance dominates (floor share < 10 %, mean over directions)
+    inside the two-sided
     interval. Prints the table (README "Forecast uncertainty")."""
     runs = 1000
     cases = random_cases(2024)
