@@ -155,19 +155,19 @@ def sigma_points(model: unc.UncertaintyModel, inertia: ArrayLike, omega0: ArrayL
         for entry in range(len(values)):
             if not np.any(values[entry] != 0.0):
                 continue  # a zero torque stays zero
-            kinds: list[dict[str, Any]] = []
-            if torque.magnitude > 0.0:
-                kinds += [{"magnitude": np.array([sign * SIGMA_SCALE * torque.magnitude])}
-                          for sign in (1.0, -1.0)]
-            if torque.direction > 0.0:
-                for axis in range(2):
-                    for sign in (1.0, -1.0):
-                        direction = np.zeros((1, 2))
-                        direction[0, axis] = sign * SIGMA_SCALE * torque.direction
-                        kinds.append({"direction": direction})
-            for kind in kinds:
+            # the pairs: magnitude +-, then each direction component +- (one call)
+            steps = SIGMA_SCALE * np.array([torque.magnitude, torque.direction,
+                                            torque.direction])
+            magnitude, direction = np.zeros(6), np.zeros((6, 2))
+            magnitude[:2] = (steps[0], -steps[0])
+            direction[2:4, 0] = (steps[1], -steps[1])
+            direction[4:, 1] = (steps[2], -steps[2])
+            keep = np.repeat(steps > 0.0, 2)
+            turned = unc.apply_torque(values[entry], magnitude=magnitude[keep],
+                                      direction=direction[keep])
+            for value in turned:
                 perturbed = values.copy()
-                perturbed[entry] = unc.apply_torque(values[entry], **kind)[0]
+                perturbed[entry] = value
                 points.append(SigmaPoint(w0, None, perturbed))
     return points
 
@@ -367,7 +367,7 @@ def _sigma_set(model: unc.UncertaintyModel, inertia: FloatArray, values: FloatAr
             index.append(0)
         else:
             index.append(len(bodies))
-            bodies.append(prop.Propagator(point.inertia, **bare))
+            bodies.append(prop._propagator(point.inertia, bare))  # (kept across torques)
     made = _SigmaSet(bodies=bodies, body=np.array(index, dtype=np.int64),
                      torques=np.array([p.torques for p in points]).reshape(
                          len(points), *values.shape),
