@@ -37,11 +37,17 @@ from numpy.typing import NDArray
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.rigid_body import RigidBody
 from attitude_predictor.core.scenario import Scenario, ScenarioError, load_scenario
+from attitude_predictor.evaluation.scoring import (
+    ForecastRecord,
+    HorizonScore,
+    Reference,
+    Scorer,
+    interpolate_reference,
+)
 
 __all__ = [
     "DemoError",
     "DemoResult",
-    "HorizonScore",
     "add_arguments",
     "closed_loop",
     "print_report",
@@ -58,23 +64,18 @@ _WALL_LIMIT = 300.0  # s: give up (a hung executor, a starved machine) after thi
 
 
 @dataclass(frozen=True)
-class HorizonScore:
-    """Forecast error against truth at one horizon, over all scored forecasts."""
+class PreviewScore:
+    """The forecast covariance at one horizon, from the ``~/preview/horizon_<H>ms``
+    messages: the rms over them of ``sqrt(trace P)`` (comparable with the rms error:
+    ``E|e|^2 = trace P``) beside their own rms error against truth at the stamps they
+    predict."""
 
     horizon_s: float
     samples: int
+    predicted_attitude_sigma_rad: float
     attitude_error_rms_rad: float
-    attitude_error_max_rad: float
+    predicted_rate_sigma_rad_s: float
     rate_error_rms_rad_s: float
-    rate_error_max_rad_s: float
-    # the forecast covariance at this horizon (from ~/preview/horizon_<H>ms): the rms over
-    # the previews of sqrt(trace P), comparable with the rms error (E|e|^2 = trace P)
-    predicted_attitude_sigma_rad: float = math.nan
-    predicted_rate_sigma_rad_s: float = math.nan
-    # the previews' own errors against truth at the stamps they predict
-    preview_samples: int = 0
-    preview_attitude_error_rms_rad: float = math.nan
-    preview_rate_error_rms_rad_s: float = math.nan
 
 
 @dataclass
@@ -87,6 +88,7 @@ class DemoResult:
     forecasts: int
     truth_samples: int
     scores: list[HorizonScore] = field(default_factory=list)
+    previews: list[PreviewScore] = field(default_factory=list)
     spin_start: float = math.nan
     spin_end_true: float = math.nan
     spin_end_predicted: dict[float, float] = field(default_factory=dict)
@@ -162,43 +164,42 @@ class _Recorder:
 
 
 class _Truth:
-    """Truth as arrays, interpolated at any time inside its span."""
+    """The truth the demo recorded, as a scoring :class:`Reference` (seconds)."""
 
     def __init__(self, rec: _Recorder) -> None:
-        order = np.argsort(rec.truth_ns, kind="stable")
-        self.ns = np.asarray(rec.truth_ns, dtype=np.int64)[order]
-        self.q = np.asarray(rec.truth_q, dtype=np.float64).reshape(-1, 4)[order]
-        self.w = np.asarray(rec.truth_w, dtype=np.float64).reshape(-1, 3)[order]
+        self.reference = Reference.from_samples([t / _NS for t in rec.truth_ns], rec.truth_w,
+                                                rec.truth_q)
+
+    def __len__(self) -> int:
+        return len(self.reference)
 
     def at(self, t_ns: int) -> tuple[FloatArray, FloatArray] | None:
-        """Attitude and rates at ``t_ns`` (exact stamp, else slerp / linear), or None outside."""
-        if self.ns.size == 0 or t_ns < self.ns[0] or t_ns > self.ns[-1]:
+        """Attitude and rates at ``t_ns`` (slerp / linear), or None outside the truth."""
+        usable, w, q = interpolate_reference(self.reference, [t_ns / _NS])
+        if not usable[0] or q is None:
             return None
-        i = int(np.searchsorted(self.ns, t_ns))
-        if self.ns[i] == t_ns:
-            return self.q[i], self.w[i]
-        a = (t_ns - self.ns[i - 1]) / (self.ns[i] - self.ns[i - 1])
-        return (quat.slerp(self.q[i - 1], self.q[i], a),
-                (1.0 - a) * self.w[i - 1] + a * self.w[i])
+        return q[0], w[0]
+
+
+def _score(rec: _Recorder, truth: _Truth, horizons: Sequence[float],
+           axis: FloatArray) -> list[HorizonScore]:
+    """Every forecast at every horizon against the truth, as the bag replay scores."""
+    scorer = Scorer(horizons)
+    for epoch, offsets, q, w in rec.forecasts:
+        scorer.add(ForecastRecord(epoch=epoch / _NS, times=offsets, quaternion=q, omega=w,
+                                  spin_rate=w @ axis, spin_axis=axis))
+    return scorer.score(truth.reference)
 
 
 def _rms(values: list[float]) -> float:
     return float(np.sqrt(np.mean(np.square(values)))) if values else math.nan
 
 
-def _score(rec: _Recorder, truth: _Truth, horizons: Sequence[float]) -> list[HorizonScore]:
+def _preview_scores(rec: _Recorder, truth: _Truth,
+                    horizons: Sequence[float]) -> list[PreviewScore]:
+    """Each horizon's previews: predicted 1-sigma and actual error (:class:`PreviewScore`)."""
     scores = []
     for h in horizons:
-        att, rate = [], []
-        for epoch, offsets, q, w in rec.forecasts:
-            k = int(np.argmin(np.abs(offsets - h)))
-            if abs(offsets[k] - h) > 1e-6:
-                continue
-            true = truth.at(epoch + round(h * _NS))
-            if true is None:
-                continue
-            att.append(float(quat.angle_between(true[0], q[k])))
-            rate.append(float(np.linalg.norm(w[k] - true[1])))
         sig_att, sig_rate, err_att, err_rate = [], [], [], []
         for stamp, q_p, w_p, s_att, s_rate in rec.previews.get(h, []):
             true = truth.at(stamp)
@@ -208,11 +209,9 @@ def _score(rec: _Recorder, truth: _Truth, horizons: Sequence[float]) -> list[Hor
             sig_rate.append(s_rate)
             err_att.append(float(quat.angle_between(true[0], q_p)))
             err_rate.append(float(np.linalg.norm(w_p - true[1])))
-        scores.append(HorizonScore(h, len(att), _rms(att), max(att, default=math.nan), _rms(rate),
-                                   max(rate, default=math.nan), _rms(sig_att), _rms(sig_rate),
-                                   len(sig_att), _rms(err_att), _rms(err_rate)))
+        scores.append(PreviewScore(h, len(sig_att), _rms(sig_att), _rms(err_att),
+                                   _rms(sig_rate), _rms(err_rate)))
     return scores
-
 
 def _spin_axis(scenario: Scenario) -> FloatArray:
     body = RigidBody.from_inertia(scenario.inertia)
@@ -242,7 +241,8 @@ def _plot(path: Path, rec: _Recorder, truth: _Truth, axis: FloatArray, origin_ns
 
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 7), sharex=True,
                                       gridspec_kw={"height_ratios": [3, 2]})
-    top.plot((truth.ns - origin_ns) / _NS, truth.w @ axis, color="black", lw=3.0,
+    ref = truth.reference
+    top.plot(ref.times - origin_ns / _NS, ref.omega @ axis, color="black", lw=3.0,
              alpha=0.35, label="truth")
     step = max(1, len(rec.spin) // 60)
     for i, (epoch, offsets, rates) in enumerate(rec.spin[::step]):
@@ -255,16 +255,9 @@ def _plot(path: Path, rec: _Recorder, truth: _Truth, axis: FloatArray, origin_ns
     top.legend(loc="best")
     top.grid(True, alpha=0.3)
     for score in scores:
-        t: list[float] = []
-        err: list[float] = []
-        for epoch, offsets, q, _w in rec.forecasts:
-            k = int(np.argmin(np.abs(offsets - score.horizon_s)))
-            true = truth.at(epoch + round(score.horizon_s * _NS))
-            if true is None or abs(offsets[k] - score.horizon_s) > 1e-6:
-                continue
-            t.append((epoch - origin_ns) / _NS + score.horizon_s)
-            err.append(float(quat.angle_between(true[0], q[k])))
-        bottom.semilogy(t, np.maximum(err, 1e-12), lw=1, label=f"{score.horizon_s:g} s ahead")
+        bottom.semilogy(score.target_times - origin_ns / _NS,
+                        np.maximum(score.attitude_error, 1e-12), lw=1,
+                        label=f"{score.horizon_s:g} s ahead")
     bottom.set_xlabel("scenario time (of the predicted state), s")
     bottom.set_ylabel("attitude error, rad")
     bottom.legend(loc="best")
@@ -288,21 +281,20 @@ def print_report(result: DemoResult, out: TextIO) -> None:
     print(f"  {'horizon':>8} {'samples':>8} {'att. rms':>11} {'att. max':>11} "
           f"{'rate rms':>11} {'rate max':>11}", file=out)
     print(f"  {'s':>8} {'':>8} {'rad':>11} {'rad':>11} {'rad/s':>11} {'rad/s':>11}", file=out)
-    for s in result.scores:
-        print(f"  {s.horizon_s:8g} {s.samples:8d} {s.attitude_error_rms_rad:11.3e} "
-              f"{s.attitude_error_max_rad:11.3e} {s.rate_error_rms_rad_s:11.3e} "
-              f"{s.rate_error_max_rad_s:11.3e}", file=out)
+    for score in result.scores:
+        row = {k: math.nan if v is None else v for k, v in score.summary().items()}
+        print(f"  {score.horizon_s:8g} {score.samples:8d} {row['attitude_error_rms_rad']:11.3e} "
+              f"{row['attitude_error_max_rad']:11.3e} {row['rate_error_rms_rad_s']:11.3e} "
+              f"{row['rate_error_max_rad_s']:11.3e}", file=out)
     print("\npredicted 1-sigma (forecast covariance, rms of sqrt(trace P) over the "
           "~/preview/horizon_<H>ms messages) beside their actual error (rms):", file=out)
     print(f"  {'horizon':>8} {'samples':>8} {'att. 1-sig':>11} {'att. err':>11} "
           f"{'rate 1-sig':>11} {'rate err':>11}", file=out)
     print(f"  {'s':>8} {'':>8} {'rad':>11} {'rad':>11} {'rad/s':>11} {'rad/s':>11}", file=out)
-    for s in result.scores:
-        print(f"  {s.horizon_s:8g} {s.preview_samples:8d} "
-              f"{s.predicted_attitude_sigma_rad:11.3e} "
-              f"{s.preview_attitude_error_rms_rad:11.3e} "
-              f"{s.predicted_rate_sigma_rad_s:11.3e} {s.preview_rate_error_rms_rad_s:11.3e}",
-              file=out)
+    for p in result.previews:
+        print(f"  {p.horizon_s:8g} {p.samples:8d} {p.predicted_attitude_sigma_rad:11.3e} "
+              f"{p.attitude_error_rms_rad:11.3e} {p.predicted_rate_sigma_rad_s:11.3e} "
+              f"{p.rate_error_rms_rad_s:11.3e}", file=out)
     print("\nspin-down (spin rate about the principal spin axis):", file=out)
     print(f"  truth at t = 0:{'':24}{result.spin_start:10.6f} rad/s", file=out)
     if burn_end is not None and math.isfinite(result.spin_end_true):
@@ -426,9 +418,10 @@ def closed_loop(
     origin_ns = round(_ORIGIN * _NS)
     truth = _Truth(rec)
     result = DemoResult(scenario=scenario.name, simulated_s=span, wall_s=wall,
-                        forecasts=len(rec.forecasts), truth_samples=int(truth.ns.size),
+                        forecasts=len(rec.forecasts), truth_samples=len(truth),
                         threshold=threshold, setup=setup)
-    result.scores = _score(rec, truth, sorted(horizons))
+    result.scores = _score(rec, truth, sorted(horizons), axis)
+    result.previews = _preview_scores(rec, truth, sorted(horizons))
     at0 = truth.at(origin_ns)
     result.spin_start = float(at0[1] @ axis) if at0 is not None else spin0
     switches = [t for t, _ in scenario.torque_schedule if 0.0 < t <= span]
@@ -446,9 +439,10 @@ def closed_loop(
         stamp, crossing = rec.warnings[0]
         result.warning_time_s = stamp - _ORIGIN
         result.warning_crossing_s = crossing - _ORIGIN
-    below = np.nonzero(truth.w @ axis < threshold)[0]
+    ref = truth.reference
+    below = np.nonzero(ref.omega @ axis < threshold)[0]
     if below.size:
-        result.true_crossing_s = (int(truth.ns[below[0]]) - origin_ns) / _NS
+        result.true_crossing_s = float(ref.times[below[0]]) - _ORIGIN
     if plot and rec.spin:
         result.plot = Path(out_dir) / "demo_spin_rate.png"
         _plot(result.plot, rec, truth, axis, origin_ns, result.scores, threshold,
