@@ -46,6 +46,8 @@ KEYS = (
     "batch_points_per_s_all_cores",
     "batch_speedup_vs_compiled_rk4",
     "fallback_forecast_ms",
+    # forecast uncertainty (attitude_predictor.bench.uncertainty)
+    "covariance_forecast_overhead",
 )
 
 

@@ -412,7 +412,11 @@ def test_offline_and_through_node_forecasts_agree(tmp_path: Path, geos: Scenario
     assert node.messages == offline.messages
     scores = [r.scorer.score(r.reference) for r in (offline, node)]
     for x, y in zip(*scores, strict=True):
-        assert x.summary() == pytest.approx(y.summary(), rel=0, abs=1e-9)
+        # the NEES needs the forecast covariance, which ~/forecast does not carry
+        a, b = x.summary(), y.summary()
+        assert b.pop("attitude_nees_mean") is None and b.pop("rate_nees_mean") is None
+        a.pop("attitude_nees_mean"), a.pop("rate_nees_mean")
+        assert a == pytest.approx(b, rel=0, abs=1e-9)
     # what the node published, as --write-bag holds it, is what offline built
     forecasts = {}
     for mode in ("offline", "node"):
@@ -447,7 +451,9 @@ def test_through_node_cli(bags: dict[str, Path], tmp_path: Path, cli: Cli) -> No
     assert node["messages"] == offline["messages"]
     for a, b in zip(offline["horizons"], node["horizons"], strict=True):
         for key, value in a.items():
-            if value is None:  # e.g. no sample at 5 and 10 s in a 4 s bag
+            if key in ("attitude_nees_mean", "rate_nees_mean"):  # offline only (no
+                assert b[key] is None  # covariance in ~/forecast)
+            elif value is None:  # e.g. no sample at 5 and 10 s in a 4 s bag
                 assert b[key] is None
             else:
                 assert b[key] == pytest.approx(value, rel=0, abs=1e-9)

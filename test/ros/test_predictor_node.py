@@ -306,9 +306,17 @@ def test_odometry_covariance_and_diagnostics_carry_the_error_estimate(
     odo = h.odometry[-1]
     state = h.node.predictor.state_at(stamp_to_seconds(odo.header.stamp))
     assert state is not None and state.attitude_error_estimate > 0.0
-    for i in (21, 28, 35):  # rotation diagonal: the estimate squared (REP-145 units)
-        assert odo.pose.covariance[i] == pytest.approx(state.attitude_error_estimate ** 2)
-        assert odo.twist.covariance[i] == pytest.approx(state.rate_error_estimate ** 2)
+    assert state.attitude_covariance is not None and state.rate_covariance is not None
+    # the rotation blocks: the state's forecast covariance (measurement noise from the
+    # parameters, the estimate squared as a floor), the attitude about the header frame
+    c = quat.to_matrix(state.quaternion)
+    pose = np.array(odo.pose.covariance).reshape(6, 6)[3:, 3:]
+    twist = np.array(odo.twist.covariance).reshape(6, 6)[3:, 3:]
+    np.testing.assert_allclose(pose, c @ state.attitude_covariance @ c.T, rtol=1e-9, atol=0)
+    np.testing.assert_allclose(twist, state.rate_covariance, rtol=1e-9, atol=0)
+    for i in (21, 28, 35):  # every axis at least the truncation-error estimate squared
+        assert odo.pose.covariance[i] >= state.attitude_error_estimate ** 2
+        assert odo.twist.covariance[i] >= state.rate_error_estimate ** 2
     assert odo.pose.covariance[0] == UNKNOWN_VARIANCE == odo.twist.covariance[14]
     v = values(h.next_diagnostics()[PREDICTION_STATUS])
     forecast = h.node.predictor.forecast()
