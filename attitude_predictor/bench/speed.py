@@ -214,6 +214,11 @@ def _batch(states: int, repeats: int) -> dict[str, Any]:
         timing[label] = common.measure(
             lambda: propagate_batch(case.inertia, w0, q0, torque, t), repeats=repeats,
             number=1, warm=False).median
+    numba.set_num_threads(1)
+    propagate_batch(case.inertia, w0, q0, torque, t, error_estimate=False)  # warm
+    timing["one_core_no_estimate"] = common.measure(
+        lambda: propagate_batch(case.inertia, w0, q0, torque, t, error_estimate=False),
+        repeats=repeats, number=1, warm=False).median
     numba.set_num_threads(threads)
     result = propagate_batch(case.inertia, w0, q0, torque, t)
     picks = np.linspace(0, states - 1, 10).astype(int)
@@ -241,6 +246,7 @@ def _batch(states: int, repeats: int) -> dict[str, Any]:
             "time_s": {**timing, "compiled_rk4_all_cores": rk, "new_bodies": per_body},
             "points_per_s": states * 100 / timing["one_core"],
             "points_per_s_all_cores": states * 100 / timing["all_cores"],
+            "points_per_s_one_core_no_estimate": states * 100 / timing["one_core_no_estimate"],
             "attitude_error_rad": error,
             "compiled_rk4": {"steps_per_interval": substeps, "attitude_error_rad": rk_error},
             "speedup_vs_compiled_rk4": rk / timing["all_cores"],
@@ -249,14 +255,27 @@ def _batch(states: int, repeats: int) -> dict[str, Any]:
 
 
 def _fallback(repeats: int) -> dict[str, Any]:
+    """propagate() of a tumble outside validity (the compiled DOP853 fallback), its
+    attitude error, and the compiled RK4 at the same accuracy."""
     case = common.CASES[0]
     w0 = np.array([4.0, 3.0, 10.0])  # a 10 rad/s tumble, eps = 0.5 > eps_max
     t = np.linspace(0.0, common.nutation_period(case) / 10.0, 100)
     result = propagate(case.inertia, w0, case.q0, case.torque, t)
     timing = common.measure(lambda: propagate(case.inertia, w0, case.q0, case.torque, t),
                             repeats=repeats, number=1)
+    y0 = common.initial_vector(w0, case.q0)
+    q_true = common.reference(common.user_rhs(case), y0, t)[:, 3:]
+    error = common.attitude_error(q_true, result.quaternion)
+    inertia, torque = np.array(case.inertia), np.array(case.torque)
+    substeps, rk_error = _matched_substeps(
+        lambda m: compiled_rk4(inertia, torque, y0, t, m), q_true, max(error, 1e-13))
+    rk = common.measure(lambda: compiled_rk4(inertia, torque, y0, t, substeps),
+                        repeats=repeats).median
     return {"eps": result.eps, "method_used": result.method_used,
-            "median_ms": timing.median * 1e3}
+            "median_ms": timing.median * 1e3, "attitude_error_rad": error,
+            "compiled_rk4": {"steps_per_interval": substeps, "attitude_error_rad": rk_error,
+                             "median_ms": rk * 1e3},
+            "time_vs_compiled_rk4": timing.median / rk}
 
 
 def speed_section(*, quick: bool, states: int = 10_000, repeats: int = 7,

@@ -59,6 +59,7 @@ from numpy.typing import ArrayLike, NDArray
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core import uncertainty as unc
 from attitude_predictor.core.series import chain, kernels
+from attitude_predictor.core.settings import DEFAULT_SETTINGS, PropagationSettings
 
 if TYPE_CHECKING:
     from attitude_predictor.core.propagation import PropagationResult
@@ -184,7 +185,7 @@ def forecast_covariance(
     nominal_quaternion: FloatArray,
     rate_error_estimate: FloatArray | None,
     attitude_error_estimate: FloatArray | None,
-    settings: dict[str, Any],
+    settings: PropagationSettings | dict[str, Any],
 ) -> ForecastCovariance:
     """The covariances of a forecast whose nominal states are ``nominal_omega``
     ``(N, 3)`` and ``nominal_quaternion`` ``(N, 4)`` at ``times`` (module docstring).
@@ -194,7 +195,8 @@ def forecast_covariance(
     start_q = np.asarray(q0, dtype=np.float64)
     values = np.array([v for _, v in schedule])
     starts = np.array([s for s, _ in schedule], dtype=np.float64)
-    fixed = _sigma_set(model, np.asarray(inertia, dtype=np.float64), values, settings)
+    fixed = _sigma_set(model, np.asarray(inertia, dtype=np.float64), values,
+                       _settings(settings))
     offsets = _rate_offsets(model)
     covariances = np.zeros((2, n, 3, 3))
     linear = np.zeros((2, n))
@@ -300,7 +302,7 @@ def with_covariance(
     omega0: ArrayLike,
     q0: ArrayLike,
     torque: ArrayLike | Sequence[tuple[float, ArrayLike]],
-    settings: dict[str, Any],
+    settings: PropagationSettings | dict[str, Any],
     omega0_covariance: ArrayLike | None = None,
     q0_covariance: ArrayLike | None = None,
     inertia_stddev: ArrayLike | float | None = None,
@@ -321,6 +323,38 @@ def with_covariance(
     return replace(result, rate_covariance=cov.rate_covariance,
                    attitude_covariance=cov.attitude_covariance,
                    covariance_valid=cov.covariance_valid & (result.eps <= MAX_EPS))
+
+
+def _settings(settings: PropagationSettings | dict[str, Any]) -> PropagationSettings:
+    """The settings as :class:`PropagationSettings` (a mapping: the named ones, the rest
+    the defaults)."""
+    if isinstance(settings, PropagationSettings):
+        return settings
+    return PropagationSettings(**{**DEFAULT_SETTINGS.as_kwargs(), **settings})
+
+
+_BARE: OrderedDict[tuple[object, ...], Any] = OrderedDict()
+_BARE_KEPT = 64
+
+
+def _bare(inertia: ArrayLike, settings: PropagationSettings) -> Any:
+    """A :class:`Propagator` without its own error estimate for a sigma point's body,
+    the last few kept (a perturbed body outlives a torque change)."""
+    from attitude_predictor.core.propagation import Propagator
+
+    tensor = np.asarray(inertia, dtype=np.float64)
+    key = (tensor.shape, tensor.tobytes(), settings)
+    with _SETS_LOCK:
+        found = _BARE.get(key)
+        if found is not None:
+            _BARE.move_to_end(key)
+            return found
+    made = Propagator(tensor, settings=settings, error_estimate=False)
+    with _SETS_LOCK:
+        _BARE[key] = made
+        while len(_BARE) > _BARE_KEPT:
+            _BARE.popitem(last=False)
+    return made
 
 
 @dataclass(frozen=True)
@@ -344,13 +378,13 @@ _SETS_LOCK = threading.Lock()
 
 
 def _sigma_set(model: unc.UncertaintyModel, inertia: FloatArray, values: FloatArray,
-               settings: dict[str, Any]) -> _SigmaSet:
+               settings: PropagationSettings) -> _SigmaSet:
     """The inertia and torque points of :func:`sigma_points` as a :class:`_SigmaSet`,
     cached (a forecast of the same body, model and torque reuses it)."""
     from attitude_predictor.core import propagation as prop
 
     key = b"|".join([inertia.tobytes(), bytes(str(inertia.shape), "ascii"), values.tobytes(),
-                     bytes(repr(sorted(settings.items())), "utf-8"),
+                     bytes(repr(settings), "utf-8"),
                      bytes(repr((model.inertia_relative, model.torque_stddev)), "utf-8"),
                      b"-" if model.inertia_stddev is None else model.inertia_stddev.tobytes()])
     with _SETS_LOCK:
@@ -359,15 +393,14 @@ def _sigma_set(model: unc.UncertaintyModel, inertia: FloatArray, values: FloatAr
             _SETS.move_to_end(key)
             return found
     points = sigma_points(replace(model, omega0_covariance=None), inertia, np.zeros(3), values)
-    bare = {**settings, "error_estimate": False}
-    bodies = [prop._propagator(inertia, bare)]
+    bodies = [_bare(inertia, settings)]
     index = []
     for point in points:
         if point.inertia is None:
             index.append(0)
         else:
             index.append(len(bodies))
-            bodies.append(prop._propagator(point.inertia, bare))  # (kept across torques)
+            bodies.append(_bare(point.inertia, settings))  # (kept across torques)
     made = _SigmaSet(bodies=bodies, body=np.array(index, dtype=np.int64),
                      torques=np.array([p.torques for p in points]).reshape(
                          len(points), *values.shape),

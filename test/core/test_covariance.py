@@ -12,6 +12,7 @@ import attitude_predictor as ap
 from attitude_predictor.core import covariance as cov
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core import uncertainty as unc
+from attitude_predictor.core.settings import DEFAULT_SETTINGS
 
 INERTIA = (100.0, 120.0, 150.0)
 W0 = np.array([0.03, -0.02, 1.0])
@@ -102,7 +103,7 @@ def test_compiled_sigma_points_equal_propagate() -> None:
     schedule = [(0.0, TORQUE), (10.0, np.zeros(3)), (25.0, -TORQUE)]
     model = unc.UncertaintyModel.build(**ALL)
     values = np.array([v for _, v in ap.core.propagation.normalize_schedule(schedule)])
-    settings = dict(ap.core.propagation._DEFAULTS)
+    settings = DEFAULT_SETTINGS
     points = cov.sigma_points(model, np.asarray(INERTIA), W0, values)
     # 6 rates, 6 inertia, 2 non-zero entries x (2 magnitude + 4 direction)
     assert len(points) == 24
