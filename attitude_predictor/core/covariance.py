@@ -381,7 +381,6 @@ def _sigma_set(model: unc.UncertaintyModel, inertia: FloatArray, values: FloatAr
                settings: PropagationSettings) -> _SigmaSet:
     """The inertia and torque points of :func:`sigma_points` as a :class:`_SigmaSet`,
     cached (a forecast of the same body, model and torque reuses it)."""
-    from attitude_predictor.core import propagation as prop
 
     key = b"|".join([inertia.tobytes(), bytes(str(inertia.shape), "ascii"), values.tobytes(),
                      bytes(repr(settings), "utf-8"),
