@@ -50,6 +50,8 @@ KEYS = (
     "node_lost_1khz",
     "node_lost_2khz",
     "node_startup_s",
+    # forecast uncertainty (attitude_predictor.bench.uncertainty)
+    "covariance_forecast_overhead",
 )
 
 
@@ -93,6 +95,16 @@ def _speed(config: BenchConfig) -> dict[str, Any]:
 # Further sections: each a callable taking the config and returning JSON-ready figures
 # (``<key>`` floats and ``<key>_detail`` objects), merged into the results in order.
 SECTIONS: list[Callable[[BenchConfig], dict[str, Any]]] = [_speed]
+
+
+def _uncertainty(config: BenchConfig) -> dict[str, Any]:
+    from attitude_predictor.bench import uncertainty
+
+    return uncertainty.covariance_overhead(repeats=max(3, min(config.repeats, 7)),
+                                           calls=20 if config is not FULL else 50)
+
+
+SECTIONS.append(_uncertainty)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

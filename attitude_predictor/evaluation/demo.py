@@ -20,6 +20,7 @@ commands are published ``command_lead`` s before their stamp (planned manoeuvres
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import sys
@@ -33,6 +34,7 @@ from typing import Any, TextIO
 import numpy as np
 from numpy.typing import NDArray
 
+from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.rigid_body import RigidBody
 from attitude_predictor.core.scenario import Scenario, ScenarioError, load_scenario
 from attitude_predictor.evaluation.scoring import (
@@ -61,6 +63,21 @@ _NS = 1_000_000_000
 _WALL_LIMIT = 300.0  # s: give up (a hung executor, a starved machine) after this
 
 
+@dataclass(frozen=True)
+class PreviewScore:
+    """The forecast covariance at one horizon, from the ``~/preview/horizon_<H>ms``
+    messages: the rms over them of ``sqrt(trace P)`` (comparable with the rms error:
+    ``E|e|^2 = trace P``) beside their own rms error against truth at the stamps they
+    predict."""
+
+    horizon_s: float
+    samples: int
+    predicted_attitude_sigma_rad: float
+    attitude_error_rms_rad: float
+    predicted_rate_sigma_rad_s: float
+    rate_error_rms_rad_s: float
+
+
 @dataclass
 class DemoResult:
     """What the demo measured (also printed)."""
@@ -71,6 +88,7 @@ class DemoResult:
     forecasts: int
     truth_samples: int
     scores: list[HorizonScore] = field(default_factory=list)
+    previews: list[PreviewScore] = field(default_factory=list)
     spin_start: float = math.nan
     spin_end_true: float = math.nan
     spin_end_predicted: dict[float, float] = field(default_factory=dict)
@@ -94,6 +112,18 @@ class _Recorder:
         self.forecasts: list[tuple[int, FloatArray, FloatArray, FloatArray]] = []
         self.spin: list[tuple[int, FloatArray, FloatArray]] = []  # epoch ns, offsets, rates
         self.warnings: list[tuple[float, float]] = []  # (stamp, predicted crossing stamp), s
+        # preview horizon -> (stamp ns, quaternion, rates, sqrt trace P_att, sqrt trace P_rate)
+        self.previews: dict[float, list[tuple[int, FloatArray, FloatArray, float, float]]] = {}
+
+    def on_preview(self, horizon: float, msg: Any) -> None:
+        s = msg.header.stamp
+        o, w = msg.pose.pose.orientation, msg.twist.twist.angular
+        pose, twist = list(msg.pose.covariance), list(msg.twist.covariance)
+        att = math.sqrt(max(0.0, pose[21] + pose[28] + pose[35]))  # trace: frame-invariant
+        rate = math.sqrt(max(0.0, twist[21] + twist[28] + twist[35]))
+        self.previews.setdefault(horizon, []).append(
+            (s.sec * _NS + s.nanosec, np.array([o.x, o.y, o.z, o.w]), np.array([w.x, w.y, w.z]),
+             att, rate))
 
     def on_truth(self, msg: Any) -> None:
         s = msg.header.stamp
@@ -160,6 +190,28 @@ def _score(rec: _Recorder, truth: _Truth, horizons: Sequence[float],
                                   spin_rate=w @ axis, spin_axis=axis))
     return scorer.score(truth.reference)
 
+
+def _rms(values: list[float]) -> float:
+    return float(np.sqrt(np.mean(np.square(values)))) if values else math.nan
+
+
+def _preview_scores(rec: _Recorder, truth: _Truth,
+                    horizons: Sequence[float]) -> list[PreviewScore]:
+    """Each horizon's previews: predicted 1-sigma and actual error (:class:`PreviewScore`)."""
+    scores = []
+    for h in horizons:
+        sig_att, sig_rate, err_att, err_rate = [], [], [], []
+        for stamp, q_p, w_p, s_att, s_rate in rec.previews.get(h, []):
+            true = truth.at(stamp)
+            if true is None:
+                continue
+            sig_att.append(s_att)
+            sig_rate.append(s_rate)
+            err_att.append(float(quat.angle_between(true[0], q_p)))
+            err_rate.append(float(np.linalg.norm(w_p - true[1])))
+        scores.append(PreviewScore(h, len(sig_att), _rms(sig_att), _rms(err_att),
+                                   _rms(sig_rate), _rms(err_rate)))
+    return scores
 
 def _spin_axis(scenario: Scenario) -> FloatArray:
     body = RigidBody.from_inertia(scenario.inertia)
@@ -234,6 +286,15 @@ def print_report(result: DemoResult, out: TextIO) -> None:
         print(f"  {score.horizon_s:8g} {score.samples:8d} {row['attitude_error_rms_rad']:11.3e} "
               f"{row['attitude_error_max_rad']:11.3e} {row['rate_error_rms_rad_s']:11.3e} "
               f"{row['rate_error_max_rad_s']:11.3e}", file=out)
+    print("\npredicted 1-sigma (forecast covariance, rms of sqrt(trace P) over the "
+          "~/preview/horizon_<H>ms messages) beside their actual error (rms):", file=out)
+    print(f"  {'horizon':>8} {'samples':>8} {'att. 1-sig':>11} {'att. err':>11} "
+          f"{'rate 1-sig':>11} {'rate err':>11}", file=out)
+    print(f"  {'s':>8} {'':>8} {'rad':>11} {'rad':>11} {'rad/s':>11} {'rad/s':>11}", file=out)
+    for p in result.previews:
+        print(f"  {p.horizon_s:8g} {p.samples:8d} {p.predicted_attitude_sigma_rad:11.3e} "
+              f"{p.attitude_error_rms_rad:11.3e} {p.predicted_rate_sigma_rad_s:11.3e} "
+              f"{p.rate_error_rms_rad_s:11.3e}", file=out)
     print("\nspin-down (spin rate about the principal spin axis):", file=out)
     print(f"  truth at t = 0:{'':24}{result.spin_start:10.6f} rad/s", file=out)
     if burn_end is not None and math.isfinite(result.spin_end_true):
@@ -351,7 +412,7 @@ def closed_loop(
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     rec, wall, setup = _run_nodes(
         scenario, path, variant=variant or "", span=span, rtf=real_time_factor,
-        domain_id=domain_id, horizon=max(horizons), threshold=threshold, imu_rate=imu_rate,
+        domain_id=domain_id, horizons=sorted(horizons), threshold=threshold, imu_rate=imu_rate,
         forecast_rate=forecast_rate, simulator_parameters=dict(simulator_parameters or {}),
         predictor_parameters=dict(predictor_parameters or {}))
     origin_ns = round(_ORIGIN * _NS)
@@ -360,6 +421,7 @@ def closed_loop(
                         forecasts=len(rec.forecasts), truth_samples=len(truth),
                         threshold=threshold, setup=setup)
     result.scores = _score(rec, truth, sorted(horizons), axis)
+    result.previews = _preview_scores(rec, truth, sorted(horizons))
     at0 = truth.at(origin_ns)
     result.spin_start = float(at0[1] @ axis) if at0 is not None else spin0
     switches = [t for t, _ in scenario.torque_schedule if 0.0 < t <= span]
@@ -394,7 +456,8 @@ _MAX_LAG = 0.5  # s of simulation time the simulator may run ahead of the predic
 
 
 def _run_nodes(scenario: Scenario, path: Path, *, variant: str, span: float, rtf: float,
-               domain_id: int | None, horizon: float, threshold: float, imu_rate: float,
+               domain_id: int | None, horizons: Sequence[float], threshold: float,
+               imu_rate: float,
                forecast_rate: float, simulator_parameters: dict[str, Any],
                predictor_parameters: dict[str, Any]) -> tuple[_Recorder, float, str]:
     import rclpy
@@ -416,6 +479,7 @@ def _run_nodes(scenario: Scenario, path: Path, *, variant: str, span: float, rtf
     from attitude_predictor.ros.torque_profile_node import TorqueProfileNode
 
     end = _ORIGIN + span
+    horizon = max(horizons)
     # Truth at >= 10 Hz on a grid holding the IMU's (forecast epochs) and the 0.1 s
     # forecast points: scoring matches stamps, no interpolation.
     truth_rate = imu_rate * math.ceil(10.0 / imu_rate - 1e-9)
@@ -457,7 +521,8 @@ def _run_nodes(scenario: Scenario, path: Path, *, variant: str, span: float, rtf
                 inertia=list(scenario.inertia), spin_axis=scenario.spin_axis,
                 initial_attitude=list(scenario.initial_attitude), use_sim_time=True,
                 forecast_horizon=horizon, forecast_step=0.1, forecast_rate=forecast_rate,
-                spin_rate_min=threshold, publish_rate=1.0, qos_depth=200)
+                spin_rate_min=threshold, publish_rate=1.0, qos_depth=200,
+                preview_horizons=[float(h) for h in horizons])
                 | predictor_parameters))
             nodes.append(predictor)
         except (ParameterError, ConfigurationError, ValueError) as exc:
@@ -471,6 +536,10 @@ def _run_nodes(scenario: Scenario, path: Path, *, variant: str, span: float, rtf
         listener.create_subscription(JointTrajectory, "/attitude_predictor/spin_rate_forecast",
                                      rec.on_spin, 1000)
         listener.create_subscription(DiagnosticArray, "/diagnostics", rec.on_diagnostics, 100)
+        for h in horizons:
+            listener.create_subscription(
+                Odometry, f"/attitude_predictor/preview/horizon_{round(h * 1000.0)}ms",
+                functools.partial(rec.on_preview, h), 1000)
         # The recorder spins in its own executor and thread: an executor takes one message
         # per subscription per wake-up, and the nodes' executor is busy.
         recorder_executor.add_node(listener)

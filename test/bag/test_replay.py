@@ -62,7 +62,8 @@ from attitude_predictor.core.simulation import ImuModel, ImuNoise, RigidBodySimu
 
 Cli = Callable[[Sequence[str]], CliResult]
 HORIZON_KEYS = {"horizon_s", "samples", "attitude_error_rms_rad", "attitude_error_max_rad",
-                "rate_error_rms_rad_s", "rate_error_max_rad_s", "spin_rate_error_max_rad_s"}
+                "rate_error_rms_rad_s", "rate_error_max_rad_s", "spin_rate_error_max_rad_s",
+                "attitude_nees_mean", "rate_nees_mean"}
 PNG = b"\x89PNG\r\n\x1a\n"
 EXACT_BOUND = 1e-8  # see the module doc
 LOW, HIGH = 0.6, 1.4  # see the module doc
@@ -143,6 +144,8 @@ def test_report_files_and_keys(bags: dict[str, Path], tmp_path: Path, cli: Cli) 
     assert [row["horizon_s"] for row in report["horizons"]] == [1.0, 5.0, 12.0]
     for row in report["horizons"]:
         assert set(row) == HORIZON_KEYS
+        # offline forecasts carry a covariance: the NEES means are numbers
+        assert row["rate_nees_mean"] > 0 and row["attitude_nees_mean"] > 0
     for name in (ATTITUDE_PLOT, RATE_PLOT, SPIN_PLOT):
         assert (out / name).read_bytes()[:8] == PNG
     assert report["plots"] == [ATTITUDE_PLOT, RATE_PLOT, SPIN_PLOT]
@@ -409,7 +412,11 @@ def test_offline_and_through_node_forecasts_agree(tmp_path: Path, geos: Scenario
     assert node.messages == offline.messages
     scores = [r.scorer.score(r.reference) for r in (offline, node)]
     for x, y in zip(*scores, strict=True):
-        assert x.summary() == pytest.approx(y.summary(), rel=0, abs=1e-9)
+        # the NEES needs the forecast covariance, which ~/forecast does not carry
+        a, b = x.summary(), y.summary()
+        assert b.pop("attitude_nees_mean") is None and b.pop("rate_nees_mean") is None
+        a.pop("attitude_nees_mean"), a.pop("rate_nees_mean")
+        assert a == pytest.approx(b, rel=0, abs=1e-9)
     # what the node published, as --write-bag holds it, is what offline built
     forecasts = {}
     for mode in ("offline", "node"):
@@ -444,7 +451,9 @@ def test_through_node_cli(bags: dict[str, Path], tmp_path: Path, cli: Cli) -> No
     assert node["messages"] == offline["messages"]
     for a, b in zip(offline["horizons"], node["horizons"], strict=True):
         for key, value in a.items():
-            if value is None:  # e.g. no sample at 5 and 10 s in a 4 s bag
+            if key in ("attitude_nees_mean", "rate_nees_mean"):  # offline only (no
+                assert b[key] is None  # covariance in ~/forecast)
+            elif value is None:  # e.g. no sample at 5 and 10 s in a 4 s bag
                 assert b[key] is None
             else:
                 assert b[key] == pytest.approx(value, rel=0, abs=1e-9)
