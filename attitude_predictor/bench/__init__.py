@@ -32,6 +32,8 @@ KEYS = (
     "batch_speedup_vs_rk4",
     "node_p99_rectify_ms_1khz",
     "node_p99_forecast_ms_1khz",
+    "plan_torque_direction_speedup_vs_dop853",  # bench/plan.py
+    "plan_burn_duration_speedup_vs_dop853",
     # the speed section (attitude_predictor.bench.speed)
     "new_body_ms",
     "batch_new_body_us",
@@ -63,6 +65,8 @@ class BenchConfig:
         ("numerical", 100.0, 5.0), ("numerical", 1000.0, 5.0))
     node_warm_up_s: float = 0.3
     order_variant: bool = True  # also the other attitude order (1 or 2; details only)
+    plan_samples: int = 72  # torque angles scanned by the planning benchmark
+    plan_repeats: int = 3
 
 
 FULL = BenchConfig()
@@ -71,7 +75,7 @@ QUICK = BenchConfig(repeats=5, min_time=0.02, batch_states=2_000, batch_subsampl
                     growth_periods=(1, 10),
                     node_runs=(("perturbation", 100.0, 1.0), ("perturbation", 1000.0, 2.0),
                                ("numerical", 100.0, 1.0), ("numerical", 1000.0, 1.0)),
-                    order_variant=False)
+                    order_variant=False, plan_samples=24, plan_repeats=2)
 
 
 def _speed(config: BenchConfig) -> dict[str, Any]:
@@ -93,10 +97,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", metavar="OUT", help="write the figures as JSON to OUT")
 
 
+def _check_output(path: str) -> None:
+    """Refuse an unwritable ``--json`` path before the run, not after it."""
+    out = os.path.abspath(path)
+    parent = os.path.dirname(out)
+    if os.path.isdir(out):
+        raise ValueError(f"--json {path}: is a folder; give a file name, e.g. {path}/bench.json")
+    if not os.path.isdir(parent):
+        raise ValueError(f"--json {path}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK) or (os.path.exists(out) and not os.access(out, os.W_OK)):
+        raise ValueError(f"--json {path}: not writable")
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.json:
+        _check_output(args.json)
     config = QUICK if args.quick else FULL
     started = time.perf_counter()
     results = run_bench(config, log=lambda text: print(text, file=sys.stderr, flush=True))
+    from attitude_predictor.bench import dispersion  # (e) Monte Carlo dispersion
+
+    results.update(_floats(dispersion.dispersion_bench(
+        **dispersion.sizes(quick=args.quick),
+        log=lambda text: print(text, file=sys.stderr, flush=True))))
     _print_table(results, command="attitude-predictor bench" + (" --quick" if args.quick
                                                                  else ""))
     print(f"(bench took {time.perf_counter() - started:.1f} s)")
@@ -196,6 +219,9 @@ def run_bench(config: BenchConfig, *, log: Callable[[str], None] | None = None
     from attitude_predictor.bench import dispersion
     results.update(dispersion.dispersion_bench(**dispersion.sizes(quick=config == QUICK),
                                                log=say))
+    from attitude_predictor.bench import plan
+    results.update(plan.plan_bench(samples=config.plan_samples, repeats=config.plan_repeats,
+                                   log=say, environment=environment))
     for section in SECTIONS:
         say(f"bench: {getattr(section, '__name__', 'section').strip('_')}")
         results.update(section(config))

@@ -11,6 +11,7 @@ multi-entry schedule) each sample is its own batch of one with its own schedule.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import socket
 from dataclasses import dataclass
@@ -78,11 +79,9 @@ def propagate_inputs(task: ChunkTask, inputs: DrawnInputs) -> _batch.BatchResult
         inputs.inertia[i:i + 1], inputs.omega0[i:i + 1], inputs.q0[i:i + 1],
         [(float(s), tuple(v)) for s, v in zip(t[i], torque[i], strict=True)], task.times,
         **settings) for i in range(n)]
-    return _batch.BatchResult(
-        task.times, np.concatenate([p.omega for p in parts]),
-        np.concatenate([p.quaternion for p in parts]), np.concatenate([p.eps for p in parts]),
-        np.concatenate([p.valid for p in parts]),
-        np.concatenate([p.method_used for p in parts]))
+    return _batch.BatchResult(task.times, *(
+        np.concatenate([getattr(p, f.name) for p in parts])
+        for f in dataclasses.fields(_batch.BatchResult) if f.name != "times"))
 
 
 def run_chunk(task: ChunkTask) -> ChunkResult:

@@ -518,3 +518,9 @@ def compile_solutions(moments: Sequence[tuple[float, float, float]], rate_order:
         while len(_SOLUTIONS) > _SOLUTIONS_KEPT:
             _SOLUTIONS.popitem(last=False)
     return solutions
+
+
+def clear_solution_cache() -> None:
+    """Forget every compiled body (the next :func:`compile_solution` of each is a new one)."""
+    with _SOLUTIONS_LOCK:
+        _SOLUTIONS.clear()
