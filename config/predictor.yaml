@@ -89,19 +89,37 @@ attitude_predictor:
     max_commands: 4096
     # Depth of the imu subscription (sensor-data QoS) and of torque_cmd. [read-only]
     qos_depth: 10
-    # Measurement update: reset (restart from the measurement, the paper's rectification) or
-    # weighted (per-component Kalman blend of the prediction and the measurement).
+    # Measurement update: reset (restart from the measurement, the paper's rectification),
+    # weighted (per-component Kalman blend of the prediction and the measurement) or filter
+    # (error-state Kalman filter with the full covariance).
     rectification: reset
-    # weighted: random-walk density of the rates the model misses (unmodelled torque),
-    # rad/s/sqrt(s), >= 0.
+    # weighted, filter: random-walk density of the rates the model misses (unmodelled
+    # torque), rad/s/sqrt(s), >= 0.
     rate_process_noise: 1.0e-05
-    # weighted: gyro noise stddev used when angular_velocity_covariance is not provided
-    # (covariance[0] == -1 or all zero), rad/s, > 0.
+    # weighted, filter: gyro noise stddev used when angular_velocity_covariance is not
+    # provided (covariance[0] == -1 or all zero), rad/s, > 0.
     rate_measurement_stddev: 0.001
-    # weighted: random-walk density of the attitude the model misses, rad/sqrt(s), >= 0.
+    # weighted, filter: random-walk density of the attitude the model misses, rad/sqrt(s),
+    # >= 0.
     attitude_process_noise: 1.0e-05
-    # weighted: orientation noise stddev used when orientation_covariance is all zero, rad, > 0.
+    # weighted, filter: orientation noise stddev used when orientation_covariance is all
+    # zero, rad, > 0.
     attitude_measurement_stddev: 0.01
+    # filter: probability of the chi-square gate on the innovation; a measurement beyond its
+    # quantile is refused (innovation_outlier); 1 = no gate.
+    gate_probability: 0.999
+    # filter: estimate a constant gyro bias (needs orientation measurements for the spin-axis
+    # component). Changing it re-initialises the predictor.
+    estimate_gyro_bias: false
+    # filter: initial 1-sigma of each gyro bias component, rad/s, > 0.
+    gyro_bias_stddev: 0.001
+    # filter: relative 1-sigma of each principal moment (0.02 = 2 %), 0 = known.
+    inertia_stddev: 0.0
+    # filter: relative 1-sigma of the commanded torque's magnitude, 0 = known.
+    torque_magnitude_stddev: 0.0
+    # filter: 1-sigma of each of the two direction errors of the commanded torque
+    # (perpendicular to it), rad, 0 = known.
+    torque_direction_stddev: 0.0
     # Automatic order choice: largest estimated attitude error of a forecast, rad; 0 = off
     # (use rate_order, attitude_order, rectify_interval).
     attitude_tolerance_rad: 0.0

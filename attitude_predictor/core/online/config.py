@@ -49,7 +49,7 @@ MAX_FORECAST_POINTS = 10_001
 # initial_attitude / imu_to_body typed by hand (0.7071...) are accepted within this.
 _PARAMETER_UNIT_TOLERANCE = 1e-3
 # Measurement update (``rectification``): see attitude_predictor.core.online.update.
-RECTIFICATIONS = ("reset", "weighted")
+RECTIFICATIONS = ("reset", "weighted", "filter")
 # Default process noise of the weighted update: the random walk of what the model does
 # not know (unmodelled torque, a slowly drifting gyro bias). 1e-5 rad/s/sqrt(s) lets the
 # rates drift 1e-4 rad/s in 100 s; a 10 Hz gyro with 5e-4 rad/s noise is then averaged
@@ -222,22 +222,43 @@ class PredictorConfig:
         minimum=1, maximum=100_000, read_only=True))
     rectification: str = field(default="reset", metadata=_meta(
         "str", "Measurement update: reset (restart from the measurement, the paper's "
-        "rectification) or weighted (per-component Kalman blend of the prediction and "
-        "the measurement, see attitude_predictor.core.online.update).",
+        "rectification), weighted (per-component Kalman blend of the prediction and "
+        "the measurement) or filter (error-state Kalman filter with the full covariance, "
+        "see attitude_predictor.core.online.update).",
         choices=RECTIFICATIONS))
     rate_process_noise: float = field(default=RATE_PROCESS_NOISE, metadata=_float(
-        "weighted: random-walk density of the rates the model misses "
+        "weighted, filter: random-walk density of the rates the model misses "
         "(unmodelled torque), rad/s/sqrt(s), >= 0.", unit="rad/s/sqrt(s)"))
     rate_measurement_stddev: float = field(default=1.0e-3, metadata=_float(
-        "weighted: gyro noise stddev used when angular_velocity_covariance is "
+        "weighted, filter: gyro noise stddev used when angular_velocity_covariance is "
         "not provided (covariance[0] == -1 or all zero), rad/s, > 0.", unit="rad/s",
         above=True))
     attitude_process_noise: float = field(default=ATTITUDE_PROCESS_NOISE, metadata=_float(
-        "weighted: random-walk density of the attitude the model misses, "
+        "weighted, filter: random-walk density of the attitude the model misses, "
         "rad/sqrt(s), >= 0.", unit="rad/sqrt(s)"))
     attitude_measurement_stddev: float = field(default=1.0e-2, metadata=_float(
-        "weighted: orientation noise stddev used when orientation_covariance is "
+        "weighted, filter: orientation noise stddev used when orientation_covariance is "
         "all zero, rad, > 0.", unit="rad", above=True))
+    gate_probability: float = field(default=0.999, metadata=_meta(
+        "float", "filter: probability of the chi-square gate on the innovation; a "
+        "measurement beyond its quantile is refused (innovation_outlier); 1 = no gate.",
+        minimum=0.0, maximum=1.0, above=True))
+    estimate_gyro_bias: bool = field(default=False, metadata=_meta(
+        "bool", "filter: estimate a constant gyro bias (needs orientation measurements "
+        "for the spin-axis component). Changing it re-initialises the predictor.",
+        physics=True))
+    gyro_bias_stddev: float = field(default=1.0e-3, metadata=_float(
+        "filter: initial 1-sigma of each gyro bias component, rad/s, > 0.", unit="rad/s",
+        above=True))
+    inertia_stddev: float = field(default=0.0, metadata=_float(
+        "filter: relative 1-sigma of each principal moment (0.02 = 2 %), 0 = known.",
+        unit="1"))
+    torque_magnitude_stddev: float = field(default=0.0, metadata=_float(
+        "filter: relative 1-sigma of the commanded torque's magnitude, 0 = known.",
+        unit="1"))
+    torque_direction_stddev: float = field(default=0.0, metadata=_float(
+        "filter: 1-sigma of each of the two direction errors of the commanded torque "
+        "(perpendicular to it), rad, 0 = known.", unit="rad"))
     attitude_tolerance_rad: float = field(default=0.0, metadata=_float(
         "Automatic order choice: largest estimated attitude error of a forecast, "
         "rad; 0 = off (use rate_order, attitude_order, rectify_interval).",
@@ -366,6 +387,9 @@ def _check_range(name: str, meta: Mapping[str, Any], number: float) -> None:
         words = "a finite number" if finite else "a number"
         raise ConfigError(f"{name}: must be {words} {'>' if above else '>='} {low:g}{unit}, "
                           f"got {number}")
+    high = meta["maximum"]
+    if high is not None and number > high:
+        raise ConfigError(f"{name}: must be a number <= {high:g}{unit}, got {number}")
 
 
 def _check_array(name: str, meta: Mapping[str, Any], value: Any) -> tuple[float, ...]:

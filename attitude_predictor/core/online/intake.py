@@ -43,6 +43,7 @@ __all__ = [
     "DUPLICATE_STAMP",
     "FUTURE_STAMP",
     "IMU",
+    "INNOVATION_OUTLIER",
     "INPUTS",
     "NON_FINITE",
     "OUT_OF_ORDER",
@@ -84,9 +85,10 @@ ABSURD_MAGNITUDE = "absurd_magnitude"
 QUEUE_FULL = "queue_full"
 PROPAGATION_FAILED = "propagation_failed"
 UNCONFIRMED_JUMP = "unconfirmed_jump"
+INNOVATION_OUTLIER = "innovation_outlier"  # the filter's chi-square gate
 REASONS = (NON_FINITE, ZERO_QUATERNION, WRONG_FRAME, FUTURE_STAMP, OUT_OF_ORDER,
            DUPLICATE_STAMP, STALE_COMMAND, ABSURD_MAGNITUDE, QUEUE_FULL, PROPAGATION_FAILED,
-           UNCONFIRMED_JUMP)
+           UNCONFIRMED_JUMP, INNOVATION_OUTLIER)
 
 # Input names (topic base names) for per-input counters.
 IMU = "imu"

@@ -64,7 +64,11 @@ from attitude_predictor.core.online.intake import (
 from attitude_predictor.core.online.monitor import RESET_GAP, RESET_TIME_JUMP, Counters, Monitor
 from attitude_predictor.core.online.order import OrderChooser
 from attitude_predictor.core.online.schedule import History, TorqueSchedule
-from attitude_predictor.core.online.update import Rectification, make_update
+from attitude_predictor.core.online.update import (
+    MeasurementRefused,
+    Rectification,
+    make_update,
+)
 from attitude_predictor.core.propagation import PropagationResult
 
 __all__ = ["MeasurementStatus", "OnlinePredictor", "Outcome"]
@@ -194,9 +198,12 @@ class OnlinePredictor:
                               + ("attitude from the measurement" if checked.orientation
                                  is not None else "attitude unknown until a measurement "
                                  "carries an orientation"))
-        entry = self._update.update(stamp, checked.omega, checked.orientation, previous,
-                                    rate_noise=checked.rate_noise,
-                                    attitude_noise=checked.attitude_noise)
+        try:
+            entry = self._update.update(stamp, checked.omega, checked.orientation, previous,
+                                        rate_noise=checked.rate_noise,
+                                        attitude_noise=checked.attitude_noise)
+        except MeasurementRefused as refused:  # (the filter's gate): the state is kept
+            return self._reject(IMU, Rejection(refused.reason, refused.detail))
         if entry is None:
             return self._reject(IMU, Rejection(intake.PROPAGATION_FAILED,
                                                self._monitor.last_failure or ""))
@@ -251,7 +258,7 @@ class OnlinePredictor:
         self._schedule.put(stamp, torque)
         repropagated = 0 if joiner else self._history.repropagate_after(
             stamp, budget=cfg.max_propagation_segments,
-            weighted=cfg.rectification == "weighted", redo=self._redo)
+            weighted=cfg.rectification != "reset", redo=self._redo)
         self._invalidate()
         self._accept(TORQUE, now_ns)
         return Outcome(accepted=True, reset=reset_reason is not None, repropagated=repropagated,
@@ -431,6 +438,9 @@ class OnlinePredictor:
                                       np.array([dt]))
 
     def _redo(self, entry: Rectification, previous: Rectification) -> Rectification | None:
-        return self._update.update(entry.stamp_ns, entry.measured_omega, entry.measured_q,
-                                   previous, rate_noise=entry.rate_noise,
-                                   attitude_noise=entry.attitude_noise)
+        try:
+            return self._update.update(entry.stamp_ns, entry.measured_omega,
+                                       entry.measured_q, previous, rate_noise=entry.rate_noise,
+                                       attitude_noise=entry.attitude_noise)
+        except MeasurementRefused:  # refused now: keep the entry as it was
+            return None

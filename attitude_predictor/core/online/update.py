@@ -3,7 +3,7 @@
 Each is a :class:`MeasurementUpdate`: given the measurement (rates, optional
 orientation, their noise) and the previous rectification (None: the first, or the first
 after a reset), it returns the new :class:`Rectification` or None when the prediction
-failed. A new update (a full filter) is one more class and one more entry in
+failed. A new update is one more class and one more entry in
 :data:`UPDATES`; the facade does not change.
 
 * ``reset`` (:class:`ResetUpdate`, the paper's rectification): the rates are the
@@ -17,6 +17,11 @@ failed. A new update (a full filter) is one more class and one more entry in
   measurement's variance is the message's covariance diagonal (``rate_measurement_stddev``
   / ``attitude_measurement_stddev`` squared where it is not provided). The first
   measurement is taken as it is.
+* ``filter`` (:class:`~.filter.FilterUpdate`): an error-state Kalman filter with the full
+  covariance of rates, attitude and (``estimate_gyro_bias``) a constant gyro bias, the
+  analytic solution as its prediction, a multiplicative attitude update and a
+  chi-square gate on the innovation (a gated measurement raises
+  :class:`~.filter.InnovationOutlier`: refused as ``innovation_outlier``).
 
 An entry started without an orientation after a gap too long to bridge has
 ``attitude_known`` false (its attitude is ``initial_attitude``, not a prediction); so
@@ -37,8 +42,8 @@ from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.online.config import PredictorConfig
 from attitude_predictor.core.propagation import PropagationResult
 
-__all__ = ["UPDATES", "MeasurementUpdate", "Predict", "Rectification", "ResetUpdate",
-           "WeightedUpdate", "make_update"]
+__all__ = ["UPDATES", "MeasurementRefused", "MeasurementUpdate", "Predict", "Rectification",
+           "ResetUpdate", "WeightedUpdate", "make_update"]
 
 FloatArray = NDArray[np.float64]
 # The prediction from a rectification to a later stamp (integer ns); None if it failed.
@@ -59,6 +64,9 @@ class Rectification:
     rate_variance: FloatArray | None = None  # weighted: the state's, after the update
     attitude_variance: float = 0.0  # rad^2
     attitude_known: bool = True
+    # filter: the error-state covariance (rates, attitude[, gyro bias]) after the update
+    covariance: FloatArray | None = None
+    gyro_bias: FloatArray | None = None  # filter with estimate_gyro_bias: rad/s
 
     @property
     def stamp(self) -> float:
@@ -66,8 +74,18 @@ class Rectification:
         return self.stamp_ns / 1e9
 
 
+class MeasurementRefused(Exception):
+    """An update that refuses a measurement (the state is kept): ``reason`` (one of
+    :data:`~.intake.REASONS`, counted as ``rejected.<reason>``) and ``detail`` (logged)."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+        self.detail = detail
+
+
 class MeasurementUpdate(Protocol):
-    """One measurement update (module doc)."""
+    """One measurement update (module doc); may raise :class:`MeasurementRefused`."""
 
     def update(self, stamp_ns: int, omega: FloatArray, measured_q: FloatArray | None,
                previous: Rectification | None, *, rate_noise: FloatArray,
@@ -155,8 +173,14 @@ class WeightedUpdate:
                              attitude_variance=float(p_att), attitude_known=known)
 
 
-UPDATES: dict[str, type[ResetUpdate] | type[WeightedUpdate]] = {
-    "reset": ResetUpdate, "weighted": WeightedUpdate}
+def _filter(config: PredictorConfig, predict: Predict) -> MeasurementUpdate:
+    from attitude_predictor.core.online.filter import FilterUpdate  # (it imports this module)
+
+    return FilterUpdate(config, predict)
+
+
+UPDATES: dict[str, Callable[[PredictorConfig, Predict], MeasurementUpdate]] = {
+    "reset": ResetUpdate, "weighted": WeightedUpdate, "filter": _filter}
 
 
 def make_update(config: PredictorConfig, predict: Predict) -> MeasurementUpdate:

@@ -1,0 +1,389 @@
+"""The ``filter`` measurement update: an error-state Kalman filter on the analytic solution.
+
+State (README "Filter update"): the body rates ``omega``, the attitude ``q`` and, with
+``estimate_gyro_bias``, a constant gyro bias ``b``; the error state is
+``x = (d_omega, d_theta[, d_b])`` with ``omega_true = omega + d_omega``,
+``q_true = q (x) Exp(d_theta)`` (``d_theta`` body frame, the convention of the forecast
+covariance) and ``b_true = b + d_b``; its covariance ``P`` (6x6 or 9x9) is kept in the
+:class:`~.update.Rectification` and is what the next prediction starts from.
+
+**Prediction.** The nominal state is the torque-driven analytic solution (the predictor's
+own propagation from the previous rectification). The error state is carried by the
+linearisation of Euler's equations (eq. 2) and of the attitude kinematics about the
+nominal::
+
+    d_omega' = A(omega) d_omega,  A = I^-1 ([I omega]x - [omega]x I)
+    d_theta' = -[omega]x d_theta + d_omega,   d_b' = 0
+
+in substeps no longer than ``0.1 / |F|`` (``F`` the error-state matrix: the transition
+matrix of each substep is its 4th-order exponential series, relative error < 1e-5), the
+rates of the substeps from an RK4 of eq. (2) between the previous state and the nominal
+solution. Added to ``P``: the random walks ``rate_process_noise``/``attitude_process_noise``
+(squared, times the time step), the propagation's truncation-error estimate ``e`` as
+``(e^2 / 3) I`` (the floor of the forecast covariance), and the inertia and torque
+uncertainty of :mod:`attitude_predictor.core.uncertainty` (``inertia_stddev`` relative per
+principal moment, ``torque_magnitude_stddev`` relative, ``torque_direction_stddev`` rad):
+their sensitivities are integrated over the interval and enter as ``S Sigma S^T``, i.e.
+as errors constant over one measurement interval, independent between intervals.
+
+**Update.** Measurement ``z_omega = omega + b + noise`` (the gyro, ``R`` the message's
+covariance as the other updates read it) and, when the measurement carries an
+orientation, ``q_meas = q_true (x) Exp(noise)`` (innovation ``Log(q^-1 (x) q_meas)``,
+multiplicative: the correction is ``q (x) Exp(d_theta)``, then the error state is reset
+with its Jacobian). Joseph form. The innovation's squared Mahalanobis distance is
+tested against the chi-square quantile of ``gate_probability`` (3 or 6 degrees of
+freedom): above it the measurement is refused (``innovation_outlier``) and the state
+kept. The first measurement initialises the state (rates from the gyro, bias 0 with
+1-sigma ``gyro_bias_stddev``, attitude from the orientation or ``initial_attitude``).
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+from scipy import stats
+
+from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core.online.config import PredictorConfig
+from attitude_predictor.core.online.intake import INNOVATION_OUTLIER
+from attitude_predictor.core.online.update import MeasurementRefused, Predict, Rectification
+from attitude_predictor.core.rigid_body import RigidBody
+from attitude_predictor.core.uncertainty import perpendicular_basis
+
+__all__ = ["FilterUpdate", "InnovationOutlier", "gate_threshold", "skew"]
+
+FloatArray = NDArray[np.float64]
+_STEP = 0.1  # largest |F| h of one substep (module doc)
+_MAX_SUBSTEPS = 10_000
+
+
+class InnovationOutlier(MeasurementRefused):
+    """A measurement the chi-square gate refused: ``detail`` says by how much."""
+
+    def __init__(self, detail: str) -> None:
+        super().__init__(INNOVATION_OUTLIER, detail)
+
+
+@lru_cache(maxsize=16)
+def gate_threshold(probability: float, dof: int) -> float:
+    """The chi-square quantile of ``probability`` for ``dof`` degrees of freedom (inf for 1)."""
+    if probability >= 1.0:
+        return math.inf
+    return float(stats.chi2.ppf(probability, dof))
+
+
+def skew(v: FloatArray) -> FloatArray:
+    """``[v]x``: ``skew(v) @ u == cross(v, u)``."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _log(q: FloatArray) -> FloatArray:
+    """The rotation vector of a unit quaternion (the shorter rotation)."""
+    v, w = q[:3], float(q[3])
+    if w < 0.0:
+        v, w = -v, -w
+    s = float(np.linalg.norm(v))
+    if s < 1e-12:
+        return np.asarray(2.0 * v, dtype=np.float64)
+    return np.asarray(v * (2.0 * math.atan2(s, w) / s), dtype=np.float64)
+
+
+class FilterUpdate:
+    """The error-state Kalman update (module doc)."""
+
+    def __init__(self, config: PredictorConfig, predict: Predict) -> None:
+        self._config = config
+        self._predict = predict
+        self._initial = np.array(config.initial_attitude, dtype=np.float64)
+        body = RigidBody.from_inertia(config.inertia)
+        self._tensor = np.ascontiguousarray(body.tensor)
+        self._inverse = np.ascontiguousarray(body.inverse_tensor)
+        self._axes = np.ascontiguousarray(body.axes)
+        self._moments = np.ascontiguousarray(body.moments)
+        self._n = 9 if config.estimate_gyro_bias else 6
+        self._model = (config.inertia_stddev > 0.0 or config.torque_magnitude_stddev > 0.0
+                       or config.torque_direction_stddev > 0.0)
+
+    def update(self, stamp_ns: int, omega: FloatArray, measured_q: FloatArray | None,
+               previous: Rectification | None, *, rate_noise: FloatArray,
+               attitude_noise: float) -> Rectification | None:
+        """Predict to ``stamp_ns`` and correct (module doc); None when the prediction
+        failed; raises :class:`InnovationOutlier` for a gated measurement."""
+        if previous is None or previous.covariance is None:
+            w, q, bias, p = self.initial(omega, measured_q, rate_noise, attitude_noise)
+            return self._entry(stamp_ns, w, q, bias, p, omega, measured_q, rate_noise,
+                               attitude_noise, known=True)
+        result = self._predict(previous, stamp_ns)
+        if result is None:
+            return None
+        dt = (stamp_ns - previous.stamp_ns) / 1e9
+        w1, q1 = result.omega[-1], result.quaternion[-1]
+        torque = self.torque_from(w1, result.angular_acceleration[-1])
+        rate_est = (0.0 if result.rate_error_estimate is None
+                    else float(result.rate_error_estimate[-1]))
+        att_est = (0.0 if result.attitude_error_estimate is None
+                   else float(result.attitude_error_estimate[-1]))
+        p = self.predict_covariance(previous.covariance, previous.omega, w1, torque, dt,
+                                    rate_floor=rate_est, attitude_floor=att_est)
+        bias = (np.zeros(3) if previous.gyro_bias is None else previous.gyro_bias)
+        known = previous.attitude_known
+        if measured_q is not None and not known:  # nothing to correct: take it
+            q1 = measured_q
+            p[3:6, :] = 0.0
+            p[:, 3:6] = 0.0
+            p[3:6, 3:6] = attitude_noise * np.eye(3)
+            known = True
+        w, q, bias, p = self.correct(w1, q1, bias, p, omega, measured_q, rate_noise,
+                                     attitude_noise)
+        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(q)) and np.all(np.isfinite(p))):
+            return None
+        return self._entry(stamp_ns, w, q, bias, p, omega, measured_q, rate_noise,
+                           attitude_noise, known=known)
+
+    def _entry(self, stamp_ns: int, w: FloatArray, q: FloatArray, bias: FloatArray,
+               p: FloatArray, omega: FloatArray, measured_q: FloatArray | None,
+               rate_noise: FloatArray, attitude_noise: float, *,
+               known: bool) -> Rectification:
+        return Rectification(
+            stamp_ns=stamp_ns, omega=w, measured_q=measured_q, q=q, measured_omega=omega,
+            rate_noise=rate_noise, attitude_noise=attitude_noise,
+            rate_variance=np.asarray(np.diag(p)[:3], dtype=np.float64),
+            attitude_variance=float(np.trace(p[3:6, 3:6]) / 3.0), attitude_known=known,
+            covariance=p, gyro_bias=bias if self._n == 9 else None)
+
+    # --- pieces ------------------------------------------------------------------------
+
+    def predict_covariance(self, p: FloatArray, w0: FloatArray, w1: FloatArray,
+                           torque: FloatArray, dt: float, *, rate_floor: float = 0.0,
+                           attitude_floor: float = 0.0) -> FloatArray:
+        """``P`` carried from rates ``w0`` over ``dt`` s to the nominal ``w1`` (module doc)."""
+        cfg = self._config
+        size = float(np.linalg.norm(torque)) if self._model else 0.0
+        direction = (np.array(perpendicular_basis(torque))
+                     if size > 0.0 and cfg.torque_direction_stddev > 0.0 else np.zeros((2, 3)))
+        out = np.array(p, dtype=np.float64)
+        _carry(out, np.asarray(w0, dtype=np.float64), np.asarray(w1, dtype=np.float64),
+               np.asarray(torque, dtype=np.float64), float(dt), self._tensor, self._inverse,
+               self._axes, self._moments, cfg.inertia_stddev,
+               cfg.torque_magnitude_stddev if size > 0.0 else 0.0,
+               cfg.torque_direction_stddev * size, direction, cfg.rate_process_noise ** 2,
+               cfg.attitude_process_noise ** 2, rate_floor ** 2 / 3.0,
+               attitude_floor ** 2 / 3.0)
+        return out
+
+    def torque_from(self, w: FloatArray, acceleration: FloatArray) -> FloatArray:
+        """The torque of eq. (2) that gives ``acceleration`` at rates ``w``."""
+        return _torque(np.asarray(w, dtype=np.float64),
+                       np.asarray(acceleration, dtype=np.float64), self._tensor)
+
+    # --- first measurement -------------------------------------------------------------
+
+    def initial(self, omega: FloatArray, measured_q: FloatArray | None,
+                rate_noise: FloatArray, attitude_noise: float
+                ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Rates, attitude, bias and ``P`` from the first measurement (module doc)."""
+        n = self._n
+        p = np.zeros((n, n))
+        p[:3, :3] = np.diag(rate_noise)
+        bias = np.zeros(3)
+        if n == 9:
+            s2 = self._config.gyro_bias_stddev ** 2
+            p[:3, :3] += s2 * np.eye(3)
+            p[6:, 6:] = s2 * np.eye(3)
+            p[:3, 6:] = p[6:, :3] = -s2 * np.eye(3)  # omega = z - b: errors anti-correlated
+        q = self._initial if measured_q is None else measured_q
+        if measured_q is not None:
+            p[3:6, 3:6] = attitude_noise * np.eye(3)
+        return omega.copy(), np.asarray(q, dtype=np.float64), bias, p
+
+    # --- the update --------------------------------------------------------------------
+
+    def correct(self, w: FloatArray, q: FloatArray, bias: FloatArray, p: FloatArray,
+                omega: FloatArray, measured_q: FloatArray | None, rate_noise: FloatArray,
+                attitude_noise: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """The Kalman update of the predicted state by one measurement (module doc);
+        raises :class:`InnovationOutlier` when the gate refuses it."""
+        rows = 6 if measured_q is not None else 3
+        innovation = np.empty(rows)
+        innovation[:3] = omega - (w + bias)
+        if measured_q is not None:
+            innovation[3:] = _log(quat.multiply(quat.conjugate(q), measured_q))
+        noise = np.empty(rows)
+        noise[:3] = rate_noise
+        noise[3:] = attitude_noise
+        p = np.array(p, dtype=np.float64)
+        dx = np.empty(self._n)
+        distance = _correct(p, innovation, noise, self._n == 9, dx)
+        limit = gate_threshold(self._config.gate_probability, rows)
+        if not distance <= limit:  # (NaN: the innovation covariance was not positive)
+            raise InnovationOutlier(
+                f"innovation chi-square {distance:.4g} above {limit:.4g} (gate_probability "
+                f"{self._config.gate_probability:g}, {rows} degrees of freedom)")
+        w = w + dx[:3]
+        q = quat.normalize(quat.multiply(q, quat.from_rotation_vector(dx[3:6])))
+        if self._n == 9:
+            bias = bias + dx[6:]
+        return (np.asarray(w, dtype=np.float64), np.asarray(q, dtype=np.float64),
+                np.asarray(bias, dtype=np.float64), p)
+
+
+# --- compiled kernels --------------------------------------------------------------------------
+
+
+@numba.njit(cache=True, nogil=True)
+def _acc(w: FloatArray, torque: FloatArray, tensor: FloatArray,
+         inverse: FloatArray) -> FloatArray:  # pragma: no cover (compiled)
+    """Eq. (2): ``I^-1 (T - w x I w)``."""
+    h = tensor @ w
+    g = torque - np.cross(w, h)
+    return np.asarray(inverse @ g)
+
+
+@numba.njit(cache=True, nogil=True)
+def _skew(v: FloatArray) -> FloatArray:  # pragma: no cover (compiled)
+    m = np.zeros((3, 3))
+    m[0, 1], m[0, 2], m[1, 2] = -v[2], v[1], -v[0]
+    m[1, 0], m[2, 0], m[2, 1] = v[2], -v[1], v[0]
+    return m
+
+
+@numba.njit(cache=True, nogil=True)
+def _error_f(w: FloatArray, n: int, tensor: FloatArray,
+             inverse: FloatArray) -> FloatArray:  # pragma: no cover (compiled)
+    """``F`` of the error state at rates ``w`` (module doc)."""
+    f = np.zeros((n, n))
+    f[:3, :3] = inverse @ (_skew(tensor @ w) - _skew(w) @ tensor)
+    for i in range(3):
+        f[3 + i, i] = 1.0
+    f[3:6, 3:6] = -_skew(w)
+    return f
+
+
+@numba.njit(cache=True, nogil=True)
+def _sensitivities(w: FloatArray, torque: FloatArray, tensor: FloatArray, inverse: FloatArray,
+                   axes: FloatArray, moments: FloatArray, inertia_sigma: float,
+                   magnitude_sigma: float, direction_size: float,
+                   direction: FloatArray) -> FloatArray:  # pragma: no cover (compiled)
+    """``d omega' / d p`` ``(3, 6)`` per 1-sigma of the three principal moments (relative),
+    the torque magnitude (relative) and its two direction components (zero columns where
+    the 1-sigma is 0)."""
+    g = np.zeros((3, 6))
+    if inertia_sigma > 0.0:
+        acc = _acc(w, torque, tensor, inverse)
+        for k in range(3):
+            a = axes[:, k].copy()
+            d = inertia_sigma * moments[k] * np.outer(a, a)
+            g[:, k] = -(inverse @ (d @ acc + np.cross(w, d @ w)))
+    if magnitude_sigma > 0.0:
+        g[:, 3] = inverse @ (magnitude_sigma * torque)
+    if direction_size > 0.0:
+        for k in range(2):
+            g[:, 4 + k] = inverse @ (direction_size * direction[k])
+    return g
+
+
+@numba.njit(cache=True, nogil=True)
+def _carry(p: FloatArray, w0: FloatArray, w1: FloatArray, torque: FloatArray, dt: float,
+           tensor: FloatArray, inverse: FloatArray, axes: FloatArray, moments: FloatArray,
+           inertia_sigma: float, magnitude_sigma: float, direction_size: float,
+           direction: FloatArray, rate_q: float, attitude_q: float, rate_floor: float,
+           attitude_floor: float) -> None:  # pragma: no cover (compiled)
+    """The prediction of ``P`` in place (module doc): substeps of the 4th-order series of
+    ``exp(F h)`` along an RK4 of eq. (2) from ``w0`` pinned to the nominal ``w1``."""
+    n = p.shape[0]
+    f0 = _error_f(w0, n, tensor, inverse)
+    scale = math.sqrt(float(np.sum(f0 * f0))) + 1e-300  # Frobenius >= spectral norm
+    steps = max(1, min(_MAX_SUBSTEPS, math.ceil(scale * dt / _STEP)))
+    h = dt / steps
+    rates = np.empty((steps + 1, 3))
+    rates[0] = w0
+    w = w0.copy()
+    for k in range(steps):
+        a1 = _acc(w, torque, tensor, inverse)
+        a2 = _acc(w + 0.5 * h * a1, torque, tensor, inverse)
+        a3 = _acc(w + 0.5 * h * a2, torque, tensor, inverse)
+        a4 = _acc(w + h * a3, torque, tensor, inverse)
+        w = w + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        rates[k + 1] = w
+    drift = w1 - rates[steps]
+    for k in range(steps + 1):
+        rates[k] += (k / steps) * drift
+    model = inertia_sigma > 0.0 or magnitude_sigma > 0.0 or direction_size > 0.0
+    sens = np.zeros((n, 6))
+    eye = np.eye(n)
+    for k in range(steps):
+        mid = 0.5 * (rates[k] + rates[k + 1])
+        fh = _error_f(mid, n, tensor, inverse) * h
+        f2 = fh @ fh
+        phi = eye + fh + f2 / 2.0 + f2 @ fh / 6.0 + f2 @ f2 / 24.0
+        p[:, :] = phi @ p @ phi.T
+        for i in range(3):
+            p[i, i] += rate_q * h
+            p[3 + i, 3 + i] += attitude_q * h
+        if model:
+            g = _sensitivities(mid, torque, tensor, inverse, axes, moments, inertia_sigma,
+                               magnitude_sigma, direction_size, direction)
+            sens = phi @ sens
+            sens[:3] += g * h
+            sens[3:6] += 0.5 * g * h * h
+    if model:
+        p += sens @ sens.T
+    for i in range(3):
+        p[i, i] += rate_floor
+        p[3 + i, 3 + i] += attitude_floor
+    p[:, :] = 0.5 * (p + p.T)
+
+
+@numba.njit(cache=True, nogil=True)
+def _torque(w: FloatArray, acceleration: FloatArray,
+            tensor: FloatArray) -> FloatArray:  # pragma: no cover (compiled)
+    return np.asarray(tensor @ acceleration + np.cross(w, tensor @ w))
+
+
+@numba.njit(cache=True, nogil=True)
+def _correct(p: FloatArray, innovation: FloatArray, noise: FloatArray, bias: bool,
+             dx: FloatArray) -> float:  # pragma: no cover (compiled)
+    """The Kalman update (module doc) in place: ``H`` selects the rates (plus the bias
+    with ``bias``) and, for 6 innovation rows, the attitude error; ``R = diag(noise)``.
+    Returns the innovation's chi-square (NaN when ``S`` is not positive definite, then
+    ``p`` and ``dx`` are untouched); ``dx`` the correction; ``p`` in Joseph form, then
+    the error-state reset about the corrected attitude."""
+    n, rows = p.shape[0], innovation.shape[0]
+    h = np.zeros((rows, n))
+    for i in range(3):
+        h[i, i] = 1.0
+        if bias:
+            h[i, 6 + i] = 1.0
+        if rows == 6:
+            h[3 + i, 3 + i] = 1.0
+    ph = p @ h.T
+    s = h @ ph
+    for i in range(rows):
+        s[i, i] += noise[i]
+    s = 0.5 * (s + s.T)
+    for i in range(rows):  # a cheap test before the factorisation
+        if not s[i, i] > 0.0:
+            return math.nan
+    try:
+        chol = np.linalg.cholesky(s)
+    except Exception:
+        return math.nan
+    white = np.linalg.solve(chol, innovation)
+    distance = float(white @ white)
+    gain = np.linalg.solve(s, ph.T).T  # P H^T S^-1
+    dx[:] = gain @ innovation
+    keep = np.eye(n) - gain @ h
+    new = keep @ p @ keep.T
+    for i in range(rows):
+        for a in range(n):
+            for b in range(n):
+                new[a, b] += gain[a, i] * noise[i] * gain[b, i]
+    reset = np.eye(n)  # the error state about the corrected attitude
+    reset[3:6, 3:6] -= 0.5 * _skew(dx[3:6])
+    new = reset @ new @ reset.T
+    p[:, :] = 0.5 * (new + new.T)
+    return distance
