@@ -12,6 +12,7 @@ detail, the machine and load in every detail).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -32,6 +33,8 @@ KEYS = (
     "batch_speedup_vs_rk4",
     "node_p99_rectify_ms_1khz",
     "node_p99_forecast_ms_1khz",
+    "node_p99_rectify_ms_1khz_filter",  # rectification: filter
+    "node_p99_forecast_ms_1khz_filter",
     "plan_torque_direction_speedup_vs_dop853",  # bench/plan.py
     "plan_burn_duration_speedup_vs_dop853",
     # the speed section (attitude_predictor.bench.speed)
@@ -215,6 +218,7 @@ def run_bench(config: BenchConfig, *, log: Callable[[str], None] | None = None
             "to the middleware, forecasts of 101 points at forecast_rate 10 Hz",
             "environment": environment},
     }
+    results.update(_filter_node(config, environment))
     say("bench: (e) Monte Carlo dispersion")
     from attitude_predictor.bench import dispersion
     results.update(dispersion.dispersion_bench(**dispersion.sizes(quick=config == QUICK),
@@ -231,6 +235,28 @@ def run_bench(config: BenchConfig, *, log: Callable[[str], None] | None = None
         results["batch_points_per_s"] = results.pop("batch_points_per_s_propagate_batch")
         results.pop("batch_points_per_s_propagate_batch_detail")
     return {key: _floats(value) for key, value in results.items()}
+
+
+def _filter_node(config: BenchConfig, environment: dict[str, Any]) -> dict[str, Any]:
+    """The node at 1 kHz with ``rectification: filter`` (the error-state Kalman update):
+    keys ``node_p99_rectify_ms_1khz_filter`` / ``node_p99_forecast_ms_1khz_filter``."""
+    from attitude_predictor.bench import node
+
+    duration = max((d for m, r, d in config.node_runs if r == 1000.0), default=2.0)
+    runs = _node_runs(lambda **kw: node.node_latency(**kw, parameters={
+        "rectification": "filter"}), dataclasses.replace(
+            config, node_runs=(("perturbation", 1000.0, duration),)))
+    run = runs[0]
+    ok = "error" not in run
+    detail = {"run": run, "definition": "as node_p99_rectify_ms_1khz / "
+              "node_p99_forecast_ms_1khz, the node with rectification: filter (default "
+              "filter parameters, no bias states)", "environment": environment}
+    return {"node_p99_rectify_ms_1khz_filter": (run["rectify_latency"]["p99_ms"] if ok
+                                                else math.nan),
+            "node_p99_rectify_ms_1khz_filter_detail": detail,
+            "node_p99_forecast_ms_1khz_filter": (run["forecast_latency"]["p99_ms"] if ok
+                                                 else math.nan),
+            "node_p99_forecast_ms_1khz_filter_detail": detail}
 
 
 def _node_runs(latency: Callable[..., dict[str, Any]], config: BenchConfig

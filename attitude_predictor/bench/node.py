@@ -56,8 +56,10 @@ def _summary(values_ms: list[float]) -> dict[str, float]:
 
 
 def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbation",
-                 case: common.Case = common.CASES[0], warm_up_s: float = 0.3) -> dict[str, Any]:
-    """Run the node for ``duration_s`` at ``rate_hz``; latency statistics (JSON-ready)."""
+                 case: common.Case = common.CASES[0], warm_up_s: float = 0.3,
+                 parameters: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Run the node for ``duration_s`` at ``rate_hz``; latency statistics (JSON-ready).
+    ``parameters``: further node parameters (e.g. ``{"rectification": "filter"}``)."""
     import rclpy  # ROS only here: the other sections run without it
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -125,7 +127,7 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
     nodes: list[Any] = []
     try:
         overrides = {"inertia": [float(v) for v in case.inertia], "method": method,
-                     "initial_attitude": [float(v) for v in case.q0]}
+                     "initial_attitude": [float(v) for v in case.q0], **(parameters or {})}
         node = TimedNode(context=context, parameter_overrides=[
             Parameter(name, value=value)  # type: ignore[no-untyped-call, unused-ignore]
             for name, value in overrides.items()])

@@ -208,27 +208,19 @@ class FilterUpdate:
         """The Kalman update of the predicted state by one measurement (module doc);
         raises :class:`InnovationOutlier` when the gate refuses it."""
         rows = 6 if measured_q is not None else 3
-        innovation = np.empty(rows)
-        innovation[:3] = omega - (w + bias)
-        if measured_q is not None:
-            innovation[3:] = _log(quat.multiply(quat.conjugate(q), measured_q))
-        noise = np.empty(rows)
-        noise[:3] = rate_noise
-        noise[3:] = attitude_noise
+        state = np.empty(10)
+        state[:3], state[3:7], state[7:] = w, q, bias
         p = np.array(p, dtype=np.float64)
-        dx = np.empty(self._n)
-        distance = _correct(p, innovation, noise, self._n == 9, dx)
+        distance = _correct(p, state, np.asarray(omega, dtype=np.float64),
+                            np.zeros(4) if measured_q is None else measured_q,
+                            measured_q is not None, np.asarray(rate_noise, dtype=np.float64),
+                            float(attitude_noise), self._n == 9)
         limit = gate_threshold(self._config.gate_probability, rows)
         if not distance <= limit:  # (NaN: the innovation covariance was not positive)
             raise InnovationOutlier(
                 f"innovation chi-square {distance:.4g} above {limit:.4g} (gate_probability "
                 f"{self._config.gate_probability:g}, {rows} degrees of freedom)")
-        w = w + dx[:3]
-        q = quat.normalize(quat.multiply(q, quat.from_rotation_vector(dx[3:6])))
-        if self._n == 9:
-            bias = bias + dx[6:]
-        return (np.asarray(w, dtype=np.float64), np.asarray(q, dtype=np.float64),
-                np.asarray(bias, dtype=np.float64), p)
+        return state[:3].copy(), state[3:7].copy(), state[7:].copy(), p
 
 
 # --- compiled kernels --------------------------------------------------------------------------
@@ -345,20 +337,36 @@ def _torque(w: FloatArray, acceleration: FloatArray,
 
 
 @numba.njit(cache=True, nogil=True)
-def _correct(p: FloatArray, innovation: FloatArray, noise: FloatArray, bias: bool,
-             dx: FloatArray) -> float:  # pragma: no cover (compiled)
-    """The Kalman update (module doc) in place: ``H`` selects the rates (plus the bias
-    with ``bias``) and, for 6 innovation rows, the attitude error; ``R = diag(noise)``.
-    Returns the innovation's chi-square (NaN when ``S`` is not positive definite, then
-    ``p`` and ``dx`` are untouched); ``dx`` the correction; ``p`` in Joseph form, then
-    the error-state reset about the corrected attitude."""
-    n, rows = p.shape[0], innovation.shape[0]
+def _correct(p: FloatArray, state: FloatArray, omega: FloatArray, measured_q: FloatArray,
+             with_attitude: bool, rate_noise: FloatArray, attitude_noise: float,
+             bias: bool) -> float:  # pragma: no cover (compiled)
+    """The Kalman update (module doc) of ``state`` (rates, q, bias: 10) and ``p`` in
+    place: ``H`` selects the rates (plus the bias with ``bias``) and, ``with_attitude``,
+    the attitude error, innovation ``Log(q^-1 (x) measured_q)``; ``R`` diagonal.
+    Returns the innovation's chi-square; when the gate is to refuse it the caller
+    discards ``state`` and ``p`` (NaN: ``S`` not positive definite, both untouched)."""
+    n, rows = p.shape[0], 6 if with_attitude else 3
+    innovation = np.empty(rows)
+    noise = np.empty(rows)
+    for i in range(3):
+        innovation[i] = omega[i] - state[i] - (state[7 + i] if bias else 0.0)
+        noise[i] = rate_noise[i]
+    if with_attitude:
+        x, y, z, w = quat.product(-state[3], -state[4], -state[5], state[6], measured_q[0],
+                                  measured_q[1], measured_q[2], measured_q[3])
+        if w < 0.0:
+            x, y, z, w = -x, -y, -z, -w
+        sine = math.sqrt(x * x + y * y + z * z)
+        scale = 2.0 * math.atan2(sine, w) / sine if sine > 1e-12 else 2.0
+        innovation[3], innovation[4], innovation[5] = x * scale, y * scale, z * scale
+        for i in range(3):
+            noise[3 + i] = attitude_noise
     h = np.zeros((rows, n))
     for i in range(3):
         h[i, i] = 1.0
         if bias:
             h[i, 6 + i] = 1.0
-        if rows == 6:
+        if with_attitude:
             h[3 + i, 3 + i] = 1.0
     ph = p @ h.T
     s = h @ ph
@@ -375,7 +383,7 @@ def _correct(p: FloatArray, innovation: FloatArray, noise: FloatArray, bias: boo
     white = np.linalg.solve(chol, innovation)
     distance = float(white @ white)
     gain = np.linalg.solve(s, ph.T).T  # P H^T S^-1
-    dx[:] = gain @ innovation
+    dx = gain @ innovation
     keep = np.eye(n) - gain @ h
     new = keep @ p @ keep.T
     for i in range(rows):
@@ -386,4 +394,15 @@ def _correct(p: FloatArray, innovation: FloatArray, noise: FloatArray, bias: boo
     reset[3:6, 3:6] -= 0.5 * _skew(dx[3:6])
     new = reset @ new @ reset.T
     p[:, :] = 0.5 * (new + new.T)
+    for i in range(3):
+        state[i] += dx[i]
+        if bias:
+            state[7 + i] += dx[6 + i]
+    angle = math.sqrt(dx[3] ** 2 + dx[4] ** 2 + dx[5] ** 2)  # q (x) Exp(dx_theta)
+    half = 0.5 * angle
+    c = math.sin(half) / angle if angle > 1e-12 else 0.5
+    x, y, z, w = quat.product(state[3], state[4], state[5], state[6], c * dx[3], c * dx[4],
+                              c * dx[5], math.cos(half))
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    state[3], state[4], state[5], state[6] = x / norm, y / norm, z / norm, w / norm
     return distance
