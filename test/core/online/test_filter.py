@@ -64,7 +64,9 @@ def run(mode: str, *, seed: int = 1, duration: float = 60.0, forecasts: bool = T
         outcome = add_imu(p, stamp=s.time, rates=s.angular_velocity, orientation=s.orientation,
                           now=s.time, angular_velocity_covariance=s.angular_velocity_covariance,
                           orientation_covariance=s.orientation_covariance)
-        rejected += not outcome.accepted
+        if not outcome.accepted:  # (the gate): the forecast is still the last epoch's
+            rejected += 1
+            continue
         if k in nees_at:
             entry = p._history.last
             assert entry is not None and entry.covariance is not None
