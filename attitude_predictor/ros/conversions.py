@@ -318,7 +318,7 @@ def prediction_status(predictor: OnlinePredictor, forecast: Forecast | None, *,
     ``rate_error_estimate_rad_s`` (the largest truncation-error estimate over the last
     forecast), ``order_used`` ("rate_order,attitude_order") and
     ``rectify_interval_used`` (s) it was computed with (the automatic choice when
-    tolerances are set), ``rectification`` (reset or weighted).
+    tolerances are set), ``rectification`` (reset, weighted or filter).
 
     Level: ERROR when the last measurement is older than ``stale_error_after``; WARN when
     older than ``stale_warn_after``, before the first measurement, while the attitude

@@ -45,7 +45,9 @@ Measurement update (``rectification``): ``reset`` restarts from each measurement
 paper); ``weighted`` blends prediction and measurement per rate component with the
 measurement's ``angular_velocity_covariance`` / ``orientation_covariance`` diagonals
 (REP-145; not provided or all zero: ``rate_measurement_stddev`` /
-``attitude_measurement_stddev``), see :mod:`attitude_predictor.core.online.update`.
+``attitude_measurement_stddev``); ``filter`` is an error-state Kalman filter on the
+analytic solution (full covariance, multiplicative attitude update, optional gyro bias,
+chi-square gate: ``innovation_outlier``), see :mod:`attitude_predictor.core.online.update`.
 Automatic order choice: ``attitude_tolerance_rad`` / ``rate_tolerance_rad_s`` > 0.
 
 Losses (messages that never reached a callback), counted three ways that overlap;
