@@ -1,7 +1,7 @@
 """``attitude-predictor bench [--quick] [--json OUT]``: the analytical forecast against
 numerical integration at matched accuracy, batch throughput, cost growth, node latency.
 
-Sections (issue 5): (a) :mod:`.single` one forecast, (b) :mod:`.batch` 10,000 states,
+Sections: (a) :mod:`.single` one forecast, (b) :mod:`.batch` 10,000 states,
 (c) :mod:`.growth` cost against points and horizon, (d) :mod:`.node` predictor_node
 in process. Every timing is the median of repeats, with its spread in the details.
 ``--json`` writes the headline figures, each a float, and a ``<key>_detail`` object for
@@ -92,6 +92,16 @@ def _speed(config: BenchConfig) -> dict[str, Any]:
 # Further sections: each a callable taking the config and returning JSON-ready figures
 # (``<key>`` floats and ``<key>_detail`` objects), merged into the results in order.
 SECTIONS: list[Callable[[BenchConfig], dict[str, Any]]] = [_speed]
+
+
+def _uncertainty(config: BenchConfig) -> dict[str, Any]:
+    from attitude_predictor.bench import uncertainty
+
+    return uncertainty.covariance_overhead(repeats=max(3, min(config.repeats, 7)),
+                                           calls=20 if config is not FULL else 50)
+
+
+SECTIONS.append(_uncertainty)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -219,10 +229,6 @@ def run_bench(config: BenchConfig, *, log: Callable[[str], None] | None = None
             "environment": environment},
     }
     results.update(_filter_node(config, environment))
-    say("bench: (e) Monte Carlo dispersion")
-    from attitude_predictor.bench import dispersion
-    results.update(dispersion.dispersion_bench(**dispersion.sizes(quick=config == QUICK),
-                                               log=say))
     from attitude_predictor.bench import plan
     results.update(plan.plan_bench(samples=config.plan_samples, repeats=config.plan_repeats,
                                    log=say, environment=environment))

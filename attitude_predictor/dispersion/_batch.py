@@ -2,8 +2,7 @@
 
 One body per sample (``inertia`` ``(N, 3)`` moments or ``(N, 3, 3)`` tensors), ``omega0``
 ``(N, 3)``, ``q0`` ``(N, 4)``, ``torque`` ``(N, 3)`` constant per sample or one schedule
-shared by all, ``times`` ``(M,)`` shared. The dispersion needs no truncation-error
-estimate, so it is off unless asked for. This module is the one place that knows.
+shared by all, ``times`` ``(M,)`` shared. This module is the one place that knows.
 """
 
 from __future__ import annotations
@@ -11,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 from numpy.typing import ArrayLike
 
 from attitude_predictor.core.batch import BatchResult
@@ -22,6 +22,9 @@ __all__ = ["BatchResult", "propagate_batch"]
 def propagate_batch(inertia: ArrayLike, omega0: ArrayLike, q0: ArrayLike,
                     torque: ArrayLike | Sequence[tuple[float, ArrayLike]], times: ArrayLike,
                     **settings: Any) -> BatchResult:
-    """:func:`attitude_predictor.propagate_batch` without the error estimate by default."""
-    settings.setdefault("error_estimate", False)
-    return _propagate_batch(inertia, omega0, q0, torque, times, **settings)
+    """:func:`attitude_predictor.propagate_batch`, one body per sample (moments are passed
+    as diagonal tensors: ``(3, 3)`` would be one tensor shared by three samples)."""
+    bodies = np.asarray(inertia, dtype=np.float64)
+    if bodies.ndim == 2:
+        bodies = bodies[:, :, None] * np.eye(3)[None]
+    return _propagate_batch(bodies, omega0, q0, torque, times, **settings)

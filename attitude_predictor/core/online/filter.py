@@ -20,11 +20,12 @@ matrix of each substep is its 4th-order exponential series, relative error < 1e-
 rates of the substeps from an RK4 of eq. (2) between the previous state and the nominal
 solution. Added to ``P``: the random walks ``rate_process_noise``/``attitude_process_noise``
 (squared, times the time step), the propagation's truncation-error estimate ``e`` as
-``(e^2 / 3) I`` (the floor of the forecast covariance), and the inertia and torque
-uncertainty of :mod:`attitude_predictor.core.uncertainty` (``inertia_stddev`` relative per
-principal moment, ``torque_magnitude_stddev`` relative, ``torque_direction_stddev`` rad):
-their sensitivities are integrated over the interval and enter as ``S Sigma S^T``, i.e.
-as errors constant over one measurement interval, independent between intervals.
+``e^2 I`` (the floor of the forecast covariance), and the inertia and torque
+uncertainty of :mod:`attitude_predictor.core.uncertainty` (``inertia_stddev``: one
+relative 1-sigma for every principal moment or three in kg m^2;
+``torque_magnitude_stddev`` relative, ``torque_direction_stddev`` rad): their
+sensitivities are integrated over the interval and enter as ``S Sigma S^T``, i.e. as
+errors constant over one measurement interval, independent between intervals.
 
 **Update.** Measurement ``z_omega = omega + b + noise`` (the gyro, ``R`` the message's
 covariance as the other updates read it) and, when the measurement carries an
@@ -76,6 +77,17 @@ def gate_threshold(probability: float, dof: int) -> float:
     return float(stats.chi2.ppf(probability, dof))
 
 
+def _principal_sigmas(stddev: tuple[float, ...], body: RigidBody) -> FloatArray:
+    """1-sigma (kg m^2) of each principal moment of ``body`` (ascending, as
+    ``body.axes``): one relative number times each moment, or three per principal moment as
+    the inertia gives them (body axes, matched to the principal axes they coincide with)."""
+    if len(stddev) == 1:
+        return np.asarray(stddev[0] * body.moments, dtype=np.float64)
+    given = np.asarray(stddev, dtype=np.float64)
+    return np.asarray([given[int(np.argmax(np.abs(body.axes[:, k])))] for k in range(3)],
+                      dtype=np.float64)
+
+
 def skew(v: FloatArray) -> FloatArray:
     """``[v]x``: ``skew(v) @ u == cross(v, u)``."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
@@ -103,9 +115,10 @@ class FilterUpdate:
         self._tensor = np.ascontiguousarray(body.tensor)
         self._inverse = np.ascontiguousarray(body.inverse_tensor)
         self._axes = np.ascontiguousarray(body.axes)
-        self._moments = np.ascontiguousarray(body.moments)
         self._n = 9 if config.estimate_gyro_bias else 6
-        self._model = (config.inertia_stddev > 0.0 or config.torque_magnitude_stddev > 0.0
+        self._inertia_sigma = _principal_sigmas(config.inertia_stddev, body)
+        self._model = (bool(np.any(self._inertia_sigma > 0.0))
+                       or config.torque_magnitude_stddev > 0.0
                        or config.torque_direction_stddev > 0.0)
 
     def update(self, stamp_ns: int, omega: FloatArray, measured_q: FloatArray | None,
@@ -168,11 +181,11 @@ class FilterUpdate:
         out = np.array(p, dtype=np.float64)
         _carry(out, np.asarray(w0, dtype=np.float64), np.asarray(w1, dtype=np.float64),
                np.asarray(torque, dtype=np.float64), float(dt), self._tensor, self._inverse,
-               self._axes, self._moments, cfg.inertia_stddev,
+               self._axes, self._inertia_sigma,
                cfg.torque_magnitude_stddev if size > 0.0 else 0.0,
                cfg.torque_direction_stddev * size, direction, cfg.rate_process_noise ** 2,
-               cfg.attitude_process_noise ** 2, rate_floor ** 2 / 3.0,
-               attitude_floor ** 2 / 3.0)
+               cfg.attitude_process_noise ** 2, rate_floor ** 2,
+               attitude_floor ** 2)
         return out
 
     def torque_from(self, w: FloatArray, acceleration: FloatArray) -> FloatArray:
@@ -257,18 +270,18 @@ def _error_f(w: FloatArray, n: int, tensor: FloatArray,
 
 @numba.njit(cache=True, nogil=True)
 def _sensitivities(w: FloatArray, torque: FloatArray, tensor: FloatArray, inverse: FloatArray,
-                   axes: FloatArray, moments: FloatArray, inertia_sigma: float,
-                   magnitude_sigma: float, direction_size: float,
+                   axes: FloatArray, inertia_sigma: FloatArray, magnitude_sigma: float,
+                   direction_size: float,
                    direction: FloatArray) -> FloatArray:  # pragma: no cover (compiled)
-    """``d omega' / d p`` ``(3, 6)`` per 1-sigma of the three principal moments (relative),
-    the torque magnitude (relative) and its two direction components (zero columns where
-    the 1-sigma is 0)."""
+    """``d omega' / d p`` ``(3, 6)`` per 1-sigma of the three principal moments (kg m^2,
+    along ``axes``), the torque magnitude (relative) and its two direction components
+    (zero columns where the 1-sigma is 0)."""
     g = np.zeros((3, 6))
-    if inertia_sigma > 0.0:
+    if np.any(inertia_sigma > 0.0):
         acc = _acc(w, torque, tensor, inverse)
         for k in range(3):
             a = axes[:, k].copy()
-            d = inertia_sigma * moments[k] * np.outer(a, a)
+            d = inertia_sigma[k] * np.outer(a, a)
             g[:, k] = -(inverse @ (d @ acc + np.cross(w, d @ w)))
     if magnitude_sigma > 0.0:
         g[:, 3] = inverse @ (magnitude_sigma * torque)
@@ -280,8 +293,8 @@ def _sensitivities(w: FloatArray, torque: FloatArray, tensor: FloatArray, invers
 
 @numba.njit(cache=True, nogil=True)
 def _carry(p: FloatArray, w0: FloatArray, w1: FloatArray, torque: FloatArray, dt: float,
-           tensor: FloatArray, inverse: FloatArray, axes: FloatArray, moments: FloatArray,
-           inertia_sigma: float, magnitude_sigma: float, direction_size: float,
+           tensor: FloatArray, inverse: FloatArray, axes: FloatArray,
+           inertia_sigma: FloatArray, magnitude_sigma: float, direction_size: float,
            direction: FloatArray, rate_q: float, attitude_q: float, rate_floor: float,
            attitude_floor: float) -> None:  # pragma: no cover (compiled)
     """The prediction of ``P`` in place (module doc): substeps of the 4th-order series of
@@ -304,7 +317,7 @@ def _carry(p: FloatArray, w0: FloatArray, w1: FloatArray, torque: FloatArray, dt
     drift = w1 - rates[steps]
     for k in range(steps + 1):
         rates[k] += (k / steps) * drift
-    model = inertia_sigma > 0.0 or magnitude_sigma > 0.0 or direction_size > 0.0
+    model = np.any(inertia_sigma > 0.0) or magnitude_sigma > 0.0 or direction_size > 0.0
     sens = np.zeros((n, 6))
     eye = np.eye(n)
     for k in range(steps):
@@ -317,7 +330,7 @@ def _carry(p: FloatArray, w0: FloatArray, w1: FloatArray, torque: FloatArray, dt
             p[i, i] += rate_q * h
             p[3 + i, 3 + i] += attitude_q * h
         if model:
-            g = _sensitivities(mid, torque, tensor, inverse, axes, moments, inertia_sigma,
+            g = _sensitivities(mid, torque, tensor, inverse, axes, inertia_sigma,
                                magnitude_sigma, direction_size, direction)
             sens = phi @ sens
             sens[:3] += g * h

@@ -67,6 +67,12 @@ class Rectification:
     # filter: the error-state covariance (rates, attitude[, gyro bias]) after the update
     covariance: FloatArray | None = None
     gyro_bias: FloatArray | None = None  # filter with estimate_gyro_bias: rad/s
+    # the state's covariances (forecast uncertainty), body frame: rates (3, 3) rad^2/s^2,
+    # attitude (3, 3) rad^2 of the error rotation; None: not known
+    rate_covariance: FloatArray | None = None
+    attitude_covariance: FloatArray | None = None
+    measured_rate_covariance: FloatArray | None = None  # the measurement's, as given
+    measured_attitude_covariance: FloatArray | None = None
 
     @property
     def stamp(self) -> float:

@@ -22,7 +22,7 @@ def test_every_field_has_a_complete_row() -> None:
         assert f.metadata["description"], f.name
     assert [s.name for s in PARAMETERS] == [f.name for f in dataclasses.fields(PredictorConfig)]
     spec = {s.name: s for s in PARAMETERS}
-    assert spec["rectification"].choices == ("reset", "weighted")
+    assert spec["rectification"].choices == ("reset", "weighted", "filter")
     assert spec["forecast_horizon"].unit == "s" and not spec["forecast_horizon"].physics
     assert spec["inertia"].physics and spec["jump_confirmations"].default == 3
 

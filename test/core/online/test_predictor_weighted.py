@@ -151,7 +151,7 @@ def test_a_late_command_re_blends_every_weighted_state() -> None:
 
 
 @pytest.mark.parametrize(("name", "value", "rule"), [
-    ("rectification", "kalman", "must be reset or weighted"),
+    ("rectification", "kalman", "must be reset, weighted or filter"),
     ("rate_process_noise", -1e-5, ">= 0"),
     ("attitude_process_noise", math.nan, ">= 0"),
     ("rate_measurement_stddev", 0.0, "> 0"),
