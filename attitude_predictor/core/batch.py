@@ -282,10 +282,14 @@ def _run_samples(t: FloatArray, starts: FloatArray, torques: FloatArray, interva
     perturbation segment."""
     t_end = t[-1]
     pieces = starts.shape[0]
+    # one companion chain per sample, allocated before the parallel loop: allocated inside
+    # it, numba 0.68's parallel lowering wrote out of bounds (seen with NUMBA_BOUNDSCHECK=1)
+    companions = np.zeros((states.shape[0], chain.COMPANION_SIZE))
     for s in numba.prange(states.shape[0]):
         state = states[s].copy()
         progress = np.zeros(5)
-        inherited = np.zeros(2)
+        companion = companions[s]
+        companion[:7] = state[:7]
         log = np.empty((_LOG_ROWS, 4))
         piece = 0
         largest = -math.inf
@@ -298,7 +302,7 @@ def _run_samples(t: FloatArray, starts: FloatArray, torques: FloatArray, interva
             done = chain.run(t, t_end, limit, interval, eps_max, min_k, eps_samples,
                              torques[s, piece], ints, floats[body[s]], values[body[s]],
                              h_ints, h_floats[body[s]], h_values[body[s]], True, state,
-                             progress, paper[s], estimate[s], inherited, log)
+                             progress, paper[s], estimate[s], companion, log)
             for i in range(done):
                 largest = max(largest, log[i, 2])
             status = int(progress[2])
