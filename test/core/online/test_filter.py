@@ -140,8 +140,9 @@ def test_filtered_state_nees_is_consistent(bias_states: bool) -> None:
     process noise (its random walks 0): the covariance then has to come from the
     measurements and the analytic prediction alone. Without bias states the simulated
     IMU has no bias (a filter that does not model a bias cannot be consistent with
-    one). Measured (24 seeds): no-bias at 30 s rates 2.6, attitude 2.0, state 4.2 (of 3,
-    3, 6) with 12 seeds; gyro-bias state 7.3 of 9."""
+    one). Measured (24 seeds) at 10 s / 30 s: no-bias rates 2.52 / 2.75, attitude 2.57 /
+    2.27, state 5.33 / 5.17 (of 3, 3, 6; intervals [1.60, 4.96], [3.92, 8.65]); gyro-bias
+    rates 2.11 / 2.73, attitude 2.31 / 2.28, state 7.82 / 8.39 (of 9; [6.39, 12.18])."""
     changes: dict[str, Any] = {"rate_process_noise": 0.0, "attitude_process_noise": 0.0,
                                "estimate_gyro_bias": bias_states, "gyro_bias_stddev": 5e-4}
     bias = BIAS if bias_states else np.zeros(3)
