@@ -110,23 +110,36 @@ attitude_predictor:
     # Depth of the imu subscription (sensor-data QoS) and of torque_cmd. Must be an integer
     # >= 1 and <= 100000; read-only.
     qos_depth: 10
-    # Measurement update: reset (restart from the measurement, the paper's rectification) or
-    # weighted (per-component Kalman blend of the prediction and the measurement, see
-    # attitude_predictor.core.online.update). Must be reset or weighted; runtime.
+    # Measurement update: reset (restart from the measurement, the paper's rectification),
+    # weighted (per-component Kalman blend of the prediction and the measurement) or filter
+    # (error-state Kalman filter with the full covariance, see
+    # attitude_predictor.core.online.update). Must be reset, weighted or filter; runtime.
     rectification: "reset"
-    # weighted: random-walk density of the rates the model misses (unmodelled torque),
-    # rad/s/sqrt(s), >= 0. [rad/s/sqrt(s)] Must be a number >= 0 rad/s/sqrt(s); runtime.
-    rate_process_noise: 1.0e-05
-    # weighted: gyro noise stddev used when angular_velocity_covariance is not provided
-    # (covariance[0] == -1 or all zero), rad/s, > 0. [rad/s] Must be a number >= 0 rad/s;
+    # weighted, filter: random-walk density of the rates the model misses (unmodelled
+    # torque), rad/s/sqrt(s), >= 0. [rad/s/sqrt(s)] Must be a number >= 0 rad/s/sqrt(s);
     # runtime.
+    rate_process_noise: 1.0e-05
+    # weighted, filter: gyro noise stddev used when angular_velocity_covariance is not
+    # provided (covariance[0] == -1 or all zero), rad/s, > 0. [rad/s] Must be a number >= 0
+    # rad/s; runtime.
     rate_measurement_stddev: 0.001
-    # weighted: random-walk density of the attitude the model misses, rad/sqrt(s), >= 0.
-    # [rad/sqrt(s)] Must be a number >= 0 rad/sqrt(s); runtime.
+    # weighted, filter: random-walk density of the attitude the model misses, rad/sqrt(s),
+    # >= 0. [rad/sqrt(s)] Must be a number >= 0 rad/sqrt(s); runtime.
     attitude_process_noise: 1.0e-05
-    # weighted: orientation noise stddev used when orientation_covariance is all zero, rad,
-    # > 0. [rad] Must be a number >= 0 rad; runtime.
+    # weighted, filter: orientation noise stddev used when orientation_covariance is all
+    # zero, rad, > 0. [rad] Must be a number >= 0 rad; runtime.
     attitude_measurement_stddev: 0.01
+    # filter: probability of the chi-square gate on the innovation; a measurement beyond its
+    # quantile is refused (innovation_outlier); 1 = no gate. Must be a finite number >= 0
+    # and <= 1; runtime.
+    gate_probability: 0.999
+    # filter: estimate a constant gyro bias (needs orientation measurements for the spin-
+    # axis component). Changing it re-initialises the predictor. Must be true or false;
+    # runtime, physical.
+    estimate_gyro_bias: false
+    # filter: initial 1-sigma of each gyro bias component, rad/s, > 0. [rad/s] Must be a
+    # number >= 0 rad/s; runtime.
+    gyro_bias_stddev: 0.001
     # Forecast uncertainty: inertia 1-sigma, one relative number (each principal moment
     # independently) or 3 kg m^2 (one per principal moment); 0 = exact. Non-zero uncertainty
     # inputs give the forecast a covariance. [1 or kg m^2] Must be a list of 1 or 3 finite

@@ -347,7 +347,7 @@ def prediction_status(predictor: OnlinePredictor, forecast: Forecast | None, *,
     ``rate_error_estimate_rad_s`` (the largest truncation-error estimate over the last
     forecast), ``order_used`` ("rate_order,attitude_order") and
     ``rectify_interval_used`` (s) it was computed with (the automatic choice when
-    tolerances are set), ``rectification`` (reset or weighted),
+    tolerances are set), ``rectification`` (reset, weighted or filter),
     ``attitude_sigma_at_horizon_rad`` and ``rate_sigma_at_horizon_rad_s`` (the largest
     predicted 1-sigma at the forecast horizon, from the forecast covariance) and
     ``covariance_valid_at_horizon``.

@@ -340,7 +340,7 @@ def test_odometry_covariance_and_diagnostics_carry_the_error_estimate(
     ("forecast_rate", "fast", "forecast_rate: must be a number"),
     ("spin_rate_max", 0.0, "spin_rate_max: must be > spin_rate_min"),
     ("spin_axis", "w", "spin_axis: must be auto, x, y or z"),
-    ("rectification", "kalman", "rectification: must be reset or weighted"),
+    ("rectification", "kalman", "rectification: must be reset, weighted or filter"),
     ("rate_process_noise", -1.0, "rate_process_noise: must be a number >= 0"),  # descriptor range
     ("body_frame_id", "other", "read-only"),
 ])

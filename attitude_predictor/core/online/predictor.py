@@ -64,7 +64,11 @@ from attitude_predictor.core.online.intake import (
 from attitude_predictor.core.online.monitor import RESET_GAP, RESET_TIME_JUMP, Counters, Monitor
 from attitude_predictor.core.online.order import Choice, OrderChooser
 from attitude_predictor.core.online.schedule import History, TorqueSchedule
-from attitude_predictor.core.online.update import Rectification, make_update
+from attitude_predictor.core.online.update import (
+    MeasurementRefused,
+    Rectification,
+    make_update,
+)
 from attitude_predictor.core.propagation import PropagationResult, Propagator
 
 __all__ = ["MeasurementStatus", "OnlinePredictor", "Outcome"]
@@ -194,9 +198,12 @@ class OnlinePredictor:
                               + ("attitude from the measurement" if checked.orientation
                                  is not None else "attitude unknown until a measurement "
                                  "carries an orientation"))
-        entry = self._update.update(stamp, checked.omega, checked.orientation, previous,
-                                    rate_noise=checked.rate_noise,
-                                    attitude_noise=checked.attitude_noise)
+        try:
+            entry = self._update.update(stamp, checked.omega, checked.orientation, previous,
+                                        rate_noise=checked.rate_noise,
+                                        attitude_noise=checked.attitude_noise)
+        except MeasurementRefused as refused:  # (the filter's gate): the state is kept
+            return self._reject(IMU, Rejection(refused.reason, refused.detail))
         if entry is None:
             return self._reject(IMU, Rejection(intake.PROPAGATION_FAILED,
                                                self._monitor.last_failure or ""))
@@ -253,7 +260,7 @@ class OnlinePredictor:
         self._schedule.put(stamp, torque)
         repropagated = 0 if joiner else self._history.repropagate_after(
             stamp, budget=cfg.max_propagation_segments,
-            weighted=cfg.rectification == "weighted", redo=self._redo)
+            weighted=cfg.rectification != "reset", redo=self._redo)
         self._invalidate()
         self._accept(TORQUE, now_ns)
         return Outcome(accepted=True, reset=reset_reason is not None, repropagated=repropagated,
@@ -494,9 +501,13 @@ class OnlinePredictor:
                                       np.array([dt]))
 
     def _redo(self, entry: Rectification, previous: Rectification) -> Rectification | None:
-        redone = self._update.update(entry.stamp_ns, entry.measured_omega, entry.measured_q,
-                                     previous, rate_noise=entry.rate_noise,
-                                     attitude_noise=entry.attitude_noise)
+        try:
+            redone = self._update.update(entry.stamp_ns, entry.measured_omega,
+                                         entry.measured_q, previous,
+                                         rate_noise=entry.rate_noise,
+                                         attitude_noise=entry.attitude_noise)
+        except MeasurementRefused:  # refused now: keep the entry as it was
+            return None
         return None if redone is None else _with_covariances(
             redone, previous, entry.measured_rate_covariance,
             entry.measured_attitude_covariance, self._config)
@@ -506,13 +517,16 @@ def _with_covariances(entry: Rectification, previous: Rectification | None,
                       rate: FloatArray | None, attitude: FloatArray | None,
                       config: PredictorConfig) -> Rectification:
     """``entry`` with the state's covariances (the forecast's initial uncertainty):
-    ``weighted``: the update's variances; ``reset``: the measurement's rates, and the
+    ``filter``: the blocks of its error-state covariance; ``weighted``: the update's
+    variances; ``reset``: the measurement's rates, and the
     measurement's attitude where it gave one, else the previous state's attitude
     covariance grown by its rate covariance times the step squared (first order), and
     ``attitude_measurement_stddev`` squared for an attitude that is ``initial_attitude``."""
     eye = np.eye(3)
     floor = config.attitude_measurement_stddev ** 2 * eye
-    if entry.rate_variance is not None:  # weighted
+    if entry.covariance is not None:  # filter: the blocks of its error-state covariance
+        rate_cov, att_cov = entry.covariance[:3, :3], entry.covariance[3:6, 3:6]
+    elif entry.rate_variance is not None:  # weighted
         rate_cov = np.diag(entry.rate_variance)
         att_cov = entry.attitude_variance * eye if entry.attitude_variance > 0.0 else floor
     else:
