@@ -26,21 +26,8 @@ from attitude_predictor.core.batch import propagate_batch
 from attitude_predictor.core.propagation import Propagator, propagate
 from attitude_predictor.core.series import structure
 
-__all__ = ["KEYS", "compiled_rk4", "compiled_rk4_batch", "speed_section"]
+__all__ = ["compiled_rk4", "compiled_rk4_batch", "speed_section"]
 
-KEYS = (
-    "new_body_ms",
-    "batch_new_body_us",
-    "single_forecast_speedup_vs_compiled_rk4",
-    "single_forecast_default_speedup_vs_compiled_rk4",
-    "single_forecast_default_speedup_vs_dop853",
-    "propagate_call_speedup_vs_dop853",
-    "long_horizon_speedup_vs_compiled_rk4",
-    "error_estimate_overhead",
-    "batch_points_per_s_all_cores",
-    "batch_speedup_vs_compiled_rk4",
-    "fallback_forecast_ms",
-)
 FloatArray = common.FloatArray
 
 
@@ -280,7 +267,8 @@ def _fallback(repeats: int) -> dict[str, Any]:
 
 def speed_section(*, quick: bool, states: int = 10_000, repeats: int = 7,
                   min_time: float = 0.05) -> dict[str, Any]:
-    """The figures of this section (:data:`KEYS`, with ``_detail`` objects): ``states``
+    """The figures of this section (:data:`attitude_predictor.bench.KEYS` under "the speed
+    section", with ``_detail`` objects): ``states``
     samples in the batch, ``repeats`` timings of at least ``min_time`` s each."""
     single = {case.name: _forecast_case(case, 1.0, 100, repeats, min_time)
               for case in common.CASES}

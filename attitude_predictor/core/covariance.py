@@ -118,13 +118,9 @@ class ForecastCovariance:
 def error_rotation_vector(q_pred: ArrayLike, q_true: ArrayLike) -> FloatArray:
     """``dtheta`` ``(..., 3)`` rad with ``q_true = q_pred (x) Exp(dtheta)`` (body frame;
     the shorter of the two rotations)."""
-    d = quat.multiply(quat.conjugate(np.asarray(q_pred, dtype=np.float64)),
-                      np.asarray(q_true, dtype=np.float64))
-    d = np.where(d[..., 3:4] < 0.0, -d, d)
-    s = np.linalg.norm(d[..., :3], axis=-1)
-    angle = 2.0 * np.arctan2(s, d[..., 3])
-    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0)
-    return np.asarray(d[..., :3] * scale[..., None], dtype=np.float64)
+    return quat.to_rotation_vector(quat.multiply(
+        quat.conjugate(np.asarray(q_pred, dtype=np.float64)),
+        np.asarray(q_true, dtype=np.float64)))
 
 
 def sigma_points(model: unc.UncertaintyModel, inertia: ArrayLike, omega0: ArrayLike,
@@ -570,11 +566,7 @@ def _moments(omega: FloatArray, quaternion: FloatArray, nominal_omega: FloatArra
                 x, y, z, w = quat.product(px, py, pz, pw, quaternion[s, i, 0],
                                           quaternion[s, i, 1], quaternion[s, i, 2],
                                           quaternion[s, i, 3])
-                if w < 0.0:
-                    x, y, z, w = -x, -y, -z, -w
-                sine = math.sqrt(x * x + y * y + z * z)
-                scale = 2.0 * math.atan2(sine, w) / sine if sine > 1e-12 else 2.0
-                d[1, side, 0], d[1, side, 1], d[1, side, 2] = x * scale, y * scale, z * scale
+                d[1, side, 0], d[1, side, 1], d[1, side, 2] = quat.log_components(x, y, z, w)
             for k in range(2):
                 lin = quad = 0.0
                 for j in range(3):

@@ -25,6 +25,7 @@ __all__ = [
     "conjugate",
     "from_matrix",
     "from_rotation_vector",
+    "log_components",
     "multiply",
     "normalize",
     "product",
@@ -32,6 +33,7 @@ __all__ = [
     "rotation_angle",
     "slerp",
     "to_matrix",
+    "to_rotation_vector",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -99,6 +101,29 @@ def rotation_angle(px: float, py: float, pz: float, pw: float, qx: float, qy: fl
     :func:`angle_between`)."""
     dx, dy, dz, dw = product(-px, -py, -pz, pw, qx, qy, qz, qw)
     return 2.0 * math.atan2(math.sqrt(dx * dx + dy * dy + dz * dz), abs(dw))
+
+
+@register_jitable(inline="always")
+def log_components(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
+    """The rotation vector (axis times angle, rad, the shorter rotation) of a unit
+    quaternion by components: ``Exp``'s inverse, the one definition for Python and
+    compiled loops."""
+    if w < 0.0:
+        x, y, z, w = -x, -y, -z, -w
+    sine = math.sqrt(x * x + y * y + z * z)
+    scale = 2.0 * math.atan2(sine, w) / sine if sine > 1e-12 else 2.0
+    return x * scale, y * scale, z * scale
+
+
+def to_rotation_vector(q: ArrayLike) -> FloatArray:
+    """:func:`log_components` of quaternions ``(..., 4)``: rotation vectors ``(..., 3)``,
+    the inverse of :func:`from_rotation_vector` (angles up to pi)."""
+    d = np.asarray(q, dtype=np.float64)
+    d = np.where(d[..., 3:4] < 0.0, -d, d)
+    sine = np.linalg.norm(d[..., :3], axis=-1)
+    safe = np.where(sine > 1e-12, sine, 1.0)
+    scale = np.where(sine > 1e-12, 2.0 * np.arctan2(sine, d[..., 3]) / safe, 2.0)
+    return np.asarray(d[..., :3] * scale[..., None], dtype=np.float64)
 
 
 def multiply(p: ArrayLike, q: ArrayLike) -> FloatArray:

@@ -93,17 +93,6 @@ def skew(v: FloatArray) -> FloatArray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def _log(q: FloatArray) -> FloatArray:
-    """The rotation vector of a unit quaternion (the shorter rotation)."""
-    v, w = q[:3], float(q[3])
-    if w < 0.0:
-        v, w = -v, -w
-    s = float(np.linalg.norm(v))
-    if s < 1e-12:
-        return np.asarray(2.0 * v, dtype=np.float64)
-    return np.asarray(v * (2.0 * math.atan2(s, w) / s), dtype=np.float64)
-
-
 class FilterUpdate:
     """The error-state Kalman update (module doc)."""
 
@@ -367,11 +356,7 @@ def _correct(p: FloatArray, state: FloatArray, omega: FloatArray, measured_q: Fl
     if with_attitude:
         x, y, z, w = quat.product(-state[3], -state[4], -state[5], state[6], measured_q[0],
                                   measured_q[1], measured_q[2], measured_q[3])
-        if w < 0.0:
-            x, y, z, w = -x, -y, -z, -w
-        sine = math.sqrt(x * x + y * y + z * z)
-        scale = 2.0 * math.atan2(sine, w) / sine if sine > 1e-12 else 2.0
-        innovation[3], innovation[4], innovation[5] = x * scale, y * scale, z * scale
+        innovation[3], innovation[4], innovation[5] = quat.log_components(x, y, z, w)
         for i in range(3):
             noise[3 + i] = attitude_noise
     h = np.zeros((rows, n))

@@ -165,7 +165,7 @@ class WeightedUpdate:
             k_att = p_att / (p_att + ra)
             if not math.isfinite(k_att):
                 return None
-            error = rotation_vector(quat.multiply(quat.conjugate(q_pred), measured_q))
+            error = quat.to_rotation_vector(quat.multiply(quat.conjugate(q_pred), measured_q))
             q = quat.normalize(quat.multiply(q_pred, quat.from_rotation_vector(k_att * error)))
             p_att = (1.0 - k_att) * p_att
             known = True
@@ -194,12 +194,3 @@ def make_update(config: PredictorConfig, predict: Predict) -> MeasurementUpdate:
     return UPDATES[config.rectification](config, predict)
 
 
-def rotation_vector(q: FloatArray) -> FloatArray:
-    """The rotation vector (axis times angle, rad, angle <= pi) of a unit quaternion."""
-    v, w = np.asarray(q[:3], dtype=np.float64), float(q[3])
-    if w < 0.0:
-        v, w = -v, -w
-    s = float(np.linalg.norm(v))
-    if s < 1e-12:
-        return np.asarray(2.0 * v, dtype=np.float64)
-    return np.asarray(v * (2.0 * math.atan2(s, w) / s), dtype=np.float64)
