@@ -274,13 +274,11 @@ def check_imu(m: ImuMeasurement, config: PredictorConfig) -> CheckedImu | Reject
         if abs(norm - 1.0) > _UNIT_TOLERANCE:
             renormalized = True
         q_in = q_in / norm
-    rate_noise = _variances(m.angular_velocity_covariance, config.rate_measurement_stddev)
-    attitude_noise = sum(_variances(m.orientation_covariance,
-                                    config.attitude_measurement_stddev).tolist()) / 3.0
-    rate_matrix = covariance_matrix(m.angular_velocity_covariance,
-                                    config.rate_measurement_stddev)
-    attitude_matrix = covariance_matrix(m.orientation_covariance,
-                                        config.attitude_measurement_stddev)
+    rate_noise, rate_matrix = measurement_noise(m.angular_velocity_covariance,
+                                                config.rate_measurement_stddev)
+    attitude_diagonal, attitude_matrix = measurement_noise(
+        m.orientation_covariance, config.attitude_measurement_stddev)
+    attitude_noise = sum(attitude_diagonal.tolist()) / 3.0
     if rotate:
         w = quat.rotate(config.imu_to_body, w)
         matrix = quat.to_matrix(config.imu_to_body)
@@ -340,36 +338,28 @@ def _floats(values: Sequence[float] | FloatArray | None, n: int) -> FloatArray |
     return arr
 
 
-def _variances(covariance: Sequence[float] | FloatArray | None, stddev: float) -> FloatArray:
-    """The diagonal of a row-major 3x3 covariance; ``stddev**2`` where it is not
-    provided (REP-145: ``[0] == -1``), all zero, not 9 finite numbers, not positive, or
-    so large that it carries no information (its square root overflows a rotation)."""
+def measurement_noise(covariance: Sequence[float] | FloatArray | None,
+                      stddev: float) -> tuple[FloatArray, FloatArray]:
+    """A row-major 3x3 measurement covariance as (its diagonal, the symmetric positive
+    semi-definite matrix), parsed once. Where it is not provided (REP-145: ``[0] ==
+    -1``), all zero or not 9 finite numbers: ``stddev**2`` on the diagonal. A diagonal
+    entry that is not positive, or so large that it carries no information (its square
+    root overflows a rotation), is ``stddev**2``; a matrix that is asymmetric or has an
+    eigenvalue below zero is replaced by its diagonal."""
     variance = stddev * stddev
-    fallback = np.array([variance, variance, variance])
-    values = _floats(covariance, 9) if covariance is not None and len(covariance) else None
+    values = (_floats(covariance, 9)
+              if covariance is not None and len(covariance) else None)
     if values is None or values[0] == -1.0 or not np.any(values):
-        return fallback
+        return np.full(3, variance), variance * np.eye(3)
     diagonal = values[[0, 4, 8]]
-    return np.where((diagonal > 0.0) & (diagonal < _MAX_VARIANCE), diagonal, fallback)
-
-
-def covariance_matrix(covariance: Sequence[float] | FloatArray | None,
-                      stddev: float) -> FloatArray:
-    """A row-major 3x3 covariance as a symmetric positive semi-definite matrix; where it
-    is not provided, or not such a matrix (asymmetric, an eigenvalue below zero), the
-    diagonal of :func:`_variances` (``stddev**2`` where that is not provided)."""
-    diagonal = np.diag(_variances(covariance, stddev))
-    values = _floats(covariance, 9) if covariance is not None and len(covariance) else None
-    if values is None or values[0] == -1.0 or not np.any(values):
-        return diagonal
+    diagonal = np.where((diagonal > 0.0) & (diagonal < _MAX_VARIANCE), diagonal, variance)
     matrix = values.reshape(3, 3)
     scale = float(np.max(np.abs(np.diag(matrix))))
-    if not (0.0 < scale < _MAX_VARIANCE) or np.max(np.abs(matrix - matrix.T)) > 1e-9 * scale:
-        return diagonal
-    if float(np.min(np.linalg.eigvalsh(matrix))) < -1e-12 * scale or np.any(
-            np.diag(matrix) <= 0.0):
-        return diagonal
-    return np.asarray(0.5 * (matrix + matrix.T), dtype=np.float64)
+    if (not (0.0 < scale < _MAX_VARIANCE) or np.max(np.abs(matrix - matrix.T)) > 1e-9 * scale
+            or float(np.min(np.linalg.eigvalsh(matrix))) < -1e-12 * scale
+            or np.any(np.diag(matrix) <= 0.0)):
+        return diagonal, np.diag(diagonal)
+    return diagonal, np.asarray(0.5 * (matrix + matrix.T), dtype=np.float64)
 
 
 # A variance at or above this (1e12 rad^2, 1e6 rad/s stddev) carries no information: the

@@ -17,7 +17,7 @@ import attitude_predictor as ap
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.online import OnlinePredictor, PredictorConfig
 from attitude_predictor.core.online.config import ConfigError
-from attitude_predictor.core.online.intake import covariance_matrix
+from attitude_predictor.core.online.intake import measurement_noise
 
 INERTIA = (100.0, 150.0, 185.42)
 W0 = np.array([0.01, -0.02, 1.15])
@@ -39,13 +39,13 @@ def feed(p: OnlinePredictor, **kw: Any) -> None:
 
 
 def test_covariance_matrix_rules() -> None:
-    assert np.array_equal(covariance_matrix(RATE_COV.ravel(), 1e-3), RATE_COV)
+    assert np.array_equal(measurement_noise(RATE_COV.ravel(), 1e-3)[1], RATE_COV)
     # not provided (REP-145: [0] = -1, or all zero): the parameter on the diagonal
-    assert np.array_equal(covariance_matrix([-1.0] + [0.0] * 8, 1e-3), np.eye(3) * 1e-6)
-    assert np.array_equal(covariance_matrix([0.0] * 9, 2e-3), np.eye(3) * 4e-6)
+    assert np.array_equal(measurement_noise([-1.0] + [0.0] * 8, 1e-3)[1], np.eye(3) * 1e-6)
+    assert np.array_equal(measurement_noise([0.0] * 9, 2e-3)[1], np.eye(3) * 4e-6)
     # not symmetric positive semi-definite: its diagonal
     bad = np.array([[1e-6, 5e-6, 0.0], [5e-6, 1e-6, 0.0], [0.0, 0.0, 1e-6]])
-    assert np.array_equal(covariance_matrix(bad.ravel(), 1e-3), np.eye(3) * 1e-6)
+    assert np.array_equal(measurement_noise(bad.ravel(), 1e-3)[1], np.eye(3) * 1e-6)
 
 
 def test_epoch_covariances_are_the_measurement_rotated_into_the_body_frame() -> None:
