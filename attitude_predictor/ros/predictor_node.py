@@ -128,7 +128,7 @@ from attitude_predictor.core.online import (
     Outcome,
     PredictorConfig,
 )
-from attitude_predictor.ros import codec, params
+from attitude_predictor.ros import codec, params, tables
 from attitude_predictor.ros import conversions as conv
 from attitude_predictor.ros.runner import run
 
@@ -137,7 +137,7 @@ __all__ = ["LATE_JOINER_QOS", "NODE_NAME", "TABLE", "ConfigurationError", "Laten
            "status_prefix"]
 
 NODE_NAME = "attitude_predictor"
-TABLE = params.predictor_table()
+TABLE = tables.predictor_table()
 #: QoS of the second torque_cmd subscription: the planned commands a transient-local
 #: publisher (torque_profile_node) keeps reach a node that starts after it.
 LATE_JOINER_QOS = QoSProfile(  # type: ignore[no-untyped-call, unused-ignore]
@@ -207,7 +207,7 @@ class PredictorNode(Node):
         super().__init__(node_name, **kwargs)
         self._params = params.NodeParameters(
             self, TABLE, build=_settings, apply=self._apply_parameters,
-            couplings=params.PREDICTOR_COUPLINGS)
+            couplings=tables.PREDICTOR_COUPLINGS)
         settings = self._params.settings
         config = settings.config
         self._config = config

@@ -74,7 +74,7 @@ from attitude_predictor.core.simulation import (
     SimulationError,
     TruthSample,
 )
-from attitude_predictor.ros import params
+from attitude_predictor.ros import params, tables
 from attitude_predictor.ros.conversions import (
     quaternion_msg,
     seconds_to_stamp,
@@ -111,7 +111,7 @@ _CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 ParameterError = params.ParameterError  # the one error class of every node's parameters
-_TABLE = {p.name: p for p in params.SIMULATOR}
+_TABLE = {p.name: p for p in tables.SIMULATOR}
 
 
 @dataclass(frozen=True)
@@ -201,8 +201,8 @@ class SimulatorNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = params.NodeParameters(
-            self, params.SIMULATOR, build=SimulatorSettings.from_values,
-            apply=self._after_set_parameters, couplings=params.SIMULATOR_COUPLINGS,
+            self, tables.SIMULATOR, build=SimulatorSettings.from_values,
+            apply=self._after_set_parameters, couplings=tables.SIMULATOR_COUPLINGS,
             extra_check=self._check_clock)
         self.settings = self._params.settings
         if self.settings.publish_clock and self.get_parameter("use_sim_time").value:

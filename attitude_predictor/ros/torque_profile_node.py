@@ -35,7 +35,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from attitude_predictor.core.scenario import Scenario, ScenarioError, load_scenario
 from attitude_predictor.core.simulation import TorqueCommand, scenario_commands
 from attitude_predictor.resources import config_dir
-from attitude_predictor.ros import params
+from attitude_predictor.ros import params, tables
 from attitude_predictor.ros.conversions import seconds_to_stamp, vector3
 from attitude_predictor.ros.params import ParameterError
 from attitude_predictor.ros.runner import run
@@ -97,7 +97,7 @@ class TorqueProfileNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self._params = params.NodeParameters(self, params.TORQUE_PROFILE, build=_settings,
+        self._params = params.NodeParameters(self, tables.TORQUE_PROFILE, build=_settings,
                                              apply=self._apply)
         settings = self._params.settings
         self.scenario = settings.scenario

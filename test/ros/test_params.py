@@ -20,15 +20,15 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosutil import parameters, process_env, spin_until
 
-from attitude_predictor.ros import params
+from attitude_predictor.ros import params, tables
 from attitude_predictor.ros.predictor_node import PredictorNode
 from attitude_predictor.ros.simulator_node import SimulatorNode
 from attitude_predictor.ros.torque_profile_node import TorqueProfileNode
 
 ROOT = Path(__file__).resolve().parents[2]
-TABLES = {"predictor": ("attitude_predictor", params.predictor_table()),
-          "simulator": ("attitude_simulator", params.SIMULATOR),
-          "torque_profile": ("torque_profile", params.TORQUE_PROFILE)}
+TABLES = {"predictor": ("attitude_predictor", tables.predictor_table()),
+          "simulator": ("attitude_simulator", tables.SIMULATOR),
+          "torque_profile": ("torque_profile", tables.TORQUE_PROFILE)}
 
 
 @pytest.mark.parametrize("name", sorted(TABLES))
@@ -55,11 +55,11 @@ def test_predictor_table_is_the_configuration_metadata_plus_the_node_parameters(
 
     from attitude_predictor.core.online import PredictorConfig
 
-    names = [p.name for p in params.predictor_table()]
+    names = [p.name for p in tables.predictor_table()]
     fields = [f.name for f in dataclasses.fields(PredictorConfig)]
-    assert names == fields + [p.name for p in params.PREDICTOR_NODE_PARAMETERS]
+    assert names == fields + [p.name for p in tables.PREDICTOR_NODE_PARAMETERS]
     defaults = PredictorConfig().as_parameters()
-    for p in params.predictor_table():
+    for p in tables.predictor_table():
         if p.name in defaults:
             assert p.ros_default == defaults[p.name], p.name
 
@@ -79,7 +79,7 @@ def test_descriptors_range_where_bounded_and_no_dynamic_typing(
 
 
 def test_check_value_names_parameter_rule_and_value() -> None:
-    p = next(x for x in params.SIMULATOR if x.name == "imu_rate")
+    p = next(x for x in tables.SIMULATOR if x.name == "imu_rate")
     with pytest.raises(params.ParameterError,
                        match=r"^imu_rate: must be a finite number >= 0 Hz and <= 10000 Hz, "
                              r"got -1.0$"):
