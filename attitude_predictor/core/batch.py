@@ -20,6 +20,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from attitude_predictor.core import inputs
 from attitude_predictor.core import propagation as prop
 from attitude_predictor.core.series import chain, kernels
 from attitude_predictor.core.series.perturbation import compile_solutions
@@ -114,12 +115,12 @@ def propagate_batch(
     count = len(w0)
     quaternions = _rows(q0, 4, count, "q0")
     norms = np.sqrt(np.sum(quaternions * quaternions, axis=1))
-    if np.any(np.abs(norms - 1.0) > prop._UNIT_TOLERANCE):
-        bad = int(np.flatnonzero(np.abs(norms - 1.0) > prop._UNIT_TOLERANCE)[0])
+    if np.any(np.abs(norms - 1.0) > inputs._UNIT_TOLERANCE):
+        bad = int(np.flatnonzero(np.abs(norms - 1.0) > inputs._UNIT_TOLERANCE)[0])
         raise ValueError(f"q0 must be unit quaternions (x, y, z, w); sample {bad} has norm "
                          f"{norms[bad]}")
     quaternions = quaternions / norms[:, None]
-    t = prop._times(times)
+    t = inputs._times(times)
     starts, torques = _torques(torque, count)
     bodies, body_index = _inertias(inertia, count)
     n_times = len(t)

@@ -306,12 +306,13 @@ def with_covariance(
 ) -> PropagationResult:
     """``result`` (the nominal forecast of these inputs) with its covariances filled in
     (:func:`forecast_covariance`); the inputs' uncertainty as :func:`propagate` takes it."""
+    from attitude_predictor.core import inputs
     from attitude_predictor.core import propagation as prop
 
     model = _model(omega0_covariance, q0_covariance, inertia_stddev, torque_stddev)
     cov = forecast_covariance(
         model=model, inertia=np.asarray(inertia, dtype=np.float64),
-        omega0=np.asarray(omega0, dtype=np.float64), q0=prop._unit_quaternion(q0, "q0"),
+        omega0=np.asarray(omega0, dtype=np.float64), q0=inputs._unit_quaternion(q0, "q0"),
         schedule=prop.normalize_schedule(torque), times=result.times,
         nominal_omega=result.omega, nominal_quaternion=result.quaternion,
         rate_error_estimate=result.rate_error_estimate,
