@@ -53,8 +53,8 @@ def compiled_kernels() -> tuple[int, str | None]:
 
 
 def build() -> float:
-    """Compile (or load) everything a node's first forecast, a fallback and the batch path
-    use; seconds it took."""
+    """Compile (or load) everything a node's first forecast, a fallback, the batch path and
+    the simulator use; seconds it took."""
     started = time.perf_counter()
     from attitude_predictor.core.online import ImuMeasurement, OnlinePredictor, PredictorConfig
 
@@ -74,6 +74,11 @@ def build() -> float:
                  (0.0, 0.0, 0.0), [0.0, 0.05, 0.1])
     ap.propagate_batch((100.0, 120.0, 150.0), [(0.02, -0.01, 1.0), (0.01, 0.02, 1.1)],
                        (0.0, 0.0, 0.0, 1.0), (0.1, -0.05, 0.02), [0.0, 1.0, 2.0])
+    # the simulator (simulator_node, record): its own DOP853 calls
+    from attitude_predictor.core.simulation import RigidBodySimulator
+
+    RigidBodySimulator(inertia=(100.0, 150.0, 185.42),
+                       initial_rates=(0.01, -0.02, 1.15)).advance([0.1, 0.2])
     return time.perf_counter() - started
 
 

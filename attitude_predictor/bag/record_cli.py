@@ -15,7 +15,7 @@ from pathlib import Path
 
 from attitude_predictor.bag.record import STORAGES, RecordError, RecordSettings, record_bag
 from attitude_predictor.bag.replay import Progress
-from attitude_predictor.bag.staging import ignore_termination, termination_as_interrupt
+from attitude_predictor.bag.staging import termination_as_interrupt
 
 __all__ = ["add_arguments", "run"]
 
@@ -129,6 +129,5 @@ def run(args: argparse.Namespace) -> int:
         print(f"{_PROG}: error: {text}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        ignore_termination()  # the run is over: a further signal must not cut the exit short
         print(f"{_PROG}: interrupted; no bag was written", file=sys.stderr)
         return 130

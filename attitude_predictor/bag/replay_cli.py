@@ -40,7 +40,6 @@ from attitude_predictor.bag.report import (
 from attitude_predictor.bag.staging import (
     StagedOutputs,
     StagingError,
-    ignore_termination,
     termination_as_interrupt,
 )
 
@@ -179,7 +178,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"{_PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        ignore_termination()  # the run is over: a further signal must not cut the exit short
         print(f"{_PROG}: interrupted; nothing was written", file=sys.stderr)
         return 130
     except Exception as exc:  # never a traceback for the user; say what broke

@@ -250,16 +250,6 @@ def _swap_handler(signum: int) -> Iterator[None]:
         signal.signal(signum, previous)
 
 
-def ignore_termination() -> None:
-    """SIGINT and the termination signals are ignored from now on (in the main thread):
-    for the exit of a run that has already been interrupted and cleaned up."""
-    import threading
-
-    if threading.current_thread() is threading.main_thread():
-        for s in (signal.SIGINT, *_TERMINATION):
-            signal.signal(s, signal.SIG_IGN)
-
-
 @contextmanager
 def termination_as_interrupt() -> Iterator[None]:
     """Inside: SIGTERM and SIGHUP raise ``KeyboardInterrupt`` (as SIGINT does).
