@@ -34,7 +34,10 @@ test: venv
 	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/ruff check attitude_predictor test
 	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/mypy --strict attitude_predictor
 	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/lint-imports
-	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/python -m pytest -q
+	# the in-process ROS tests in a process of their own: after the closed-loop demo's or the
+	# dispersion's tests in the same process, three of them were seen to fail (not explained)
+	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/python -m pytest -q --ignore=test/ros
+	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/python -m pytest -q test/ros
 
 # make test while two Python busy loops keep both cores busy (the hog stops however the
 # run ends: the trap, or by itself once this shell has gone)
