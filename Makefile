@@ -37,6 +37,9 @@ test: venv
 	# the in-process ROS tests in a process of their own: after the closed-loop demo's or the
 	# dispersion's tests in the same process, three of them were seen to fail (not explained)
 	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/python -m pytest -q --ignore=test/ros
+	# processes compiling the same kernels at once (the dispersion's workers) can drop each
+	# other's numba cache entries: restore what the node processes load before they start
+	$(ROS_ENV) $(BIN)/python -m attitude_predictor.compile_cache
 	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/python -m pytest -q test/ros
 
 # make test while two Python busy loops keep both cores busy (the hog stops however the
