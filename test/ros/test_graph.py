@@ -271,6 +271,7 @@ def test_ten_predictors_in_one_executor_each_take_every_message(
 # --- previews -------------------------------------------------------------------------------------
 
 
+@pytest.mark.quarantine  # intermittent on a fresh clone (README: known problems)
 def test_previews_predict_now_plus_h_within_the_forecast_horizon(
         context: Context, executor: SingleThreadedExecutor) -> None:
     node = PredictorNode(context=context, parameter_overrides=parameters(

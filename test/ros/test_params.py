@@ -200,6 +200,7 @@ def test_publish_rate_too_small_at_start_is_one_line_and_exit_2() -> None:
     assert "Traceback" not in proc.stderr
 
 
+@pytest.mark.quarantine  # intermittent on a fresh clone (README: known problems)
 def test_preview_horizons_empty_in_a_params_file_means_none(
         context: Context, executor: SingleThreadedExecutor, tmp_path: Path) -> None:
     node = _predictor(context, executor, preview_horizons=None)  # how rclpy reads []

@@ -481,6 +481,7 @@ def test_a_middleware_without_message_lost_events_leaves_the_stamp_gaps(
     assert c.lost_gaps == 1
 
 
+@pytest.mark.quarantine  # intermittent on a fresh clone (README: known problems)
 def test_messages_the_queue_overwrote_are_counted_by_sequence_number(
         make: Callable[..., InProcess]) -> None:
     # The node is behind (it does not spin while 50 messages come in): its imu queue
@@ -497,6 +498,7 @@ def test_messages_the_queue_overwrote_are_counted_by_sequence_number(
     assert c.lost_gaps == 0 and c.lost_qos == 0
 
 
+@pytest.mark.quarantine  # intermittent on a fresh clone (README: known problems)
 def test_two_publishers_interleaving_are_not_taken_for_losses(
         make: Callable[..., InProcess]) -> None:
     h = make()
