@@ -15,7 +15,7 @@ from pathlib import Path
 
 from attitude_predictor.bag.record import STORAGES, RecordError, RecordSettings, record_bag
 from attitude_predictor.bag.replay import Progress
-from attitude_predictor.bag.staging import termination_as_interrupt
+from attitude_predictor.bag.staging import termination_as_interrupt, was_interrupted
 
 __all__ = ["add_arguments", "run"]
 
@@ -124,10 +124,15 @@ def run(args: argparse.Namespace) -> int:
     try:
         with termination_as_interrupt():
             return _record(args)
-    except (RecordError, ValueError, OSError) as exc:
-        text = " ".join(str(exc).split())
-        print(f"{_PROG}: error: {text}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print(f"{_PROG}: interrupted; no bag was written", file=sys.stderr)
         return 130
+    except Exception as exc:
+        if was_interrupted(exc):
+            print(f"{_PROG}: interrupted; no bag was written", file=sys.stderr)
+            return 130
+        if not isinstance(exc, (RecordError, ValueError, OSError)):
+            raise
+        text = " ".join(str(exc).split())
+        print(f"{_PROG}: error: {text}", file=sys.stderr)
+        return 2

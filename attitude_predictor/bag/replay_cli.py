@@ -41,6 +41,7 @@ from attitude_predictor.bag.staging import (
     StagedOutputs,
     StagingError,
     termination_as_interrupt,
+    was_interrupted,
 )
 
 __all__ = ["add_arguments", "run"]
@@ -174,13 +175,16 @@ def run(args: argparse.Namespace) -> int:
     try:
         with termination_as_interrupt():
             return _replay(args)
-    except (ReplayError, ReportError, StagingError) as exc:
-        print(f"{_PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print(f"{_PROG}: interrupted; nothing was written", file=sys.stderr)
         return 130
     except Exception as exc:  # never a traceback for the user; say what broke
+        if was_interrupted(exc):
+            print(f"{_PROG}: interrupted; nothing was written", file=sys.stderr)
+            return 130
         text = " ".join(str(exc).split())
+        if isinstance(exc, (ReplayError, ReportError, StagingError)):
+            print(f"{_PROG}: error: {text}", file=sys.stderr)
+            return 2
         print(f"{_PROG}: error: unexpected {type(exc).__name__}: {text}", file=sys.stderr)
         return 1

@@ -45,6 +45,7 @@ __all__ = [
     "is_our_report",
     "overlaps",
     "termination_as_interrupt",
+    "was_interrupted",
 ]
 
 # custom_data key prefix (metadata.yaml) of the bags this tool writes.
@@ -212,13 +213,33 @@ class StagedOutputs:
 
 _held: list[int] = []
 _holding = [False]
+_raised: list[int] = []  # signals raised as KeyboardInterrupt inside termination_as_interrupt
 
 
 def _raise_interrupt(signum: int, frame: FrameType | None) -> None:
     if _holding[0]:
         _held.append(signum)
         return
+    _raised.append(signum)
     raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+
+def was_interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` is, or was caused by, an interruption (SIGINT, SIGTERM, SIGHUP).
+
+    An interrupt that lands inside an extension module is often re-raised as another
+    exception (pybind11 turns one during a module's initialisation into ``ImportError:
+    initialization failed``); the run was still interrupted, and says so. True when
+    ``KeyboardInterrupt`` is in the exception's cause or context chain, or when a
+    termination signal was raised since :func:`termination_as_interrupt` was entered."""
+    seen: set[int] = set()
+    current: BaseException | None = exc
+    while current is not None and id(current) not in seen:
+        if isinstance(current, KeyboardInterrupt):
+            return True
+        seen.add(id(current))
+        current = current.__cause__ or current.__context__
+    return bool(_raised)
 
 
 @contextmanager
@@ -260,6 +281,7 @@ def termination_as_interrupt() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    _raised.clear()
     previous = {s: signal.signal(s, _raise_interrupt) for s in _TERMINATION}
     try:
         yield

@@ -15,6 +15,7 @@ from attitude_predictor.bag.staging import (
     StagingError,
     overlaps,
     termination_as_interrupt,
+    was_interrupted,
 )
 
 
@@ -80,3 +81,25 @@ def test_a_signal_during_the_commit_waits_for_it(tmp_path: Path,
             os.kill(os.getpid(), signal.SIGHUP)
     assert sent and sorted(p.name for p in tmp_path.iterdir()) == ["a", "b"]
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+
+def test_an_interrupt_re_raised_as_another_error_is_still_an_interrupt() -> None:
+    # pybind11 turns an exception during an extension module's initialisation (rclpy's,
+    # when SIGTERM lands in its import) into ImportError("initialization failed") with
+    # the interrupt as its cause; the run was interrupted and must exit as interrupted
+    try:
+        try:
+            raise KeyboardInterrupt("signal SIGTERM")
+        except KeyboardInterrupt as interrupt:
+            raise ImportError("initialization failed") from interrupt
+    except ImportError as exc:
+        re_raised = exc
+    with termination_as_interrupt():
+        assert was_interrupted(re_raised)
+        assert not was_interrupted(ImportError("no module named rclpy"))
+        # a termination signal raised inside, whatever exception finally surfaced
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGTERM)
+        assert was_interrupted(RuntimeError("swallowed by C code"))
+    with termination_as_interrupt():  # each run starts uninterrupted
+        assert not was_interrupted(RuntimeError("an ordinary failure"))
