@@ -10,13 +10,15 @@ import os
 import signal
 import subprocess
 import time
+import weakref
 from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from typing import Any, Protocol, TypeVar
 
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import Executor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.utilities import try_shutdown
 
@@ -27,11 +29,18 @@ __all__ = [
     "process_env",
     "ros_context",
     "spin_for",
+    "spin_once",
     "spin_until",
     "stop",
 ]
 
 WAIT = 20.0  # s of wall time before a wait gives up (a failure, not a timing assertion)
+# Every spin of a test uses this one timeout. rclpy's executor keeps the ready entities of
+# its last wait and hands them out one per spin_once, but starts a new wait whenever
+# spin_once is called with other arguments than the last time: alternating two timeouts,
+# every spin serves only the first ready entity in node order, and the later ones (a test
+# node's subscriptions after the node under test's timers) are never served.
+SPIN_STEP = 0.01
 # what a ROS child process must inherit to stay on this host and this test's domain
 _PROCESS_VARIABLES = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "AMENT_PREFIX_PATH",
                       "ROS_LOG_DIR", "RMW_IMPLEMENTATION")
@@ -44,9 +53,26 @@ class _Closable(Protocol):
 H = TypeVar("H", bound=_Closable)
 
 
+# Every node made in this process, so that a context's teardown can destroy the nodes a
+# failed test left: a node left alive keeps its context's DDS participant and its
+# endpoints in the graph, where the next tests' graph queries and matching waits see them.
+_nodes: weakref.WeakSet[Node] = weakref.WeakSet()
+_node_init = Node.__init__
+
+
+def _tracked_init(self: Node, *args: Any, **kwargs: Any) -> None:
+    _node_init(self, *args, **kwargs)
+    _nodes.add(self)
+
+
+Node.__init__ = _tracked_init  # type: ignore[method-assign]
+
+
 @contextmanager
 def ros_context() -> Iterator[Context]:
-    """A fresh rclpy Context, initialised, on LOCALHOST discovery and a set domain."""
+    """A fresh rclpy Context, initialised, on LOCALHOST discovery and a set domain.
+
+    On exit every node still alive in it is destroyed, then the context is shut down."""
     assert os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
     assert os.environ.get("ROS_DOMAIN_ID")
     ctx = Context()
@@ -54,6 +80,11 @@ def ros_context() -> Iterator[Context]:
     try:
         yield ctx
     finally:
+        for node in list(_nodes):
+            if node.context is ctx:
+                _nodes.discard(node)
+                with suppress(Exception):  # already destroyed by the test
+                    node.destroy_node()
         try_shutdown(context=ctx)
 
 
@@ -85,14 +116,19 @@ def spin_until(executor: Executor, done: Callable[[], bool], what: str, *,
     deadline = time.monotonic() + timeout
     while not done():
         assert time.monotonic() < deadline, f"gave up waiting for {what}"
-        executor.spin_once(timeout_sec=0.01)
+        spin_once(executor)
 
 
-def spin_for(executor: Executor, seconds: float, *, step: float = 0.01) -> None:
-    """Spin ``executor`` for ``seconds`` of wall time, ``step`` s per spin at most."""
+def spin_once(executor: Executor) -> None:
+    """One spin of ``executor``, waiting :data:`SPIN_STEP` s at most (one timeout always)."""
+    executor.spin_once(timeout_sec=SPIN_STEP)
+
+
+def spin_for(executor: Executor, seconds: float) -> None:
+    """Spin ``executor`` for ``seconds`` of wall time."""
     end = time.monotonic() + seconds
     while time.monotonic() < end:
-        executor.spin_once(timeout_sec=step)
+        spin_once(executor)
 
 
 def process_env(**extra: str) -> dict[str, str]:

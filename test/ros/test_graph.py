@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 import pytest
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, KeyValue
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import QuaternionStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import Log
 from rclpy.context import Context
@@ -271,7 +272,6 @@ def test_ten_predictors_in_one_executor_each_take_every_message(
 # --- previews -------------------------------------------------------------------------------------
 
 
-@pytest.mark.quarantine  # intermittent on a fresh clone (README: known problems)
 def test_previews_predict_now_plus_h_within_the_forecast_horizon(
         context: Context, executor: SingleThreadedExecutor) -> None:
     node = PredictorNode(context=context, parameter_overrides=parameters(
@@ -285,15 +285,25 @@ def test_previews_predict_now_plus_h_within_the_forecast_horizon(
         assert preview_topic(h) == f"~/preview/horizon_{round(h * 1000)}ms"
         tester.create_subscription(Odometry, f"attitude_predictor/preview/horizon_"
                                    f"{round(h * 1000)}ms", got.append, 100)
+    attitudes: list[QuaternionStamped] = []
+    tester.create_subscription(QuaternionStamped, "attitude_predictor/attitude",
+                               attitudes.append, 100)
     imu = tester.create_publisher(Imu, "imu", 10)
     clock = tester.create_publisher(Clock, "/clock", 10)
+    # matched from the node's end: the publishers' own subscription counts
+    outputs = [*node._preview_pubs.values(), node._attitude_pub]
     spin_until(executor, lambda: imu.get_subscription_count() >= 1
-               and clock.get_subscription_count() >= 1 and all(
-                   tester.count_publishers(f"attitude_predictor/preview/horizon_{ms}ms") == 1
-                   for ms in (1000, 10000)), "the node")
-    t0 = 100.0
-    clock.publish(Clock(clock=seconds_to_stamp(t0)))
-    spin_until(executor, lambda: abs(node.now_seconds() - t0) < 1e-9, "the clock")
+               and clock.get_subscription_count() >= 1
+               and all(p.get_subscription_count() >= 1 for p in outputs), "the node")
+    tick = 100_000_000  # ns: the publish period, so that every clock step is one tick
+    t0_ns = 100 * 10**9
+
+    def set_clock(t_ns: int) -> None:
+        clock.publish(Clock(clock=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)))
+        spin_until(executor, lambda: node.now_ns() == t_ns, "the clock")
+
+    set_clock(t0_ns)
+    t0 = t0_ns * 1e-9
     msg = Imu()
     msg.header.stamp = seconds_to_stamp(t0)
     msg.header.frame_id = "base_link"
@@ -301,13 +311,16 @@ def test_previews_predict_now_plus_h_within_the_forecast_horizon(
     msg.angular_velocity.z = 1.15
     imu.publish(msg)
     spin_until(executor, lambda: node.predictor.counters().accepted == 1, "the measurement")
-    t = t0
-    while not previews[1.0]:  # sim time moves only after the node took the last tick
-        t += 0.1
-        clock.publish(Clock(clock=seconds_to_stamp(t)))
-        spin_until(executor, lambda t=t: abs(node.now_seconds() - t) < 1e-9, "the clock")
-        executor.spin_once(timeout_sec=0.05)
-        assert t < t0 + 5.0, "no preview"
+    t_ns = t0_ns
+    while not previews[1.0]:  # sim time moves only after the node published this tick
+        t_ns += tick
+        assert t_ns <= t0_ns + 50 * tick, "no preview"
+        set_clock(t_ns)
+        spin_until(executor, lambda t_ns=t_ns: any(
+            a.header.stamp.sec * 10**9 + a.header.stamp.nanosec == t_ns for a in attitudes),
+            "the attitude of this tick")
+        # the previews are published in the same callback, before the attitude
+        spin_until(executor, lambda t_ns=t_ns: len(previews[1.0]) >= 1, "the preview")
     first = previews[1.0][0]
     stamp = stamp_to_seconds(first.header.stamp)
     assert stamp - 1.0 == pytest.approx(t0, abs=1.0)  # now + 1 s, now within the run

@@ -200,13 +200,14 @@ def test_publish_rate_too_small_at_start_is_one_line_and_exit_2() -> None:
     assert "Traceback" not in proc.stderr
 
 
-@pytest.mark.quarantine  # intermittent on a fresh clone (README: known problems)
 def test_preview_horizons_empty_in_a_params_file_means_none(
         context: Context, executor: SingleThreadedExecutor, tmp_path: Path) -> None:
     node = _predictor(context, executor, preview_horizons=None)  # how rclpy reads []
     assert node.get_parameter("preview_horizons").value == []
-    names = [n for n, _ in node.get_publisher_names_and_types_by_node(
-        node.get_name(), node.get_namespace())]
+    # the node's own publishers (the graph, by node name, would also show other
+    # processes' nodes of the same name)
+    names = [p.topic_name for p in node.publishers]
+    assert any(n.endswith("/attitude") for n in names), names
     assert not any("preview" in n for n in names), names
     node.destroy_node()
 

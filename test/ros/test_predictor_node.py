@@ -29,7 +29,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from rosutil import closing_factory, parameters, spin_until
+from rosutil import closing_factory, parameters, spin_once, spin_until
 from sensor_msgs.msg import Imu
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
@@ -454,7 +454,7 @@ def test_a_rejection_is_logged_once_per_reason_not_per_message(
         h.send_imu(T0 + 0.01 * (k + 1), frame_id="camera")
     h.spin_until(lambda: sum("wrong_frame" in m.msg for m in logs) >= 1, "the log line")
     for _ in range(20):  # let any further (wrong) log lines arrive
-        h.executor.spin_once(timeout_sec=0.01)
+        spin_once(h.executor)
     mine = [m.msg for m in logs if m.name == "attitude_predictor"]
     assert sum("non_finite" in m for m in mine) == 1, mine
     assert sum("wrong_frame" in m for m in mine) == 1, mine

@@ -38,7 +38,16 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from rosutil import WAIT, closing_factory, parameters, process_env, spin_for, spin_until, stop
+from rosutil import (
+    WAIT,
+    closing_factory,
+    parameters,
+    process_env,
+    spin_for,
+    spin_once,
+    spin_until,
+    stop,
+)
 from sensor_msgs.msg import Imu
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
@@ -135,7 +144,7 @@ class Probe:
         spin_until(self.executor, done, what, timeout=timeout)
 
     def spin_for(self, seconds: float) -> None:
-        spin_for(self.executor, seconds, step=0.005)
+        spin_for(self.executor, seconds)
 
     def connected(self) -> bool:
         return (all(p.get_subscription_count() > 0
@@ -157,7 +166,7 @@ class Probe:
             self.clock_pub.publish(Clock(clock=seconds_to_stamp(t)))
             resend = time.monotonic() + 0.1
             while self.diagnostics_at(t) is None and time.monotonic() < resend:
-                self.executor.spin_once(timeout_sec=0.005)
+                spin_once(self.executor)
             found = self.diagnostics_at(t)
             if found is not None:
                 return found
@@ -481,7 +490,6 @@ def test_a_middleware_without_message_lost_events_leaves_the_stamp_gaps(
     assert c.lost_gaps == 1
 
 
-@pytest.mark.quarantine  # intermittent on a fresh clone (README: known problems)
 def test_messages_the_queue_overwrote_are_counted_by_sequence_number(
         make: Callable[..., InProcess]) -> None:
     # The node is behind (it does not spin while 50 messages come in): its imu queue
@@ -498,7 +506,6 @@ def test_messages_the_queue_overwrote_are_counted_by_sequence_number(
     assert c.lost_gaps == 0 and c.lost_qos == 0
 
 
-@pytest.mark.quarantine  # intermittent on a fresh clone (README: known problems)
 def test_two_publishers_interleaving_are_not_taken_for_losses(
         make: Callable[..., InProcess]) -> None:
     h = make()
@@ -507,7 +514,10 @@ def test_two_publishers_interleaving_are_not_taken_for_losses(
         h.send(imu_msg(T0 + 0.001 * k))
     other = h.node.create_publisher(Imu, "imu", QoSProfile(
         depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
-    h.spin_until(lambda: h.predictor_node.count_publishers("imu") == 2, "a second publisher")
+    # matched from both ends (a graph count would also see endpoints of other processes)
+    [imu_sub] = [s for s in h.predictor_node.subscriptions if s.topic_name.endswith("/imu")]
+    h.spin_until(lambda: other.get_subscription_count() >= 1
+                 and imu_sub.get_publisher_count() >= 2, "a second publisher")
     for k in range(30, 60):
         before = h.arrived()
         (other if k % 2 else h.imu_pub).publish(imu_msg(T0 + 0.001 * k))

@@ -18,7 +18,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from rosutil import parameters, spin_until
+from rosutil import parameters, spin_once, spin_until
 
 from attitude_predictor.core.scenario import load_scenario
 from attitude_predictor.ros.conversions import seconds_to_stamp, stamp_to_seconds
@@ -52,7 +52,7 @@ class Harness:
         self.spin_until(lambda: self.profile.get_clock().now().nanoseconds >= round(t * 1e9),
                         f"clock at {t} s")
         for _ in range(5):  # let a due timer fire and its message arrive
-            self.executor.spin_once(timeout_sec=0.01)
+            spin_once(self.executor)
 
     def close(self) -> None:
         self.executor.shutdown()
