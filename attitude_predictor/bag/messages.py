@@ -11,9 +11,9 @@ Everything here works on the ``rosbags`` Jazzy typestore (no rclpy):
   (the same hash; the text without comments).
 * QoS profiles as an endpoint reports them (durations infinite, liveliness automatic)
   with the history, depth, reliability and durability the publisher offers.
-* Builders for the three recorded topics from the simulation's plain samples (the
-  same field contents as ``simulator_node`` and ``torque_profile_node`` publish) and
-  :func:`decode` for any CDR message of a known type.
+* The recorded topics' messages from the simulation's plain samples: the builders
+  ``simulator_node`` and ``torque_profile_node`` publish with (``ros/messages.py``),
+  here on the typestore; and :func:`decode` for any CDR message of a known type.
 """
 
 from __future__ import annotations
@@ -27,7 +27,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from rosbags.interfaces import (
     Qos,
     QosDurability,
@@ -39,6 +38,7 @@ from rosbags.interfaces import (
 from rosbags.typesys import Stores, get_typestore
 
 from attitude_predictor.core.simulation import ImuSample, TorqueCommand, TruthSample
+from attitude_predictor.ros import messages as builders
 
 __all__ = [
     "CLOCK",
@@ -67,6 +67,7 @@ __all__ = [
     "torque_message",
     "truth_message",
     "typestore",
+    "typestore_types",
 ]
 
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
@@ -249,9 +250,7 @@ def qos_profiles_yaml(profiles: Sequence[Qos]) -> str:
 
 def seconds_to_stamp_ns(t: float) -> int:
     """Float seconds -> integer nanoseconds (the rounding of ``conversions.seconds_to_stamp``)."""
-    if not np.isfinite(t):
-        raise ValueError(f"cannot convert non-finite time {t!r} to a stamp")
-    return round(t * 1e9)
+    return builders.stamp_ns_of(t)
 
 
 def stamp_ns(stamp: Any) -> int:
@@ -264,90 +263,36 @@ def stamp_seconds(stamp: Any) -> float:
     return float(stamp.sec) + float(stamp.nanosec) * 1e-9
 
 
-def _time(t: float) -> Any:
-    sec, nanosec = divmod(seconds_to_stamp_ns(t), 1_000_000_000)
-    return typestore().types["builtin_interfaces/msg/Time"](sec=int(sec), nanosec=int(nanosec))
+# --- the recorded messages: the nodes' builders (ros/messages.py) on the typestore ---------------
 
 
-def _header(t: float, frame_id: str) -> Any:
-    return typestore().types["std_msgs/msg/Header"](stamp=_time(t), frame_id=frame_id)
-
-
-def _vector3(v: Sequence[float] | Any) -> Any:
-    return typestore().types["geometry_msgs/msg/Vector3"](x=float(v[0]), y=float(v[1]),
-                                                        z=float(v[2]))
-
-
-def _quaternion(q: Sequence[float] | Any) -> Any:
-    return typestore().types["geometry_msgs/msg/Quaternion"](
-        x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
-
-
-def _array(values: Sequence[float], size: int) -> np.ndarray[Any, np.dtype[np.float64]]:
-    arr = np.asarray(values, dtype=np.float64).reshape(-1)
-    if arr.shape != (size,):
-        raise ValueError(f"expected {size} numbers, got {arr.shape}")
-    return arr
-
-
-# --- the recorded topics -------------------------------------------------------------------------
+def typestore_types(name: str) -> Any:
+    """The typestore's message class of ``name`` (``"pkg/msg/Type"``)."""
+    return typestore().types[name]
 
 
 def torque_message(command: TorqueCommand, *, frame_id: str) -> Any:
-    """``geometry_msgs/WrenchStamped``: the torque (N m, body frame), zero force, stamped
-    with the time it takes effect (as ``torque_profile_node`` publishes it)."""
-    types = typestore().types
-    wrench = types["geometry_msgs/msg/Wrench"](force=_vector3((0.0, 0.0, 0.0)),
-                                              torque=_vector3(command.torque))
-    return types[WRENCH_STAMPED](header=_header(command.time, frame_id), wrench=wrench)
+    """``geometry_msgs/WrenchStamped`` as ``torque_profile_node`` publishes it."""
+    return builders.torque_message(typestore_types, command, frame_id=frame_id)
 
 
 def imu_message(sample: ImuSample, *, frame_id: str) -> Any:
-    """``sensor_msgs/Imu`` as ``simulator_node`` publishes it (identity orientation when the
-    IMU gives none, with ``orientation_covariance[0] = -1``)."""
-    orientation = sample.orientation if sample.orientation is not None else (0.0, 0.0, 0.0, 1.0)
-    return typestore().types[IMU](
-        header=_header(sample.time, frame_id), orientation=_quaternion(orientation),
-        orientation_covariance=_array(sample.orientation_covariance, 9),
-        angular_velocity=_vector3(sample.angular_velocity),
-        angular_velocity_covariance=_array(sample.angular_velocity_covariance, 9),
-        linear_acceleration=_vector3(sample.linear_acceleration),
-        linear_acceleration_covariance=_array(sample.linear_acceleration_covariance, 9))
+    """``sensor_msgs/Imu`` as ``simulator_node`` publishes it."""
+    return builders.imu_message(typestore_types, sample, frame_id=frame_id)
 
 
 def truth_message(sample: TruthSample, *, frame_id: str, child_frame_id: str) -> Any:
-    """``nav_msgs/Odometry`` as ``simulator_node`` publishes the truth: attitude and body
-    rates; position and linear velocity zero; covariances zero (exact)."""
-    types = typestore().types
-    zero = (0.0, 0.0, 0.0)
-    pose = types["geometry_msgs/msg/PoseWithCovariance"](
-        pose=types["geometry_msgs/msg/Pose"](
-            position=types["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
-            orientation=_quaternion(sample.quaternion)),
-        covariance=np.zeros(36))
-    twist = types["geometry_msgs/msg/TwistWithCovariance"](
-        twist=types["geometry_msgs/msg/Twist"](linear=_vector3(zero),
-                                               angular=_vector3(sample.omega)),
-        covariance=np.zeros(36))
-    return types[ODOMETRY](header=_header(sample.time, frame_id), child_frame_id=child_frame_id,
-                           pose=pose, twist=twist)
+    """``nav_msgs/Odometry`` as ``simulator_node`` publishes the truth."""
+    return builders.truth_message(typestore_types, sample, frame_id=frame_id,
+                                  child_frame_id=child_frame_id)
 
 
 def tf_message(stamp_ns_: int, quaternion: Sequence[float] | Any, *, frame_id: str,
                child_frame_id: str) -> Any:
     """``tf2_msgs/TFMessage`` with one transform ``frame_id -> child_frame_id``: the
-    attitude (body-to-inertial quaternion, x y z w) as rotation, zero translation, stamped
-    ``stamp_ns_`` (integer ns)."""
-    types = typestore().types
-    sec, nanosec = divmod(int(stamp_ns_), 1_000_000_000)
-    header = types["std_msgs/msg/Header"](
-        stamp=types["builtin_interfaces/msg/Time"](sec=int(sec), nanosec=int(nanosec)),
-        frame_id=frame_id)
-    transform = types["geometry_msgs/msg/TransformStamped"](
-        header=header, child_frame_id=child_frame_id,
-        transform=types["geometry_msgs/msg/Transform"](translation=_vector3((0.0, 0.0, 0.0)),
-                                                      rotation=_quaternion(quaternion)))
-    return types[TF_MESSAGE](transforms=[transform])
+    attitude as rotation, zero translation, stamped ``stamp_ns_`` (integer ns)."""
+    return builders.tf_message(typestore_types, stamp_ns_, quaternion, frame_id=frame_id,
+                               child_frame_id=child_frame_id)
 
 
 # --- CDR -----------------------------------------------------------------------------------------

@@ -74,12 +74,10 @@ from attitude_predictor.core.simulation import (
     SimulationError,
     TruthSample,
 )
-from attitude_predictor.ros import params, tables
+from attitude_predictor.ros import messages, params, tables
 from attitude_predictor.ros.conversions import (
-    quaternion_msg,
     seconds_to_stamp,
     stamp_to_seconds,
-    vector3,
 )
 from attitude_predictor.ros.runner import run
 
@@ -170,28 +168,14 @@ class SimulatorSettings:
 
 def imu_message(sample: ImuSample, frame_id: str) -> Imu:
     """An :class:`ImuSample` as ``sensor_msgs/Imu`` (identity orientation when none)."""
-    msg = Imu()
-    msg.header.stamp = seconds_to_stamp(sample.time)
-    msg.header.frame_id = frame_id
-    if sample.orientation is not None:
-        msg.orientation = quaternion_msg(sample.orientation.tolist())
-    msg.orientation_covariance = [float(v) for v in sample.orientation_covariance]
-    msg.angular_velocity = vector3(sample.angular_velocity.tolist())
-    msg.angular_velocity_covariance = [float(v) for v in sample.angular_velocity_covariance]
-    msg.linear_acceleration = vector3(sample.linear_acceleration.tolist())
-    msg.linear_acceleration_covariance = [
-        float(v) for v in sample.linear_acceleration_covariance]
+    msg: Imu = messages.imu_message(messages.rclpy_types, sample, frame_id=frame_id)
     return msg
 
 
 def truth_message(sample: TruthSample, *, frame_id: str, child_frame_id: str) -> Odometry:
     """A :class:`TruthSample` as ``nav_msgs/Odometry``."""
-    msg = Odometry()
-    msg.header.stamp = seconds_to_stamp(sample.time)
-    msg.header.frame_id = frame_id
-    msg.child_frame_id = child_frame_id
-    msg.pose.pose.orientation = quaternion_msg(sample.quaternion.tolist())
-    msg.twist.twist.angular = vector3(sample.omega.tolist())
+    msg: Odometry = messages.truth_message(messages.rclpy_types, sample, frame_id=frame_id,
+                                           child_frame_id=child_frame_id)
     return msg
 
 

@@ -35,8 +35,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from attitude_predictor.core.scenario import Scenario, ScenarioError, load_scenario
 from attitude_predictor.core.simulation import TorqueCommand, scenario_commands
 from attitude_predictor.resources import config_dir
-from attitude_predictor.ros import params, tables
-from attitude_predictor.ros.conversions import seconds_to_stamp, vector3
+from attitude_predictor.ros import messages, params, tables
 from attitude_predictor.ros.params import ParameterError
 from attitude_predictor.ros.runner import run
 
@@ -146,11 +145,8 @@ class TorqueProfileNode(Node):
             command = self.commands[self.published]
             if command.time - self.lead_time > now:
                 break
-            msg = WrenchStamped()
-            msg.header.stamp = seconds_to_stamp(command.time)
-            msg.header.frame_id = self.frame_id
-            msg.wrench.torque = vector3(command.torque.tolist())
-            self._pub.publish(msg)
+            self._pub.publish(messages.torque_message(messages.rclpy_types, command,
+                                                      frame_id=self.frame_id))
             self.published += 1
             self.get_logger().info(
                 f"torque {command.torque.tolist()} N m from {command.time:.3f} s")
