@@ -10,11 +10,12 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
 from numba.extending import register_jitable
 
 from attitude_predictor.core import quaternion as quat
 
-__all__ = ["angular_acceleration", "nutation_period", "quaternion_rate"]
+__all__ = ["angular_acceleration", "nutation_period", "nutation_ratio", "quaternion_rate"]
 
 
 @register_jitable(inline="always")
@@ -41,6 +42,16 @@ def quaternion_rate(qx: Any, qy: Any, qz: Any, qw: Any, wx: Any, wy: Any,
     body rates ``w``."""
     dx, dy, dz, dw = quat.product(qx, qy, qz, qw, wx, wy, wz, 0.0)
     return 0.5 * dx, 0.5 * dy, 0.5 * dz, 0.5 * dw
+
+
+@register_jitable(inline="always")
+def nutation_ratio(ix: Any, iy: Any, iz: Any) -> Any:
+    """``K = sqrt((Iz - Iy) / Ix * (Iz - Ix) / Iy)`` (eq. 3): the nutation frequency over the
+    spin rate for a spin about the axis of moment ``iz`` (``ix``, ``iy`` the transverse
+    moments, either order; numbers or arrays). The same for a major- and a minor-axis
+    spin; for the intermediate axis the product is negative and this is its square root's
+    magnitude (a divergence rate, not a frequency: callers check the axis first)."""
+    return np.sqrt(np.abs((iz - iy) / ix * (iz - ix) / iy))
 
 
 @register_jitable(inline="always")

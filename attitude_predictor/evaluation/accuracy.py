@@ -8,11 +8,11 @@ nutation periods. The reference is DOP853 at rtol 1e-13.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from attitude_predictor.core.dynamics import nutation_period, nutation_ratio
 from attitude_predictor.core.propagation import Propagator
 from attitude_predictor.core.quaternion import angle_between, normalize
 from attitude_predictor.core.reference import integrate
@@ -44,7 +44,7 @@ class AccuracyRow:
 
 def _case(moments: tuple[float, float, float], periods: int) -> list[AccuracyRow]:
     ix, iy, iz = moments
-    period = 2 * math.pi / math.sqrt((iz - iy) / ix * (iz - ix) / iy)
+    period = float(nutation_period(nutation_ratio(ix, iy, iz), 1.0))  # the cases spin at 1 rad/s
     eps = 0.02
     scale = float(np.mean(moments)) / 100.0
     w0 = np.array([eps, -0.5 * eps, 1.0])

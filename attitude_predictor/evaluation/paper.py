@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from attitude_predictor.core.dynamics import nutation_period, nutation_ratio
 from attitude_predictor.core.propagation import Propagator
 from attitude_predictor.core.scenario import Scenario
 from attitude_predictor.evaluation.paper_table2 import Table2Optimum, table2_optimum
@@ -80,8 +81,7 @@ def spin_change(scenario: Scenario, *, attitude_order: int = 2) -> SpinChange:
     # nutation period at the end of the burn, from the predicted final spin rate
     end = perturbation.propagate(scenario.initial_rates, scenario.initial_attitude,
                                  list(scenario.torque_schedule), [scenario.duration])
-    big_k = math.sqrt((iz - iy) / ix * (iz - ix) / iy)
-    period = 2.0 * math.pi / (big_k * abs(float(end.spin_rate[-1])))
+    period = float(nutation_period(nutation_ratio(ix, iy, iz), abs(float(end.spin_rate[-1]))))
     d_pert, eps, method = _mean_spin_change(perturbation, scenario, period)
     d_num, _, _ = _mean_spin_change(numerical, scenario, period)
     return SpinChange(

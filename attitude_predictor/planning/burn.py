@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from attitude_predictor.core.dynamics import nutation_period, nutation_ratio
 from attitude_predictor.core.propagation import Propagator
 from attitude_predictor.planning.model import (
     Model,
@@ -120,7 +121,7 @@ def _problem(propagator: Propagator, omega0: ArrayLike, q0: ArrayLike, torque: A
         raise ValueError(f"omega0 must have a spin rate about a principal axis; got "
                          f"{w0.tolist()} rad/s")
     tp = frame.vector_to_paper(t)
-    big_k = math.sqrt(abs((iz - iy) / ix * (iz - ix) / iy))
+    big_k = float(nutation_ratio(ix, iy, iz))
     if big_k == 0.0:
         raise ValueError(f"inertia {ix:g}, {iy:g}, {iz:g} kg m^2: the spin moment equals a "
                          "transverse one, there is no nutation period to average over")
@@ -148,7 +149,7 @@ def mean_spin_after(model: Model, problem: BurnProblem, duration: float
     end = model.states([(problem.omega0, burn)], problem.q0, [duration])[0]
     w_end, q_end = end.omega[-1], end.quaternion[-1]
     spin_end = float(np.dot(w_end, end.spin_axis))
-    period = 2.0 * math.pi / (problem.big_k * abs(spin_end))
+    period = float(nutation_period(problem.big_k, abs(spin_end)))
     free = model.states([(w_end, [(0.0, np.zeros(3))])], q_end, [0.0, period])[0]
     return float((free.spin_angle[-1] - free.spin_angle[0]) / period), w_end, q_end
 
@@ -189,7 +190,7 @@ def _choose_interval(problem: BurnProblem, inertia: ArrayLike, tolerance: float,
     agrees with the next finer to a third of ``tolerance`` of the target change (the
     error falls about linearly with the interval, so the difference is about the finer
     one's error)."""
-    period = 2.0 * math.pi / (problem.big_k * abs(problem.initial_spin_rate))
+    period = float(nutation_period(problem.big_k, abs(problem.initial_spin_rate)))
     duration = problem.first_guess
     count = 1
 

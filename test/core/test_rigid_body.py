@@ -97,3 +97,20 @@ def test_angular_acceleration_euler_equations() -> None:
                          (2.0 - (100 - 150) * w[2] * w[0]) / 120,
                          (3.0 - (120 - 100) * w[0] * w[1]) / 150])
     np.testing.assert_allclose(body.angular_acceleration(w, torque), expected, rtol=1e-14)
+
+
+@pytest.mark.parametrize("moments", [(100.0, 150.0, 185.42), (1.2, 1.1, 0.6),
+                                     (20.0, 30.0, 30.001)])
+def test_the_nutation_ratio_is_eq_3s_k_for_either_transverse_order(
+        moments: tuple[float, float, float]) -> None:
+    from attitude_predictor.core.dynamics import nutation_period, nutation_ratio
+    from attitude_predictor.core.series.perturbation import body_constants
+
+    ix, iy, iz = moments
+    low, high = sorted((ix, iy))
+    expected = body_constants(low, high, iz).big_k  # the paper's frame: Iy >= Ix
+    assert nutation_ratio(ix, iy, iz) == pytest.approx(expected, rel=1e-15)
+    assert nutation_ratio(iy, ix, iz) == pytest.approx(expected, rel=1e-15)
+    batch = nutation_ratio(np.array([ix, iy]), np.array([iy, ix]), np.array([iz, iz]))
+    np.testing.assert_allclose(batch, [expected, expected], rtol=1e-15)
+    assert nutation_period(expected, 2.0) == pytest.approx(math.pi / expected, rel=1e-15)
