@@ -258,41 +258,12 @@ def print_report(result: DemoResult, out: TextIO) -> None:
         print(f"\nplot: {result.plot}", file=out)
 
 
-def run_demo(
-    *,
-    scenario_path: str | Path | None = None,
-    duration: float | None = None,
-    real_time_factor: float = 20.0,
-    out_dir: str | Path = "out/demo",
-    domain_id: int | None = None,
-    variant: str | None = None,
-    horizons: Sequence[float] = DEFAULT_HORIZONS,
-    despin_threshold: float | None = None,
-    imu_rate: float = 5.0,
-    forecast_rate: float = 1.0,
-    simulator_parameters: Mapping[str, Any] | None = None,
-    predictor_parameters: Mapping[str, Any] | None = None,
-    plot: bool = True,
-    out: TextIO | None = None,
-) -> int:
-    """Run the closed loop; print the report; return 0 (ok), 1 (no forecast scored) or 2.
-
-    ``scenario_path``: a scenario file (default GEOS-1; a path relative to the package
-    config folder works); ``duration``: simulated seconds from scenario t = 0 (default
-    the scenario's); ``real_time_factor``: simulation speed; ``out_dir``: where the plot
-    goes; ``domain_id``: ROS domain (default ``ROS_DOMAIN_ID``); ``despin_threshold``:
-    the predictor's ``spin_rate_min`` (default 0.9 x the initial spin rate);
-    ``imu_rate``: IMU and truth rate, Hz; ``simulator_parameters`` /
-    ``predictor_parameters``: extra node parameters (e.g. noise, method). Bad input: one
-    line on stderr, 2.
-    """
+def run_demo(*, out: TextIO | None = None, **options: Any) -> int:
+    """Run the closed loop (:func:`closed_loop`, whose keyword arguments ``options`` are);
+    print the report to ``out`` (default stdout); return 0 (ok), 1 (no forecast scored) or
+    2 (bad input: one line on stderr)."""
     try:
-        result = closed_loop(
-            scenario_path=scenario_path, duration=duration, real_time_factor=real_time_factor,
-            out_dir=out_dir, domain_id=domain_id, variant=variant, horizons=horizons,
-            despin_threshold=despin_threshold, imu_rate=imu_rate, forecast_rate=forecast_rate,
-            simulator_parameters=simulator_parameters,
-            predictor_parameters=predictor_parameters, plot=plot)
+        result = closed_loop(**options)
     except DemoError as exc:
         print(f"demo: {exc}", file=sys.stderr)
         return exc.code
@@ -316,9 +287,16 @@ def closed_loop(
     predictor_parameters: Mapping[str, Any] | None = None,
     plot: bool = True,
 ) -> DemoResult:
-    """:func:`run_demo` without the printing: the measured :class:`DemoResult`.
+    """The closed loop (simulator, torque profile and predictor in one process) and the
+    measured :class:`DemoResult`; raises :class:`DemoError` for bad input.
 
-    Raises :class:`DemoError`.
+    ``scenario_path``: a scenario file (default GEOS-1; a path relative to the package
+    config folder works); ``duration``: simulated seconds from scenario t = 0 (default
+    the scenario's); ``real_time_factor``: simulation speed; ``out_dir``: where the plot
+    goes; ``domain_id``: ROS domain (default ``ROS_DOMAIN_ID``); ``despin_threshold``:
+    the predictor's ``spin_rate_min`` (default 0.9 x the initial spin rate);
+    ``imu_rate``: IMU and truth rate, Hz; ``simulator_parameters`` /
+    ``predictor_parameters``: extra node parameters (e.g. noise, method).
     """
     from attitude_predictor.ros.torque_profile_node import resolve_scenario
 
