@@ -52,13 +52,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core import sigma_kernels
 from attitude_predictor.core import uncertainty as unc
-from attitude_predictor.core.series import chain, kernels
 from attitude_predictor.core.settings import DEFAULT_SETTINGS, PropagationSettings
 
 if TYPE_CHECKING:
@@ -87,7 +86,6 @@ MAX_ATTITUDE_SIGMA = 0.5  # rad: beyond this the rotation vector is no small err
 # largest eps of the validated domain: consistent at eps 0.118, at eps 0.156 the rate
 # covariance measured 25 % over-confident at one nutation period (test_uncertainty_consistency)
 MAX_EPS = 0.12
-_LOG_ROWS = 64
 # nutation phase 1-sigma (rad) above which the periodic response is no longer near-linear
 MAX_PHASE_SIGMA = 0.3
 # relative 1-sigma of the nutation phase (that of K, eq. 3) above which the inertia's
@@ -211,10 +209,10 @@ def forecast_covariance(
         centre = np.abs(np.mean(0.5 * (phase[0::2] + phase[1::2]), axis=0))
         # relative spread ~ that of K: 1/8 puts K^2 4 sigma from 0 (the spin-axis type)
         relative = np.where(centre > 0.0, spread / np.where(centre > 0.0, centre, 1.0), 0.0)
-        _moments(omega, quaternion, nominal_omega, nominal_quaternion,
+        sigma_kernels.moments(omega, quaternion, nominal_omega, nominal_quaternion,
                  1.0 / (2.0 * SIGMA_SCALE**2), covariances, linear, quadratic)
     zero = np.zeros(n)
-    _finish(start_q, nominal_quaternion,
+    sigma_kernels.finish(start_q, nominal_quaternion,
             np.zeros((3, 3)) if model.q0_covariance is None else model.q0_covariance,
             zero if rate_error_estimate is None else rate_error_estimate,
             zero if attitude_error_estimate is None else attitude_error_estimate,
@@ -430,8 +428,9 @@ def _run_set(sigma: _SigmaSet, *, bodies: NDArray[np.int64], omega0: FloatArray,
     (``K`` times the spin angle, rad; NaN where ``K`` is not real) of the sigma points (body
     index, initial rates ``(S, 3)``, torques ``(S, P, 3)``), each what :func:`propagate`
     gives for it: the points of the perturbation solution run in one compiled call
-    (:func:`_run_points`); a point outside validity, or of a frame the solution does not
-    cover, runs alone with the numerical fallback."""
+    (:func:`attitude_predictor.core.sigma_kernels.run_points`); a point outside
+    validity, or of a frame the solution does not cover, runs alone with the numerical
+    fallback."""
     from attitude_predictor.core import propagation as prop
 
     count, n = len(bodies), len(times)
@@ -465,7 +464,7 @@ def _run_set(sigma: _SigmaSet, *, bodies: NDArray[np.int64], omega0: FloatArray,
             together, ints, matrices, to_paper, packed, floats, values = data
             ok = np.empty(count, dtype=np.bool_)
             interval = sigma.bodies[0].rectify_interval
-            _run_points(times, starts, torques, omega0, q0,
+            sigma_kernels.run_points(times, starts, torques, omega0, q0,
                         math.nan if interval is None else interval, sigma.bodies[0].eps_max,
                         prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES, ints, floats, values,
                         matrices, to_paper, packed, together, omega, quaternion, phase, ok)
@@ -480,145 +479,3 @@ def _run_set(sigma: _SigmaSet, *, bodies: NDArray[np.int64], omega0: FloatArray,
         square = (iz - ix) * (iz - iy) / (ix * iy)
         phase[i] = math.sqrt(square) * result.spin_angle if square > 0.0 else math.nan
     return omega, quaternion, phase
-
-
-@numba.njit(cache=True, nogil=True)
-def _run_points(t: FloatArray, starts: FloatArray, torques: FloatArray, omega0: FloatArray,
-                q0: FloatArray, interval: float, eps_max: float, min_k: float,
-                eps_samples: int, ints: Any, floats: Any, values: Any, matrices: Any,
-                to_paper: Any, packed: Any, run: Any, omega: FloatArray,
-                quaternion: FloatArray, phase: FloatArray,
-                ok: Any) -> None:  # pragma: no cover (compiled)
-    """Every sigma point ``s`` with ``run[s]``, one after the other (a forecast's few
-    points are cheaper on one core than starting parallel threads): into its paper
-    frame (``matrices``, ``to_paper``), the chain (:func:`chain.run` per torque piece, no
-    error estimate of its own), back to the body frame (:func:`kernels.body_frame`,
-    ``packed``). ``ok[s]``: run, and every segment was valid."""
-    n = t.shape[0]
-    t_end = t[-1]
-    pieces = starts.shape[0]
-    estimate = np.empty((n, 2))
-    paper = np.empty((n, 8))
-    torque_p = np.empty((pieces, 3))
-    acceleration = np.empty((n, 3))
-    zero = np.zeros((1, 3))
-    first = np.zeros(1)
-    for s in range(omega0.shape[0]):
-        ok[s] = False
-        if not run[s]:
-            continue
-        m = matrices[s]
-        state = np.zeros(8)
-        for j in range(3):
-            state[j] = omega0[s, 0] * m[0, j] + omega0[s, 1] * m[1, j] + omega0[s, 2] * m[2, j]
-        for j in range(4):
-            state[3 + j] = (to_paper[s, j, 0] * q0[0] + to_paper[s, j, 1] * q0[1]
-                            + to_paper[s, j, 2] * q0[2] + to_paper[s, j, 3] * q0[3])
-        for p in range(pieces):
-            for j in range(3):
-                torque_p[p, j] = (torques[s, p, 0] * m[0, j] + torques[s, p, 1] * m[1, j]
-                                  + torques[s, p, 2] * m[2, j])
-        progress = np.zeros(5)
-        inherited = np.zeros(2)
-        log = np.empty((_LOG_ROWS, 4))
-        piece = 0
-        good = False
-        f, v = floats[s], values[s]
-        while True:
-            start = progress[0]
-            while piece + 1 < pieces and starts[piece + 1] <= start:
-                piece += 1
-            limit = min(starts[piece + 1] if piece + 1 < pieces else math.inf, t_end)
-            chain.run(t, t_end, limit, interval, eps_max, min_k, eps_samples, torque_p[piece],
-                      ints, f, v, ints, f, v, False, state, progress, paper, estimate,
-                      inherited, log)
-            status = int(progress[2])
-            if status == chain.DONE:
-                good = True
-                break
-            if status == chain.INVALID:
-                break
-        if good:
-            ok[s] = kernels.body_frame(paper, t, first, zero, packed[s], omega[s],
-                                       quaternion[s], acceleration)
-            for i in range(n):
-                phase[s, i] = f[0] * paper[i, 7]  # K (floats[0]) times the spin angle
-
-
-@numba.njit(cache=True, nogil=True)
-def _moments(omega: FloatArray, quaternion: FloatArray, nominal_omega: FloatArray,
-             nominal_quaternion: FloatArray, weight: float, covariances: FloatArray,
-             linear: FloatArray, quadratic: FloatArray) -> None:  # pragma: no cover
-    """The weighted second moments ``(2, N, 3, 3)`` (rates, attitude) of the sigma
-    points' deviations from the nominal (attitude: :func:`error_rotation_vector`), and
-    per pair the norms of the linear ``(d+ - d-) / 2`` and quadratic ``(d+ + d-) / 2``
-    parts, the largest over the pairs ``(2, N)``."""
-    d = np.empty((2, 2, 3))
-    bias = np.empty((2, 3))
-    for i in range(omega.shape[1]):
-        bias[:] = 0.0
-        px, py, pz, pw = (-nominal_quaternion[i, 0], -nominal_quaternion[i, 1],
-                          -nominal_quaternion[i, 2], nominal_quaternion[i, 3])
-        for pair in range(omega.shape[0] // 2):
-            for side in range(2):
-                s = 2 * pair + side
-                for j in range(3):
-                    d[0, side, j] = omega[s, i, j] - nominal_omega[i, j]
-                x, y, z, w = quat.product(px, py, pz, pw, quaternion[s, i, 0],
-                                          quaternion[s, i, 1], quaternion[s, i, 2],
-                                          quaternion[s, i, 3])
-                d[1, side, 0], d[1, side, 1], d[1, side, 2] = quat.log_components(x, y, z, w)
-            for k in range(2):
-                lin = quad = 0.0
-                for j in range(3):
-                    lin += (0.5 * (d[k, 0, j] - d[k, 1, j]))**2
-                    quad += (0.5 * (d[k, 0, j] + d[k, 1, j]))**2
-                    for l in range(3):
-                        # the pair's second moment, less its own bias term (added back
-                        # with the others' below)
-                        b_j = weight * (d[k, 0, j] + d[k, 1, j])
-                        b_l = weight * (d[k, 0, l] + d[k, 1, l])
-                        covariances[k, i, j, l] += weight * (d[k, 0, j] * d[k, 0, l]
-                                                             + d[k, 1, j] * d[k, 1, l]) - b_j * b_l
-                    bias[k, j] += weight * (d[k, 0, j] + d[k, 1, j])
-                linear[k, i] = max(linear[k, i], math.sqrt(lin))
-                quadratic[k, i] = max(quadratic[k, i], math.sqrt(quad))
-        for k in range(2):  # the mean's square, all pairs' bias terms together
-            for j in range(3):
-                for l in range(3):
-                    covariances[k, i, j, l] += bias[k, j] * bias[k, l]
-
-
-@numba.njit(cache=True, nogil=True)
-def _finish(q0: FloatArray, nominal_quaternion: FloatArray, q0_covariance: FloatArray,
-            rate_estimate: FloatArray, attitude_estimate: FloatArray,
-            covariances: FloatArray) -> None:  # pragma: no cover (compiled)
-    """Adds to ``covariances`` ``(2, N, 3, 3)`` the initial attitude's part
-    ``C(dq)^T P_q0 C(dq)``, ``dq = q0^-1 (x) q(t)`` (module docstring), and the
-    truncation floors ``e^2 I``; symmetrises."""
-    c = np.empty((3, 3))
-    for i in range(nominal_quaternion.shape[0]):
-        x, y, z, w = quat.product(-q0[0], -q0[1], -q0[2], q0[3], nominal_quaternion[i, 0],
-                                  nominal_quaternion[i, 1], nominal_quaternion[i, 2],
-                                  nominal_quaternion[i, 3])
-        c[0, 0] = 1 - 2 * (y * y + z * z)
-        c[0, 1], c[0, 2] = 2 * (x * y - z * w), 2 * (x * z + y * w)
-        c[1, 1] = 1 - 2 * (x * x + z * z)
-        c[1, 0], c[1, 2] = 2 * (x * y + z * w), 2 * (y * z - x * w)
-        c[2, 2] = 1 - 2 * (x * x + y * y)
-        c[2, 0], c[2, 1] = 2 * (x * z - y * w), 2 * (y * z + x * w)
-        for j in range(3):
-            for k in range(3):
-                total = 0.0
-                for a in range(3):
-                    for b in range(3):
-                        total += c[a, j] * q0_covariance[a, b] * c[b, k]
-                covariances[1, i, j, k] += total
-        for j in range(3):
-            covariances[0, i, j, j] += rate_estimate[i] ** 2
-            covariances[1, i, j, j] += attitude_estimate[i] ** 2
-        for kind in range(2):
-            for j in range(3):
-                for k in range(j + 1, 3):
-                    mean = 0.5 * (covariances[kind, i, j, k] + covariances[kind, i, k, j])
-                    covariances[kind, i, j, k] = covariances[kind, i, k, j] = mean
