@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["config_dir", "config_path"]
+__all__ = ["config_dir", "config_path", "given_or_packaged"]
 
 PACKAGE = "attitude_predictor"
 
@@ -31,3 +31,17 @@ def config_dir() -> Path:
 def config_path(relative: str) -> Path:
     """Path of a file under the config folder, e.g. ``scenarios/geos1_manoeuvre.yaml``."""
     return config_dir() / relative
+
+
+def given_or_packaged(value: str | Path) -> Path:
+    """A data file's path: as given when it exists or is absolute, else under the
+    package's ``config/`` folder when it is there (``scenarios/geos1_manoeuvre.yaml``
+    works from any directory); else as given (the caller reports it missing)."""
+    path = Path(value).expanduser()
+    if path.is_file() or path.is_absolute():
+        return path
+    try:
+        packaged = config_dir() / path
+    except FileNotFoundError:
+        return path
+    return packaged if packaged.is_file() else path

@@ -11,11 +11,11 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from pathlib import Path
 
 from attitude_predictor.bag.record import STORAGES, RecordError, RecordSettings, record_bag
 from attitude_predictor.bag.replay import Progress
 from attitude_predictor.bag.staging import termination_as_interrupt, was_interrupted
+from attitude_predictor.resources import given_or_packaged
 
 __all__ = ["add_arguments", "run"]
 
@@ -60,19 +60,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--inertial-frame-id", default=defaults.inertial_frame_id)
 
 
-def _scenario_path(value: str) -> Path:
-    path = Path(value).expanduser()
-    if path.is_file() or path.is_absolute():
-        return path
-    try:
-        from attitude_predictor.resources import config_dir
-
-        packaged = config_dir() / path
-    except FileNotFoundError:
-        return path
-    return packaged if packaged.is_file() else path
-
-
 def _record(args: argparse.Namespace) -> int:
     from attitude_predictor.core.scenario import ScenarioError, load_scenario
     from attitude_predictor.core.simulation import ImuNoise, SimulationError
@@ -82,7 +69,7 @@ def _record(args: argparse.Namespace) -> int:
                           f"{', '.join(STORAGES)}")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise RecordError(f"--duration must be a finite number > 0 s, got {args.duration}")
-    path = _scenario_path(args.scenario)
+    path = given_or_packaged(args.scenario)
     try:
         scenario = load_scenario(path)
     except (ScenarioError, OSError) as exc:

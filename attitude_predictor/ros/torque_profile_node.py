@@ -34,7 +34,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from attitude_predictor.core.scenario import Scenario, ScenarioError, load_scenario
 from attitude_predictor.core.simulation import TorqueCommand, scenario_commands
-from attitude_predictor.resources import config_dir
+from attitude_predictor.resources import given_or_packaged
 from attitude_predictor.ros import messages, params, tables
 from attitude_predictor.ros.params import ParameterError
 from attitude_predictor.ros.runner import run
@@ -51,14 +51,7 @@ def resolve_scenario(value: str) -> Path:
     if not value:
         raise ParameterError("scenario: must be the path of a scenario file (e.g. "
                              "scenarios/geos1_manoeuvre.yaml), got '' (empty)")
-    path = Path(value).expanduser()
-    if path.is_file() or path.is_absolute():
-        return path
-    try:
-        packaged = config_dir() / path
-    except FileNotFoundError:
-        return path
-    return packaged if packaged.is_file() else path
+    return given_or_packaged(value)
 
 
 @dataclass(frozen=True)
