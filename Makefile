@@ -34,8 +34,8 @@ test: venv
 	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/ruff check attitude_predictor test
 	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/mypy --strict attitude_predictor
 	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/lint-imports
-	# the in-process ROS tests in a process of their own: after the closed-loop demo's or the
-	# dispersion's tests in the same process, three of them were seen to fail (not explained)
+	# the ROS tests in a pytest process of their own: their DDS participants and node
+	# processes start after everything else has finished
 	$(ROS_ENV) ROS_DOMAIN_ID=$(TEST_DOMAIN_ID) $(BIN)/python -m pytest -q --ignore=test/ros
 	# processes compiling the same kernels at once (the dispersion's workers) can drop each
 	# other's numba cache entries: restore what the node processes load before they start
