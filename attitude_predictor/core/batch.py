@@ -22,13 +22,18 @@ from numpy.typing import ArrayLike, NDArray
 
 from attitude_predictor.core import inputs
 from attitude_predictor.core import propagation as prop
-from attitude_predictor.core.series import chain, kernels
-from attitude_predictor.core.series.perturbation import compile_solutions
+from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core.rigid_body import AXIS_NAMES, paper_frames, principal_axes
+from attitude_predictor.core.series import chain, kernels, structure
+from attitude_predictor.core.series.perturbation import body_constants_many
+from attitude_predictor.core.settings import DEFAULT_SETTINGS, PropagationSettings
 
 __all__ = ["BatchResult", "propagate_batch"]
 
 FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
 _LOG_ROWS = 64
+_BLOCK = 2048  # samples per block of the perturbation path
 
 
 @dataclass(frozen=True)
@@ -123,6 +128,7 @@ def propagate_batch(
     t = inputs._times(times)
     starts, torques = _torques(torque, count)
     bodies, body_index = _inertias(inertia, count)
+    given = PropagationSettings(**{**DEFAULT_SETTINGS.as_kwargs(), **settings})
     n_times = len(t)
     omega = np.empty((count, n_times, 3))
     quaternion = np.empty((count, n_times, 4))
@@ -133,99 +139,31 @@ def propagate_batch(
     eps = np.empty(count)
     valid = np.zeros(count, dtype=np.bool_)
     methods = np.full(count, "perturbation", dtype=object)
-    alone: list[int] = []
-    # samples by (body, frame): the entries; entries by their structures: one kernel call
-    # the bodies' series, new ones filled together (before the entries ask one by one)
-    propagators = ([prop._propagator(bodies[0], settings)] if len(bodies) == 1 and estimate_on
-                   else [prop.Propagator(body, **settings, error_estimate=estimate_on)
-                         for body in bodies])
-    # each body's samples (one sort, not a scan per body) and their frame keys
-    order_of_samples = np.argsort(body_index, kind="stable")
-    members_of = np.split(order_of_samples,
-                          np.flatnonzero(np.diff(body_index[order_of_samples])) + 1)
-    frames: list[list[tuple[NDArray[np.int64], NDArray[np.int64], Any]]] = []
-    moments: list[tuple[float, float, float]] = []
-    for propagator, members in zip(propagators, members_of, strict=True):
-        body_frames: list[tuple[NDArray[np.int64], NDArray[np.int64], Any]] = []
-        frames.append(body_frames)
-        if propagator.method != "perturbation":
-            continue
-        keys = propagator._frame_keys(w0[members])
-        distinct = keys if len(keys) == 1 else np.unique(keys, axis=0)
-        for key in distinct:
-            group = members if len(distinct) == 1 else members[np.all(keys == key, axis=1)]
-            frame = propagator.body.paper_frame(int(key[0]), 1.0 if key[1] else -1.0)
-            body_frames.append((key, group, frame))
-            if frame.spin_kind in ("major", "minor"):
-                ix, iy, iz = (float(m) for m in frame.moments)
-                moments.append((ix, iy, iz))
-    for order in _orders(settings)[:2 if estimate_on else 1]:
-        compile_solutions(moments, *order)
-    entries: list[tuple[Any, NDArray[np.int64]]] = []
-    for propagator, members, body_frames in zip(propagators, members_of, frames, strict=True):
-        if propagator.method != "perturbation":
-            alone.extend(members.tolist())
-            continue
-        for key, group, frame in body_frames:
-            entry = propagator._frame_entry(int(key[0]), bool(key[1]), frame)
-            if entry.compiled is None or entry.frame.spin_kind == "intermediate":
-                alone.extend(group.tolist())
-                continue
-            higher = propagator._higher(entry.compiled) if estimate_on else entry.compiled
-            entries.append(((propagator, entry, higher), group))
-    calls: dict[tuple[int, int, float, float], list[int]] = {}
-    for e, ((propagator, entry, higher), _) in enumerate(entries):
-        interval = (math.nan if propagator.rectify_interval is None
-                    else propagator.rectify_interval)
-        calls.setdefault((id(entry.compiled.plan.ints), id(higher.plan.ints), interval,
-                          propagator.eps_max), []).append(e)
-    for (_, _, interval, eps_max), members_of_call in calls.items():
-        samples = np.concatenate([entries[e][1] for e in members_of_call])
-        which = np.concatenate([np.full(len(entries[e][1]), j, dtype=np.int64)
-                                for j, e in enumerate(members_of_call)])
-        states = np.zeros((len(samples), 8))
-        torques_p = np.empty((len(samples), len(starts), 3))
-        floats, values, h_floats, h_values = [], [], [], []
-        offset = 0
-        for e in members_of_call:
-            (propagator, entry, higher), group = entries[e]
-            matrix = entry.frame.matrix
-            span = slice(offset, offset + len(group))
-            states[span, :3] = w0[group] @ matrix
-            states[span, 3:7] = quaternions[group] @ entry.to_paper.T
-            torques_p[span] = torques[group] @ matrix
-            offset += len(group)
-            floats.append(entry.compiled.plan.floats)
-            values.append(entry.compiled.plan.values)
-            h_floats.append(higher.plan.floats)
-            h_values.append(higher.plan.values)
-        _, first, first_higher = entries[members_of_call[0]][0]
-        plan, h_plan = first.compiled.plan, first_higher.plan
-        paper = np.empty((len(samples), n_times, 8))
-        group_estimate = np.zeros((len(samples), n_times, 2))
-        group_eps, ok = np.empty(len(samples)), np.empty(len(samples), dtype=np.bool_)
-        _run_samples(t, starts, torques_p, interval, eps_max, prop.MIN_NUTATION_RATIO,
-                     prop._EPS_SAMPLES, plan.ints, np.array(floats), np.array(values),
-                     h_plan.ints, np.array(h_floats), np.array(h_values), estimate_on, which,
-                     states, paper, group_estimate, group_eps, ok)
-        offset = 0
-        for e in members_of_call:
-            (_, entry, _), group = entries[e]
-            span = slice(offset, offset + len(group))
-            offset += len(group)
-            _to_body(entry, t, starts, torques_p[span], paper[span], omega, quaternion,
-                     acceleration, group)
-        spin_rate[samples], spin_angle[samples] = paper[..., 2], paper[..., 7]
-        if estimate_on:
-            estimate[samples] = group_estimate
-        eps[samples], valid[samples] = group_eps, True
-        alone.extend(samples[~ok].tolist())
+    # every body's principal frame at once (validated as RigidBody.from_inertia)
+    _, moments, axes = principal_axes(np.array(bodies))
+    if given.method == "perturbation":
+        alone: list[int] = []
+        # blocks of samples: each body's series values (36 kB with the estimate's orders)
+        # are filled, used and dropped block by block, so memory stays bounded
+        for lo in range(0, count, _BLOCK):
+            block = slice(lo, min(lo + _BLOCK, count))
+            alone.extend(lo + i for i in _perturbation_samples(
+                given, estimate_on, t, starts, torques[block], w0[block], quaternions[block],
+                moments, axes, body_index[block], omega[block], quaternion[block],
+                acceleration[block], spin_rate[block], spin_angle[block], estimate[block],
+                eps[block], valid[block]))
+    else:
+        alone = list(range(count))
+    propagators: dict[int, prop.Propagator] = {}
     schedule = [(float(s), v) for s, v in zip(starts, torques[0], strict=True)]
     for i in alone:
         sample_torque = ([(s, torques[i][k]) for k, (s, _) in enumerate(schedule)]
                          if len(schedule) > 1 else torques[i][0])
-        result = propagators[body_index[i]].propagate(
-            w0[i], quaternions[i], sample_torque, t)
+        b = int(body_index[i])
+        if b not in propagators:
+            propagators[b] = (prop._propagator(bodies[b], given) if estimate_on else
+                              prop.Propagator(bodies[b], settings=given, error_estimate=False))
+        result = propagators[b].propagate(w0[i], quaternions[i], sample_torque, t)
         omega[i], quaternion[i] = result.omega, result.quaternion
         acceleration[i] = result.angular_acceleration
         spin_rate[i], spin_angle[i] = result.spin_rate, result.spin_angle
@@ -242,31 +180,119 @@ def propagate_batch(
                        attitude_error_estimate=estimate[..., 1])
 
 
+def _perturbation_samples(
+    settings: PropagationSettings, estimate_on: bool, t: FloatArray, starts: FloatArray,
+    torques: FloatArray, w0: FloatArray, quaternions: FloatArray, moments: FloatArray,
+    axes: FloatArray, body_index: NDArray[np.int64], omega: FloatArray,
+    quaternion: FloatArray, acceleration: FloatArray, spin_rate: FloatArray,
+    spin_angle: FloatArray, estimate: FloatArray, eps: FloatArray, valid: NDArray[np.bool_],
+) -> list[int]:
+    """The perturbation solution of every sample it covers, written into the outputs;
+    returns the samples left to :func:`propagate`'s path (their frame is not a major or
+    minor axis spin, or a segment fell outside validity).
+
+    Per sample, as :class:`~attitude_predictor.core.propagation.Propagator` does it for
+    one: the spin index and sign (``_frame_keys``), the paper frame, the body constants
+    and the series' values (:func:`structure.fill_many`), all as array operations over
+    the samples' distinct (body, spin axis) pairs; then one compiled chain per group of
+    samples sharing the structures, and one compiled map back to the body frames."""
+    count, n_times = len(w0), len(t)
+    sample_axes = axes[body_index]
+    principal = np.einsum("ni,nij->nj", w0, sample_axes)
+    if settings.spin_axis is None:
+        spin_index = np.argmax(np.abs(principal), axis=1)
+    else:  # the principal axis closest to the named body axis (RigidBody.spin_index)
+        row = AXIS_NAMES.index(settings.spin_axis)
+        spin_index = np.argmax(np.abs(axes[:, row, :]), axis=1)[body_index]
+    positive = principal[np.arange(count), spin_index] >= 0.0
+    frames = paper_frames(moments[body_index], sample_axes, spin_index, positive)
+    covered = np.flatnonzero(frames.kind <= 1)  # major or minor axis spin
+    alone = np.flatnonzero(frames.kind > 1).tolist()
+    if not len(covered):
+        return alone
+    # the series of each distinct (body, spin axis): the paper moments depend on nothing else
+    pair = body_index[covered] * 3 + spin_index[covered]
+    _, first, which = np.unique(pair, return_index=True, return_inverse=True)
+    floats, kappa = body_constants_many(frames.moments[covered[first]])
+    sign = floats[:, 3].astype(np.int64)
+    orders = _orders(settings.as_kwargs())[: 2 if estimate_on else 1]
+    filled = [structure.fill_many(floats[:, 2], kappa, floats[:, 1], sign, *order)
+              for order in orders]
+    if not estimate_on:
+        filled.append(filled[0])
+    (low, low_of, low_values), (high, high_of, high_values) = filled
+    # samples by the pair of structures their body uses: one compiled chain each
+    group_of = (low_of * len(high) + high_of)[which.ravel()]
+    interval = math.nan if settings.rectify_interval is None else settings.rectify_interval
+    frame = frames.matrix[covered]
+    states = np.zeros((len(covered), 8))
+    states[:, :3] = np.einsum("ni,nij->nj", w0[covered], frame)
+    fq = frames.quaternion[covered]
+    qb = quaternions[covered]
+    states[:, 3:7] = np.stack(quat.product(qb[:, 0], qb[:, 1], qb[:, 2], qb[:, 3], fq[:, 0],
+                                           fq[:, 1], fq[:, 2], fq[:, 3]), axis=-1)
+    torques_p = np.ascontiguousarray(np.einsum("npi,nij->npj", torques[covered], frame))
+    packed = np.concatenate([frame.reshape(-1, 9), fq, frames.moments[covered]], axis=1)
+    failed: list[NDArray[np.int64]] = []
+    for group in np.unique(group_of).tolist():
+        members = np.flatnonzero(group_of == group)  # indices into covered
+        g_low, g_high = divmod(group, len(high))
+        bodies = which.ravel()[members]  # each member's distinct body
+        used, local = np.unique(bodies, return_inverse=True)
+        values_low = _rows_of(low_of, g_low, used, low_values[g_low])
+        values_high = _rows_of(high_of, g_high, used, high_values[g_high])
+        paper = np.empty((len(members), n_times, 8))
+        group_estimate = np.zeros((len(members), n_times, 2))
+        group_eps, ok = np.empty(len(members)), np.empty(len(members), dtype=np.bool_)
+        _run_samples(t, starts, torques_p[members], interval, settings.eps_max,
+                     prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES, low[g_low].ints,
+                     np.ascontiguousarray(floats[used]), values_low,
+                     high[g_high].ints, np.ascontiguousarray(floats[used]),
+                     values_high, estimate_on,
+                     np.ascontiguousarray(local.ravel(), dtype=np.int64),
+                     np.ascontiguousarray(states[members]), paper, group_estimate, group_eps,
+                     ok)
+        samples = covered[members]
+        o, q, a = (np.empty((len(members), n_times, 3)), np.empty((len(members), n_times, 4)),
+                   np.empty((len(members), n_times, 3)))
+        _body_frames(paper, t, starts, torques_p[members],
+                     np.ascontiguousarray(packed[members]), o, q, a)
+        omega[samples], quaternion[samples], acceleration[samples] = o, q, a
+        spin_rate[samples], spin_angle[samples] = paper[..., 2], paper[..., 7]
+        if estimate_on:
+            estimate[samples] = group_estimate
+        eps[samples], valid[samples] = group_eps, True
+        failed.append(samples[~ok])
+    return sorted(alone + np.concatenate(failed).tolist())
+
+
+def _rows_of(assigned: NDArray[np.int64], structure_index: int, bodies: NDArray[np.int64],
+             values: ComplexArray) -> ComplexArray:
+    """The rows of ``values`` (a structure's members, ascending body order) of ``bodies``
+    (ascending distinct-body indices, all served by that structure); no copy when they
+    are all of its members."""
+    members = np.flatnonzero(assigned == structure_index)
+    if len(members) == len(bodies):
+        return values
+    return np.ascontiguousarray(values[np.searchsorted(members, bodies)])
+
+
+@numba.njit(parallel=True, cache=True, nogil=True)
+def _body_frames(paper: FloatArray, t: FloatArray, starts: FloatArray, torques: FloatArray,
+                 packed: FloatArray, omega: FloatArray, quaternion: FloatArray,
+                 acceleration: FloatArray) -> None:  # pragma: no cover (compiled)
+    """:func:`kernels.body_frame` of every sample ``(S, M, 8)``, each its own frame
+    ``packed[s]`` and paper-frame torques ``torques[s]``, in parallel."""
+    for s in numba.prange(paper.shape[0]):
+        kernels.body_frame(paper[s], t, starts, torques[s], packed[s], omega[s],
+                           quaternion[s], acceleration[s])
+
+
 def _orders(settings: dict[str, Any]) -> list[tuple[int, int]]:
     """The order pairs a propagation compiles: its own and the error estimate's."""
     rate = int(settings.get("rate_order", 2))
     attitude = int(settings.get("attitude_order", 2))
     return [(rate, attitude), (rate + 2, attitude + 1)]
-
-
-def _to_body(entry: Any, t: FloatArray, starts: FloatArray, torques_p: FloatArray,
-             paper: FloatArray, omega: FloatArray, quaternion: FloatArray,
-             acceleration: FloatArray, group: NDArray[np.int64]) -> None:
-    """Paper-frame states ``(G, M, 8)`` of one frame's samples into the body-frame outputs
-    (one call for all when they share the torque, else one per sample)."""
-    count, n_times = paper.shape[0], paper.shape[1]
-    flat = count * n_times
-    o, q, a = np.empty((flat, 3)), np.empty((flat, 4)), np.empty((flat, 3))
-    shared = bool(np.all(torques_p == torques_p[:1]))
-    spans = [(0, count)] if shared else [(i, i + 1) for i in range(count)]
-    for lo, hi in spans:
-        sl = slice(lo * n_times, hi * n_times)
-        kernels.body_frame(paper[lo:hi].reshape(-1, 8), np.tile(t, hi - lo), starts,
-                           np.ascontiguousarray(torques_p[lo]), entry.packed, o[sl], q[sl],
-                           a[sl])
-    omega[group] = o.reshape(count, n_times, 3)
-    quaternion[group] = q.reshape(count, n_times, 4)
-    acceleration[group] = a.reshape(count, n_times, 3)
 
 
 def _torques(torque: ArrayLike | Sequence[tuple[float, ArrayLike]],

@@ -152,31 +152,34 @@ def to_matrix(q: ArrayLike) -> FloatArray:
 
 
 def from_matrix(m: ArrayLike) -> FloatArray:
-    """Unit quaternion (w >= 0) of a proper rotation matrix (Shepperd's method)."""
+    """Unit quaternion (w >= 0) of a proper rotation matrix (Shepperd's method); a stack
+    ``(..., 3, 3)`` gives ``(..., 4)``."""
     c = np.asarray(m, dtype=np.float64)
-    if c.shape != (3, 3):
+    if c.shape[-2:] != (3, 3):
         raise ValueError(f"rotation matrix must be 3x3, got shape {c.shape}")
-    trace = float(np.trace(c))
-    diag = np.diag(c)
-    i = int(np.argmax([trace, *diag]))
-    if i == 0:
+    c00, c01, c02 = c[..., 0, 0], c[..., 0, 1], c[..., 0, 2]
+    c10, c11, c12 = c[..., 1, 0], c[..., 1, 1], c[..., 1, 2]
+    c20, c21, c22 = c[..., 2, 0], c[..., 2, 1], c[..., 2, 2]
+    trace = c00 + c11 + c22
+    # the largest of 4 w^2, 4 x^2, 4 y^2, 4 z^2 (up to 1 +) picks the stable branch
+    branch = np.argmax(np.stack([trace, c00, c11, c22], axis=-1), axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
         w = 0.5 * np.sqrt(1.0 + trace)
-        q = [(c[2, 1] - c[1, 2]) / (4 * w), (c[0, 2] - c[2, 0]) / (4 * w),
-             (c[1, 0] - c[0, 1]) / (4 * w), w]
-    elif i == 1:
-        x = 0.5 * np.sqrt(1.0 + 2 * diag[0] - trace)
-        q = [x, (c[0, 1] + c[1, 0]) / (4 * x), (c[0, 2] + c[2, 0]) / (4 * x),
-             (c[2, 1] - c[1, 2]) / (4 * x)]
-    elif i == 2:
-        y = 0.5 * np.sqrt(1.0 + 2 * diag[1] - trace)
-        q = [(c[0, 1] + c[1, 0]) / (4 * y), y, (c[1, 2] + c[2, 1]) / (4 * y),
-             (c[0, 2] - c[2, 0]) / (4 * y)]
-    else:
-        z = 0.5 * np.sqrt(1.0 + 2 * diag[2] - trace)
-        q = [(c[0, 2] + c[2, 0]) / (4 * z), (c[1, 2] + c[2, 1]) / (4 * z), z,
-             (c[1, 0] - c[0, 1]) / (4 * z)]
-    out = normalize(np.array(q))
-    return out if out[3] >= 0 else np.negative(out)
+        x = 0.5 * np.sqrt(1.0 + 2 * c00 - trace)
+        y = 0.5 * np.sqrt(1.0 + 2 * c11 - trace)
+        z = 0.5 * np.sqrt(1.0 + 2 * c22 - trace)
+        candidates = np.stack([
+            np.stack([(c21 - c12) / (4 * w), (c02 - c20) / (4 * w), (c10 - c01) / (4 * w), w],
+                     axis=-1),
+            np.stack([x, (c01 + c10) / (4 * x), (c02 + c20) / (4 * x), (c21 - c12) / (4 * x)],
+                     axis=-1),
+            np.stack([(c01 + c10) / (4 * y), y, (c12 + c21) / (4 * y), (c02 - c20) / (4 * y)],
+                     axis=-1),
+            np.stack([(c02 + c20) / (4 * z), (c12 + c21) / (4 * z), z, (c10 - c01) / (4 * z)],
+                     axis=-1)], axis=-2)
+    q = np.take_along_axis(candidates, branch[..., None, None], axis=-2)[..., 0, :]
+    out = normalize(q)
+    return np.asarray(np.where(out[..., 3:] >= 0, out, -out), dtype=np.float64)
 
 
 def from_rotation_vector(v: ArrayLike) -> FloatArray:

@@ -21,15 +21,20 @@ from attitude_predictor.core import quaternion as quat
 
 __all__ = [
     "AXIS_NAMES",
+    "SPIN_KINDS",
     "InertiaError",
     "IntermediateAxisSpinError",
     "PaperFrame",
+    "PaperFrames",
     "RigidBody",
     "SpinKind",
+    "paper_frames",
+    "principal_axes",
 ]
 
 FloatArray = NDArray[np.float64]
 SpinKind = Literal["major", "minor", "intermediate", "degenerate"]
+SPIN_KINDS: tuple[SpinKind, ...] = ("major", "minor", "intermediate", "degenerate")
 AXIS_NAMES = ("x", "y", "z")
 
 # Relative tolerance for symmetry of the tensor and for the triangle inequality:
@@ -199,3 +204,77 @@ def _spin_kind(ix: float, iy: float, iz: float) -> SpinKind:
     if abs(iz - iy) <= scale or abs(iz - ix) <= scale:
         return "degenerate"
     return "intermediate"
+
+
+# --- many bodies at once ---------------------------------------------------------------
+# The same arithmetic as RigidBody.from_inertia, RigidBody.paper_frame and _spin_kind, as
+# array operations over bodies (numpy's eigh of a stack runs LAPACK per matrix, as for one).
+
+
+def principal_axes(inertia: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Validated tensors ``(D, 3, 3)``, ascending principal moments ``(D, 3)`` and
+    right-handed principal axes ``(D, 3, 3)`` (columns) of ``D`` bodies, each as
+    :meth:`RigidBody.from_inertia` gives them; ``inertia`` ``(D, 3)`` moments or ``(D, 3,
+    3)`` tensors. Raises that method's :class:`InertiaError` for the first bad body."""
+    arr = np.asarray(inertia, dtype=np.float64)
+    if arr.ndim == 2 and arr.shape[1] == 3:
+        tensors = arr[:, :, None] * np.eye(3)[None]
+    elif arr.ndim == 3 and arr.shape[1:] == (3, 3):
+        tensors = arr
+    else:
+        raise InertiaError(f"inertia must be (D, 3) moments or (D, 3, 3) tensors, got shape "
+                           f"{arr.shape}")
+    finite = np.all(np.isfinite(tensors), axis=(1, 2))
+    scale = np.max(np.abs(np.where(finite[:, None, None], tensors, 0.0)), axis=(1, 2))
+    asymmetry = np.max(np.abs(tensors - np.swapaxes(tensors, 1, 2)), axis=(1, 2))
+    bad = ~finite | (scale == 0.0) | (asymmetry > _RELATIVE_TOLERANCE * scale)
+    if np.any(bad):
+        RigidBody.from_inertia(arr[int(np.flatnonzero(bad)[0])])  # raises its message
+    tensors = 0.5 * (tensors + np.swapaxes(tensors, 1, 2))
+    moments, axes = np.linalg.eigh(tensors)
+    total = np.sum(moments, axis=1)
+    bad = (moments[:, 0] <= 0.0) | np.any(
+        moments > total[:, None] - moments + _RELATIVE_TOLERANCE * total[:, None], axis=1)
+    if np.any(bad):
+        RigidBody.from_inertia(arr[int(np.flatnonzero(bad)[0])])  # raises its message
+    flip = np.linalg.det(axes) < 0
+    axes[flip, :, 0] *= -1.0
+    return (np.ascontiguousarray(tensors), np.ascontiguousarray(moments),
+            np.ascontiguousarray(axes))
+
+
+@dataclass(frozen=True)
+class PaperFrames:
+    """:class:`PaperFrame` of ``S`` states as arrays: ``matrix`` ``(S, 3, 3)``, ``moments``
+    ``(S, 3)``, ``quaternion`` ``(S, 4)`` (paper to body), ``kind`` ``(S,)`` (index into
+    :data:`SPIN_KINDS`)."""
+
+    matrix: FloatArray
+    moments: FloatArray
+    quaternion: FloatArray
+    kind: NDArray[np.int64]
+
+
+_OTHERS = np.array([[1, 2], [0, 2], [0, 1]], dtype=np.int64)  # ascending: Iy >= Ix
+
+
+def paper_frames(moments: FloatArray, axes: FloatArray, spin_index: NDArray[np.int64],
+                 positive: NDArray[np.bool_]) -> PaperFrames:
+    """:meth:`RigidBody.paper_frame` of ``S`` states: principal ``moments`` ``(S, 3)`` and
+    ``axes`` ``(S, 3, 3)`` of each state's body, its spin index ``(S,)`` and whether the
+    spin along that axis is positive ``(S,)``."""
+    rows = np.arange(len(spin_index))
+    others = _OTHERS[spin_index]
+    ez = axes[rows, :, spin_index] * np.where(positive, 1.0, -1.0)[:, None]
+    matrix = np.stack([axes[rows, :, others[:, 0]], axes[rows, :, others[:, 1]], ez], axis=2)
+    flip = np.linalg.det(matrix) < 0
+    matrix[flip, :, 0] *= -1.0
+    ix, iy, iz = (moments[rows, others[:, 0]], moments[rows, others[:, 1]],
+                  moments[rows, spin_index])
+    scale = _RELATIVE_TOLERANCE * np.maximum(np.maximum(ix, iy), iz)
+    kind = np.where(iz > iy + scale, 0, np.where(
+        iz < ix - scale, 1, np.where((np.abs(iz - iy) <= scale) | (np.abs(iz - ix) <= scale),
+                                     3, 2)))
+    return PaperFrames(matrix=np.ascontiguousarray(matrix),
+                       moments=np.ascontiguousarray(np.stack([ix, iy, iz], axis=1)),
+                       quaternion=quat.from_matrix(matrix), kind=kind.astype(np.int64))

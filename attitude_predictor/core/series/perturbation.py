@@ -55,6 +55,7 @@ __all__ = [
     "Segment",
     "SegmentBatch",
     "body_constants",
+    "body_constants_many",
     "compile_by_derivation",
     "compile_solution",
     "compile_solutions",
@@ -109,6 +110,29 @@ def body_constants(ix: float, iy: float, iz: float) -> BodyConstants:
         k=math.sqrt(kx / ky), w=1.0 / (2.0 * big_k), kappa=kz / big_k,
         sign=1 if kx > 0 else -1,
     )
+
+
+def body_constants_many(moments: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """:func:`body_constants` of ``D`` bodies ``(D, 3)`` (paper-frame ``Ix, Iy, Iz``) as
+    arrays, the same arithmetic: the plan's ``floats`` ``(D, 7)`` (``K, k, w, sign, Ix,
+    Iy, Iz``, as :func:`_constants`) and ``kappa`` ``(D,)``. Raises as
+    :func:`body_constants` for the first body it rejects."""
+    m = np.asarray(moments, dtype=np.float64).reshape(-1, 3)
+    ix, iy, iz = m[:, 0], m[:, 1], m[:, 2]
+    kx = (iz - iy) / ix
+    ky = (iz - ix) / iy
+    kz = (iy - ix) / iz
+    bad = (iy < ix) | ~(kx * ky > 0.0)
+    if np.any(bad):
+        body_constants(*(float(v) for v in m[int(np.flatnonzero(bad)[0])]))  # raises
+    big_k = np.sqrt(kx * ky)
+    floats = np.empty((len(m), 7))
+    floats[:, 0] = big_k
+    floats[:, 1] = np.sqrt(kx / ky)
+    floats[:, 2] = 1.0 / (2.0 * big_k)
+    floats[:, 3] = np.where(kx > 0, 1.0, -1.0)
+    floats[:, 4:] = m
+    return floats, kz / big_k
 
 
 def _symbols() -> dict[str, ep.ExpPoly]:

@@ -35,7 +35,8 @@ from attitude_predictor.core.series import exppoly as ep
 from attitude_predictor.core.series import kernels, tape
 from attitude_predictor.core.series import perturbation as pt
 
-__all__ = ["TRACED", "Structure", "cache_directory", "fill", "structure_for", "trace"]
+__all__ = ["TRACED", "Structure", "cache_directory", "fill", "fill_many", "structure_for",
+           "trace"]
 
 IntArray = NDArray[np.int64]
 ComplexArray = NDArray[np.complex128]
@@ -177,12 +178,16 @@ def structure_for(rate_order: int, attitude_order: int, sign: int, w: float) -> 
         return found
 
 
-def fill(bodies: Sequence[pt.BodyConstants], rate_order: int,
-         attitude_order: int) -> list[pt.CompiledSolution]:
-    """Compiled solutions for many bodies: one tape replay per structure."""
-    w = np.array([bc.w for bc in bodies], dtype=np.float64)
-    sign = np.array([bc.sign for bc in bodies], dtype=np.int64)
-    assigned = np.full(len(bodies), -1, dtype=np.int64)
+def fill_many(w: NDArray[np.float64], kappa: NDArray[np.float64], k: NDArray[np.float64],
+              sign: NDArray[np.int64], rate_order: int, attitude_order: int
+              ) -> tuple[list[Structure], IntArray, list[ComplexArray]]:
+    """The plan values of ``D`` bodies given by their numbers ``(D,)`` (eqs. (4), (12),
+    (36)) and sign of eq. (9): the structures serving them, each body's index among
+    those ``(D,)``, and per structure the values ``(members, nnz)`` of its members (in
+    ascending body order). One tape replay per structure, over all its bodies."""
+    w = np.ascontiguousarray(w, dtype=np.float64)
+    sign = np.asarray(sign, dtype=np.int64)
+    assigned = np.full(len(w), -1, dtype=np.int64)
     found: list[Structure] = []
     for s in (1, -1):
         pending = np.flatnonzero(sign == s)
@@ -190,7 +195,8 @@ def fill(bodies: Sequence[pt.BodyConstants], rate_order: int,
             with _LOCK:
                 known = list(_known(rate_order, attitude_order, s))
             for candidate in known:
-                hit = candidate.tape.serves_many(w[pending])
+                hit = (candidate.tape.serves_many(w[pending]) if len(pending) > 1
+                       else np.array([candidate.tape.serves(float(w[pending[0]]))]))
                 if np.any(hit):
                     assigned[pending[hit]] = len(found)
                     found.append(candidate)
@@ -199,26 +205,39 @@ def fill(bodies: Sequence[pt.BodyConstants], rate_order: int,
                     break
             if len(pending):  # a new class: traced (and then serves the rest of it)
                 structure_for(rate_order, attitude_order, s, float(w[pending[0]]))
-    out: list[pt.CompiledSolution] = [None] * len(bodies)  # type: ignore[list-item]
+    values: list[ComplexArray] = []
     for g, structure in enumerate(found):
         members = np.flatnonzero(assigned == g)
         inputs = np.empty((4, len(members)), dtype=np.complex128)
-        for j, i in enumerate(members.tolist()):
-            bc = bodies[i]
-            inputs[:, j] = (bc.w, bc.kappa, bc.k, pt._factor(bc.w, bc.k))
+        inputs[0], inputs[1], inputs[2] = w[members], kappa[members], k[members]
+        inputs[3] = 1j * w[members] / np.sqrt(k[members])  # pt._factor
         filled = np.empty((len(members), len(structure.value_nodes)), dtype=np.complex128)
-        values = np.empty((len(structure.tape.ops), min(_CHUNK, len(members))),
-                          dtype=np.complex128)
+        scratch = np.empty((len(structure.tape.ops), min(_CHUNK, len(members))),
+                           dtype=np.complex128)
         for first in range(0, len(members), _CHUNK):  # (node values stay in the cache)
             chunk = inputs[:, first: first + _CHUNK]
-            part = values[:, : chunk.shape[1]]
+            part = scratch[:, : chunk.shape[1]]
             tape.replay(structure.tape.ops, structure.tape.template,
                         np.ascontiguousarray(chunk), part)
             filled[first: first + chunk.shape[1]] = part[structure.value_nodes].T
-        for j, i in enumerate(members.tolist()):
+        values.append(filled)
+    return found, assigned, values
+
+
+def fill(bodies: Sequence[pt.BodyConstants], rate_order: int,
+         attitude_order: int) -> list[pt.CompiledSolution]:
+    """Compiled solutions for many bodies: one tape replay per structure."""
+    numbers = np.array([(bc.w, bc.kappa, bc.k) for bc in bodies],
+                       dtype=np.float64).reshape(-1, 3)
+    sign = np.array([bc.sign for bc in bodies], dtype=np.int64)
+    found, assigned, values = fill_many(numbers[:, 0], numbers[:, 1], numbers[:, 2], sign,
+                                        rate_order, attitude_order)
+    out: list[pt.CompiledSolution] = [None] * len(bodies)  # type: ignore[list-item]
+    for g, structure in enumerate(found):
+        for j, i in enumerate(np.flatnonzero(assigned == g).tolist()):
             bc = bodies[i]
             plan = kernels.Plan(ints=structure.ints, floats=pt._constants(bc),
-                                values=filled[j], n_time=structure.n_time,
+                                values=values[g][j], n_time=structure.n_time,
                                 n_state=structure.n_state)
             out[i] = pt.CompiledSolution(constants=bc, rate_order=rate_order,
                                          attitude_order=attitude_order,
