@@ -127,3 +127,26 @@ def test_without_the_error_estimate() -> None:
     per_body = ap.propagate_batch(np.tile(inertia, (12, 1)), w, q, torque, TIMES,
                                   error_estimate=False)
     np.testing.assert_array_equal(per_body.omega, bare.omega)
+
+
+def test_per_sample_tensors_near_resonance_near_disc_and_named_spin_axis() -> None:
+    """Every sample its own rotated tensor (the set-up of all bodies at once: batched eigh,
+    frames, one tape replay per structure), including a body near K = 1/2, a near-disc and
+    minor-axis spinners, the spin axis named, both spin signs."""
+    moments = [(100.0, 100.1, 150.05), (100.0, 150.0, 249.95), (90.0, 120.0, 60.0),
+               (80.0, 110.0, 150.0), (95.0, 118.0, 70.0), (100.0, 120.0, 150.0)]
+    tensors = []
+    for m in moments:
+        small = RNG.normal(0.0, 0.05, 2)  # a small rotation keeps "z" the spin axis
+        c, s = math.cos(small[0]), math.sin(small[0])
+        rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        c, s = math.cos(small[1]), math.sin(small[1])
+        rotation = rotation @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+        tensors.append(rotation @ np.diag(m) @ rotation.T)
+    inertia = np.array(tensors)
+    w, q = _states(len(moments))
+    w[1] *= -1.0
+    torque = np.array([0.05, -0.02, 0.01])
+    batch = ap.propagate_batch(inertia, w, q, torque, TIMES, spin_axis="z")
+    assert batch.valid.all()
+    _assert_samples_equal(batch, inertia, w, q, torque, spin_axis="z")
