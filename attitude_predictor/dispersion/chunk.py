@@ -7,6 +7,11 @@ Torques go to the batch path in the form it takes: one ``(N, 3)`` torque per sam
 when the schedule has a single entry from t = 0; the shared schedule when no sample's
 schedule differs from the first; otherwise (dispersed start times or torques of a
 multi-entry schedule) each sample is its own batch of one with its own schedule.
+
+A sample whose propagation raises (its numerical fallback exhausts its step or segment
+budget) does not stop the chunk: the failing batch is split in halves until the failing
+samples are alone; those get NaN states, ``method_used`` ``"failed"`` and the error's
+message in ``failures``, and are counted in the report.
 """
 
 from __future__ import annotations
@@ -24,7 +29,8 @@ from attitude_predictor.dispersion import _batch
 from attitude_predictor.dispersion.outcomes import OUTCOMES, compute_outcomes
 from attitude_predictor.dispersion.schema import Dispersions, DrawnInputs, draw_samples
 
-__all__ = ["ChunkResult", "ChunkTask", "propagate_inputs", "run_chunk"]
+__all__ = ["FAILED", "ChunkResult", "ChunkTask", "propagate_inputs", "propagate_isolated",
+           "run_chunk"]
 
 FloatArray = NDArray[np.float64]
 
@@ -54,6 +60,10 @@ class ChunkResult:
     method_used: NDArray[np.str_]
     eps: FloatArray
     worker: str  # host:pid that computed it
+    failures: NDArray[np.str_] | None = None  # per sample: "" or why it could not be computed
+
+
+FAILED = "failed"  # method_used of a sample whose propagation raised
 
 
 def _spin_settings(scenario: Scenario) -> str | None:
@@ -61,7 +71,47 @@ def _spin_settings(scenario: Scenario) -> str | None:
 
 
 def propagate_inputs(task: ChunkTask, inputs: DrawnInputs) -> _batch.BatchResult:
-    """The batch propagation of a chunk's inputs (see the module docstring)."""
+    """The batch propagation of a chunk's inputs (see the module docstring); a sample that
+    fails is isolated (:func:`propagate_isolated`)."""
+    return propagate_isolated(task, inputs)[0]
+
+
+def propagate_isolated(task: ChunkTask, inputs: DrawnInputs
+                       ) -> tuple[_batch.BatchResult, NDArray[np.str_]]:
+    """:func:`_propagate` of the inputs, and per sample the message of the error that
+    stopped it ("" for none): a batch that raises is split in halves until each failing
+    sample is alone (a few extra batch calls per failure)."""
+    n = len(inputs.index)
+    messages = np.full(n, "", dtype=object)
+    try:
+        return _propagate(task, inputs), messages.astype(str)
+    except (ArithmeticError, RuntimeError, ValueError) as exc:
+        if n == 1:
+            messages[0] = f"{type(exc).__name__}: {exc}"
+            m = len(task.times)
+            nan = np.full((1, m), np.nan)
+            return _batch.BatchResult(
+                task.times, np.full((1, m, 3), np.nan), np.full((1, m, 4), np.nan),
+                np.full((1, m, 3), np.nan), nan, nan.copy(), np.full(1, np.nan),
+                np.zeros(1, dtype=np.bool_), np.array([FAILED]), nan.copy(), nan.copy()
+            ), messages.astype(str)
+    half = n // 2
+    parts = [propagate_isolated(task, _take(inputs, slice(0, half))),
+             propagate_isolated(task, _take(inputs, slice(half, n)))]
+    merged = _batch.BatchResult(task.times, *(
+        np.concatenate([getattr(p, f.name) for p, _ in parts])
+        for f in dataclasses.fields(_batch.BatchResult) if f.name != "times"))
+    return merged, np.concatenate([m for _, m in parts])
+
+
+def _take(inputs: DrawnInputs, part: slice) -> DrawnInputs:
+    """The samples ``part`` of a chunk's inputs."""
+    return dataclasses.replace(inputs, **{
+        f.name: getattr(inputs, f.name)[part] for f in dataclasses.fields(inputs)
+        if isinstance(getattr(inputs, f.name), np.ndarray)})
+
+
+def _propagate(task: ChunkTask, inputs: DrawnInputs) -> _batch.BatchResult:
     settings = {"method": task.method, "spin_axis": _spin_settings(task.scenario)}
     n = len(inputs.index)
     t, torque = inputs.schedule_t, inputs.schedule_torque
@@ -87,7 +137,7 @@ def propagate_inputs(task: ChunkTask, inputs: DrawnInputs) -> _batch.BatchResult
 def run_chunk(task: ChunkTask) -> ChunkResult:
     inputs = draw_samples(seed=task.seed, start=task.start, stop=task.stop,
                           scenario=task.scenario, dispersions=task.dispersions)
-    result = propagate_inputs(task, inputs)
+    result, failures = propagate_isolated(task, inputs)
     sign = np.sign(inputs.omega0 @ task.spin_axis_body)
     sign[sign == 0] = 1.0
     axis = sign[:, None] * task.spin_axis_body[None, :]
@@ -98,4 +148,4 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
         nominal_axis_inertial=task.nominal_axis_inertial, limit=task.limit)
     assert set(outcomes) == set(OUTCOMES)
     return ChunkResult(task.start, task.stop, inputs, outcomes, result.method_used, result.eps,
-                       f"{socket.gethostname()}:{os.getpid()}")
+                       f"{socket.gethostname()}:{os.getpid()}", failures)

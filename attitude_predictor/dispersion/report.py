@@ -6,7 +6,10 @@
 ``rejected_draws``, ``recomputed_chunks``, ``outcomes`` (per outcome: ``mean``, ``std``,
 ``percentiles`` keyed "0.1" .. "99.9"; NaN samples, e.g. no limit crossing, left out,
 their count in ``nan_samples``) and ``limit_crossing`` (``probability`` with its 95 %
-Wilson interval ``ci_low``, ``ci_high``; only with a ``spin_rate_limit``).
+Wilson interval ``ci_low``, ``ci_high``; only with a ``spin_rate_limit``),
+``failed_samples`` and ``failed_sample_indices`` (samples whose propagation raised, e.g.
+a numerical fallback out of steps: NaN outcomes, ``method_used`` "failed", the message
+in ``samples.npz``'s ``failure``; the run goes on).
 Plots: ``hist_<outcome>.png`` for every outcome and ``scatter_<main outcome>.png``, the
 two inputs of largest absolute Spearman rank correlation with the main outcome
 against it.
@@ -64,7 +67,11 @@ def summary(run: DispersionRun, *, scenario_path: str | None = None) -> dict[str
         "chunks": run.chunks, "elapsed_s": run.elapsed_s,
         "methods_used": {str(m): int(c) for m, c in zip(
             *np.unique(run.method_used, return_counts=True), strict=True)},
-        "eps_max_over_samples": float(np.max(run.eps)),
+        "eps_max_over_samples": (float(np.nanmax(run.eps)) if np.any(np.isfinite(run.eps))
+                                 else None),
+        "failed_samples": run.failed_samples,
+        "failed_sample_indices": [int(i) for i in np.flatnonzero(
+            run.failures != "")] if run.failures is not None else [],
     }
     if run.limit is not None:
         crossed = int(np.count_nonzero(np.isfinite(run.outcomes["limit_crossing_time_s"])))
@@ -133,6 +140,8 @@ def write_report(run: DispersionRun, directory: str | Path, *, main_outcome: str
         f.write("\n")
     arrays: dict[str, Any] = {**run.inputs, **run.outcomes, "method_used": run.method_used,
                               "eps": run.eps}
+    if run.failures is not None:
+        arrays["failure"] = run.failures
     np.savez_compressed(out / "samples.npz", **arrays)
     if plots:
         _plots(run, out, main_outcome, top)

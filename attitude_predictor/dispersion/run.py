@@ -82,6 +82,8 @@ class DispersionRun:
     method_used: NDArray[np.str_]
     eps: FloatArray
     limit: SpinRateLimit | None
+    failed_samples: int = 0  # samples whose propagation raised (NaN outcomes)
+    failures: NDArray[np.str_] | None = None  # per sample: "" or the error's message
 
 
 def plan(scenario: Scenario, *, method: str, seed: int, samples: int, chunk_size: int
@@ -181,6 +183,8 @@ def run_dispersion(scenario: Scenario, *, client: Any, samples: int, seed: int =
         "schedule_torque": np.concatenate([r.inputs.schedule_torque for r in results]),
     }
     method_used = np.concatenate([r.method_used for r in results])
+    failures = np.concatenate([np.full(r.stop - r.start, "") if r.failures is None
+                               else r.failures for r in results]).astype(str)
     return DispersionRun(
         scenario=scenario.name, samples=samples, seed=seed, workers=workers, method=method,
         samples_per_s=samples / elapsed, elapsed_s=elapsed,
@@ -190,4 +194,5 @@ def run_dispersion(scenario: Scenario, *, client: Any, samples: int, seed: int =
         inputs=inputs,
         outcomes={name: np.concatenate([r.outcomes[name] for r in results])
                   for name in OUTCOMES},
-        method_used=method_used, eps=np.concatenate([r.eps for r in results]), limit=limit)
+        method_used=method_used, eps=np.concatenate([r.eps for r in results]), limit=limit,
+        failed_samples=int(np.count_nonzero(failures != "")), failures=failures)
