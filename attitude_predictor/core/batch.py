@@ -226,12 +226,15 @@ def _perturbation_samples(
     interval = math.nan if settings.rectify_interval is None else settings.rectify_interval
     frame = frames.matrix[covered]
     states = np.zeros((len(covered), 8))
-    states[:, :3] = np.einsum("ni,nij->nj", w0[covered], frame)
+    # the products as the single path forms them (vector @ matrix, _Frame.to_paper @ q)
+    states[:, :3] = np.matmul(w0[covered, None, :], frame)[:, 0]
     fq = frames.quaternion[covered]
-    qb = quaternions[covered]
-    states[:, 3:7] = np.stack(quat.product(qb[:, 0], qb[:, 1], qb[:, 2], qb[:, 3], fq[:, 0],
-                                           fq[:, 1], fq[:, 2], fq[:, 3]), axis=-1)
-    torques_p = np.ascontiguousarray(np.einsum("npi,nij->npj", torques[covered], frame))
+    unit = np.eye(4)
+    to_paper = np.stack([np.stack(quat.product(unit[i, 0], unit[i, 1], unit[i, 2], unit[i, 3],
+                                               fq[:, 0], fq[:, 1], fq[:, 2], fq[:, 3]),
+                                  axis=-1) for i in range(4)], axis=-1)
+    states[:, 3:7] = np.matmul(to_paper, quaternions[covered, :, None])[:, :, 0]
+    torques_p = np.ascontiguousarray(np.matmul(torques[covered], frame))
     packed = np.concatenate([frame.reshape(-1, 9), fq, frames.moments[covered]], axis=1)
     failed: list[NDArray[np.int64]] = []
     for group in np.unique(group_of).tolist():
