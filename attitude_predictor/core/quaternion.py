@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numba
 import numpy as np
 from numba.extending import register_jitable
 from numpy.typing import ArrayLike, NDArray
@@ -151,35 +152,58 @@ def to_matrix(q: ArrayLike) -> FloatArray:
     return m
 
 
+@register_jitable(inline="always")
+def _shepperd(c00: float, c01: float, c02: float, c10: float, c11: float, c12: float,
+              c20: float, c21: float, c22: float) -> tuple[float, float, float, float]:
+    """Shepperd's method: the quaternion (x, y, z, w; unit, w >= 0) of a rotation matrix,
+    from the largest of 4 w^2, 4 x^2, 4 y^2, 4 z^2 (up to 1 +): the stable branch."""
+    trace = c00 + c11 + c22
+    i = 0
+    largest = trace
+    if c00 > largest:
+        i, largest = 1, c00
+    if c11 > largest:
+        i, largest = 2, c11
+    if c22 > largest:
+        i = 3
+    if i == 0:
+        w = 0.5 * math.sqrt(1.0 + trace)
+        x, y, z = (c21 - c12) / (4 * w), (c02 - c20) / (4 * w), (c10 - c01) / (4 * w)
+    elif i == 1:
+        x = 0.5 * math.sqrt(1.0 + 2 * c00 - trace)
+        y, z, w = (c01 + c10) / (4 * x), (c02 + c20) / (4 * x), (c21 - c12) / (4 * x)
+    elif i == 2:
+        y = 0.5 * math.sqrt(1.0 + 2 * c11 - trace)
+        x, z, w = (c01 + c10) / (4 * y), (c12 + c21) / (4 * y), (c02 - c20) / (4 * y)
+    else:
+        z = 0.5 * math.sqrt(1.0 + 2 * c22 - trace)
+        x, y, w = (c02 + c20) / (4 * z), (c12 + c21) / (4 * z), (c10 - c01) / (4 * z)
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if w < 0:
+        norm = -norm
+    return x / norm, y / norm, z / norm, w / norm
+
+
+@numba.njit(cache=True, nogil=True)
+def _from_matrices(c: FloatArray, out: FloatArray) -> None:  # pragma: no cover (compiled)
+    for n in range(c.shape[0]):
+        out[n, 0], out[n, 1], out[n, 2], out[n, 3] = _shepperd(
+            c[n, 0, 0], c[n, 0, 1], c[n, 0, 2], c[n, 1, 0], c[n, 1, 1], c[n, 1, 2],
+            c[n, 2, 0], c[n, 2, 1], c[n, 2, 2])
+
+
 def from_matrix(m: ArrayLike) -> FloatArray:
     """Unit quaternion (w >= 0) of a proper rotation matrix (Shepperd's method); a stack
     ``(..., 3, 3)`` gives ``(..., 4)``."""
     c = np.asarray(m, dtype=np.float64)
-    if c.shape[-2:] != (3, 3):
+    if c.ndim < 2 or c.shape[-2:] != (3, 3):
         raise ValueError(f"rotation matrix must be 3x3, got shape {c.shape}")
-    c00, c01, c02 = c[..., 0, 0], c[..., 0, 1], c[..., 0, 2]
-    c10, c11, c12 = c[..., 1, 0], c[..., 1, 1], c[..., 1, 2]
-    c20, c21, c22 = c[..., 2, 0], c[..., 2, 1], c[..., 2, 2]
-    trace = c00 + c11 + c22
-    # the largest of 4 w^2, 4 x^2, 4 y^2, 4 z^2 (up to 1 +) picks the stable branch
-    branch = np.argmax(np.stack([trace, c00, c11, c22], axis=-1), axis=-1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        w = 0.5 * np.sqrt(1.0 + trace)
-        x = 0.5 * np.sqrt(1.0 + 2 * c00 - trace)
-        y = 0.5 * np.sqrt(1.0 + 2 * c11 - trace)
-        z = 0.5 * np.sqrt(1.0 + 2 * c22 - trace)
-        candidates = np.stack([
-            np.stack([(c21 - c12) / (4 * w), (c02 - c20) / (4 * w), (c10 - c01) / (4 * w), w],
-                     axis=-1),
-            np.stack([x, (c01 + c10) / (4 * x), (c02 + c20) / (4 * x), (c21 - c12) / (4 * x)],
-                     axis=-1),
-            np.stack([(c01 + c10) / (4 * y), y, (c12 + c21) / (4 * y), (c02 - c20) / (4 * y)],
-                     axis=-1),
-            np.stack([(c02 + c20) / (4 * z), (c12 + c21) / (4 * z), z, (c10 - c01) / (4 * z)],
-                     axis=-1)], axis=-2)
-    q = np.take_along_axis(candidates, branch[..., None, None], axis=-2)[..., 0, :]
-    out = normalize(q)
-    return np.asarray(np.where(out[..., 3:] >= 0, out, -out), dtype=np.float64)
+    flat = np.ascontiguousarray(c.reshape(-1, 3, 3))
+    out = np.empty((len(flat), 4))
+    _from_matrices(flat, out)
+    if not np.all(np.isfinite(out)):
+        raise QuaternionError("cannot normalise a zero or non-finite quaternion")
+    return out.reshape(*c.shape[:-2], 4)
 
 
 def from_rotation_vector(v: ArrayLike) -> FloatArray:

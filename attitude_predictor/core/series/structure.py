@@ -227,6 +227,19 @@ def fill_many(w: NDArray[np.float64], kappa: NDArray[np.float64], k: NDArray[np.
 def fill(bodies: Sequence[pt.BodyConstants], rate_order: int,
          attitude_order: int) -> list[pt.CompiledSolution]:
     """Compiled solutions for many bodies: one tape replay per structure."""
+    if len(bodies) == 1:  # one new body (a Propagator's): the same replay, less around it
+        bc = bodies[0]
+        structure = structure_for(rate_order, attitude_order, bc.sign, bc.w)
+        inputs = np.array([[bc.w], [bc.kappa], [bc.k], [pt._factor(bc.w, bc.k)]],
+                          dtype=np.complex128)
+        scratch = np.empty((len(structure.tape.ops), 1), dtype=np.complex128)
+        tape.replay(structure.tape.ops, structure.tape.template, inputs, scratch)
+        plan = kernels.Plan(ints=structure.ints, floats=pt._constants(bc),
+                            values=scratch[structure.value_nodes, 0], n_time=structure.n_time,
+                            n_state=structure.n_state)
+        return [pt.CompiledSolution(constants=bc, rate_order=rate_order,
+                                    attitude_order=attitude_order,
+                                    exponents=structure.exponents, plan=plan)]
     numbers = np.array([(bc.w, bc.kappa, bc.k) for bc in bodies],
                        dtype=np.float64).reshape(-1, 3)
     sign = np.array([bc.sign for bc in bodies], dtype=np.int64)
