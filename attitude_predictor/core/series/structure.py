@@ -212,14 +212,8 @@ def fill_many(w: NDArray[np.float64], kappa: NDArray[np.float64], k: NDArray[np.
         inputs[0], inputs[1], inputs[2] = w[members], kappa[members], k[members]
         inputs[3] = 1j * w[members] / np.sqrt(k[members])  # pt._factor
         filled = np.empty((len(members), len(structure.value_nodes)), dtype=np.complex128)
-        scratch = np.empty((len(structure.tape.ops), min(_CHUNK, len(members))),
-                           dtype=np.complex128)
-        for first in range(0, len(members), _CHUNK):  # (node values stay in the cache)
-            chunk = inputs[:, first: first + _CHUNK]
-            part = scratch[:, : chunk.shape[1]]
-            tape.replay(structure.tape.ops, structure.tape.template,
-                        np.ascontiguousarray(chunk), part)
-            filled[first: first + chunk.shape[1]] = part[structure.value_nodes].T
+        tape.replay_values(structure.tape.ops, structure.tape.template, inputs,
+                           structure.value_nodes, _CHUNK, filled)
         values.append(filled)
     return found, assigned, values
 

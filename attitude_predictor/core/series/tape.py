@@ -37,6 +37,7 @@ __all__ = [
     "Tracer",
     "classify",
     "replay",
+    "replay_values",
 ]
 
 ComplexArray = NDArray[np.complex128]
@@ -298,3 +299,21 @@ def replay(ops: IntArray, template: ComplexArray, inputs: ComplexArray,
         else:
             for m in range(bodies):
                 out[i, m] = out[a, m].conjugate()
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def replay_values(ops: IntArray, template: ComplexArray, inputs: ComplexArray,
+                  value_nodes: IntArray, chunk: int, out: ComplexArray) -> None:
+    """:func:`replay` for ``B`` bodies ``inputs`` ``(4, B)``, ``chunk`` bodies at a time (so
+    that the node values stay in the cache), keeping only the nodes ``value_nodes``:
+    ``out`` ``(B, len(value_nodes))``."""
+    bodies = inputs.shape[1]
+    scratch = np.empty((ops.shape[0], chunk), dtype=np.complex128)
+    for first in range(0, bodies, chunk):
+        count = min(chunk, bodies - first)
+        part = scratch[:, :count]
+        replay(ops, template, np.ascontiguousarray(inputs[:, first: first + count]), part)
+        for m in range(count):
+            row = out[first + m]
+            for j in range(value_nodes.shape[0]):
+                row[j] = part[value_nodes[j], m]
