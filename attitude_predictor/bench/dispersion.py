@@ -30,7 +30,12 @@ from numpy.typing import NDArray
 from attitude_predictor.core import reference
 from attitude_predictor.core.scenario import load_scenario
 from attitude_predictor.core.series.perturbation import clear_solution_cache
-from attitude_predictor.dispersion.chunk import ChunkTask, propagate_inputs
+from attitude_predictor.dispersion.chunk import (
+    ChunkTask,
+    propagate_inputs,
+    propagate_isolated,
+    take_samples,
+)
 from attitude_predictor.dispersion.outcomes import OUTCOMES, compute_outcomes
 from attitude_predictor.dispersion.run import plan
 from attitude_predictor.dispersion.schema import DrawnInputs, draw_samples
@@ -133,6 +138,36 @@ def _cluster_rate(scenario: Any, samples: int, workers: int) -> dict[str, Any]:
             "chunks": run.chunks, "fallbacks": run.fallbacks}
 
 
+def _geos1(samples: int) -> dict[str, Any]:
+    """The GEOS-1 dispersion in this process: how many samples fall back to the numerical
+    propagator (its second burn runs near eps_max) or fail, and what each kind costs."""
+    scenario = load_scenario(config_path("scenarios/geos1_dispersion.yaml"))
+    (task,), _, _ = plan(scenario, method="perturbation", seed=1, samples=samples,
+                         chunk_size=samples)
+    inputs = draw_samples(seed=1, start=0, stop=samples, scenario=scenario,
+                          dispersions=task.dispersions)
+    clear_solution_cache()
+    start = time.perf_counter()
+    result, failures = propagate_isolated(task, inputs)
+    total = time.perf_counter() - start
+    fell_back = np.flatnonzero((result.method_used != "perturbation") & (failures == ""))
+    clean = np.flatnonzero(result.method_used == "perturbation")
+    out: dict[str, Any] = {"samples": samples, "output_points": len(task.times),
+                           "seconds": total, "fallbacks": len(fell_back),
+                           "failed": int(np.count_nonzero(failures != "")),
+                           "methods_used": {str(m): int(c) for m, c in zip(
+                               *np.unique(result.method_used, return_counts=True),
+                               strict=True)}}
+    for label, members in (("perturbation", clean), ("fallback", fell_back)):
+        if len(members):
+            part = take_samples(inputs, members)
+            clear_solution_cache()
+            start = time.perf_counter()
+            propagate_isolated(task, part)
+            out[f"{label}_ms_per_sample"] = (time.perf_counter() - start) / len(members) * 1e3
+    return out
+
+
 def sizes(*, quick: bool) -> dict[str, int]:
     """Samples of the in-process comparison and of the cluster runs."""
     return {"samples": 100, "cluster_samples": 200} if quick else {
@@ -183,6 +218,8 @@ def dispersion_bench(*, samples: int = 400, cluster_samples: int = 800, repeats:
             rk4 = {"substeps": substeps, "steps": substeps * (len(task.times) - 1),
                    "seconds": seconds, "errors": errors}
             break
+    say("bench: GEOS-1 dispersion (fallbacks)")
+    geos1 = _geos1(samples)
     say("bench: dispersion on local clusters of 1 and 2 worker processes")
     one = _cluster_rate(scenario, cluster_samples, 1)
     two = _cluster_rate(scenario, cluster_samples, 2)
@@ -191,8 +228,9 @@ def dispersion_bench(*, samples: int = 400, cluster_samples: int = 800, repeats:
         "scenario": str(path), "samples": samples, "output_points": len(task.times),
         "perturbation_s": pert_s, "perturbation_errors": _errors(pert, truth),
         "matched_bound": bound, "dop853_per_sample": dop, "rk4_vectorised": rk4,
-        "batch_path": "attitude_predictor.dispersion._batch (a loop over Propagator, one "
-                      "compile_solution per body)", "environment": environment}
+        "batch_path": "attitude_predictor.dispersion._batch (propagate_batch: every "
+                      "body's set-up at once, the samples' chains in one compiled loop)",
+        "geos1": geos1, "environment": environment}
     nan = float("nan")
     return {
         "dispersion_speedup_vs_dop853": dop["seconds"] / pert_s if dop["rtol"] else nan,

@@ -29,8 +29,15 @@ from attitude_predictor.dispersion import _batch
 from attitude_predictor.dispersion.outcomes import OUTCOMES, compute_outcomes
 from attitude_predictor.dispersion.schema import Dispersions, DrawnInputs, draw_samples
 
-__all__ = ["FAILED", "ChunkResult", "ChunkTask", "propagate_inputs", "propagate_isolated",
-           "run_chunk"]
+__all__ = [
+    "FAILED",
+    "ChunkResult",
+    "ChunkTask",
+    "propagate_inputs",
+    "propagate_isolated",
+    "run_chunk",
+    "take_samples",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -96,15 +103,15 @@ def propagate_isolated(task: ChunkTask, inputs: DrawnInputs
                 np.zeros(1, dtype=np.bool_), np.array([FAILED]), nan.copy(), nan.copy()
             ), messages.astype(str)
     half = n // 2
-    parts = [propagate_isolated(task, _take(inputs, slice(0, half))),
-             propagate_isolated(task, _take(inputs, slice(half, n)))]
+    parts = [propagate_isolated(task, take_samples(inputs, slice(0, half))),
+             propagate_isolated(task, take_samples(inputs, slice(half, n)))]
     merged = _batch.BatchResult(task.times, *(
         np.concatenate([getattr(p, f.name) for p, _ in parts])
         for f in dataclasses.fields(_batch.BatchResult) if f.name != "times"))
     return merged, np.concatenate([m for _, m in parts])
 
 
-def _take(inputs: DrawnInputs, part: slice) -> DrawnInputs:
+def take_samples(inputs: DrawnInputs, part: slice | NDArray[np.int64]) -> DrawnInputs:
     """The samples ``part`` of a chunk's inputs."""
     return dataclasses.replace(inputs, **{
         f.name: getattr(inputs, f.name)[part] for f in dataclasses.fields(inputs)
