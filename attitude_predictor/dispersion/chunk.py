@@ -119,7 +119,10 @@ def take_samples(inputs: DrawnInputs, part: slice | NDArray[np.int64]) -> DrawnI
 
 
 def _propagate(task: ChunkTask, inputs: DrawnInputs) -> _batch.BatchResult:
-    settings = {"method": task.method, "spin_axis": _spin_settings(task.scenario)}
+    # (the outcomes use the states only: no truncation-error estimate, which does not
+    # change them)
+    settings = {"method": task.method, "spin_axis": _spin_settings(task.scenario),
+                "error_estimate": False}
     n = len(inputs.index)
     t, torque = inputs.schedule_t, inputs.schedule_torque
     if t.shape[1] == 0:
