@@ -28,7 +28,7 @@ from attitude_predictor.core.series import chain, kernels, structure
 from attitude_predictor.core.series.perturbation import body_constants_many
 from attitude_predictor.core.settings import DEFAULT_SETTINGS, PropagationSettings
 
-__all__ = ["BatchResult", "propagate_batch"]
+__all__ = ["BatchResult", "propagate_batch", "propagate_batch_schedules"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -118,15 +118,64 @@ def propagate_batch(
     estimate_on = bool(settings.pop("error_estimate", True))
     w0 = _rows(omega0, 3, None, "omega0")
     count = len(w0)
+    quaternions = _unit_rows(q0, count)
+    t = inputs._times(times)
+    starts, torques = _torques(torque, count)
+    return _propagate(inertia, w0, quaternions, np.ascontiguousarray(
+        np.broadcast_to(starts, (count, len(starts)))), torques, t, settings, estimate_on)
+
+
+def propagate_batch_schedules(
+    inertia: ArrayLike,
+    omega0: ArrayLike,
+    q0: ArrayLike,
+    schedules: Sequence[ArrayLike | Sequence[tuple[float, ArrayLike]]],
+    times: ArrayLike,
+    **settings: Any,
+) -> BatchResult:
+    """:func:`propagate_batch` with a torque schedule of its own per sample:
+    ``schedules[i]`` is sample ``i``'s torque as :func:`propagate` takes it (a 3-vector
+    or ``[(t_start, (Tx, Ty, Tz)), ...]``, body frame); the rest as there."""
+    unknown = set(settings) - {*prop.SETTING_NAMES, "error_estimate"}
+    if unknown:
+        raise ValueError(f"unknown setting(s) {', '.join(sorted(unknown))}; propagate_batch "
+                         f"takes {', '.join(prop.SETTING_NAMES)}, error_estimate")
+    estimate_on = bool(settings.pop("error_estimate", True))
+    w0 = _rows(omega0, 3, None, "omega0")
+    count = len(w0)
+    if len(schedules) != count:
+        raise ValueError(f"schedules must have one entry per sample ({count}), got "
+                         f"{len(schedules)}")
+    quaternions = _unit_rows(q0, count)
+    t = inputs._times(times)
+    normalised = [prop.normalize_schedule(schedule) for schedule in schedules]
+    pieces = max(len(schedule) for schedule in normalised) if normalised else 1
+    # padded with pieces that never start
+    starts = np.full((count, pieces), math.inf)
+    torques = np.zeros((count, pieces, 3))
+    for i, schedule in enumerate(normalised):
+        starts[i, : len(schedule)] = [start for start, _ in schedule]
+        torques[i, : len(schedule)] = [value for _, value in schedule]
+        torques[i, len(schedule):] = torques[i, len(schedule) - 1]
+    return _propagate(inertia, w0, quaternions, starts, torques, t, settings, estimate_on)
+
+
+def _unit_rows(q0: ArrayLike, count: int) -> FloatArray:
     quaternions = _rows(q0, 4, count, "q0")
     norms = np.sqrt(np.sum(quaternions * quaternions, axis=1))
     if np.any(np.abs(norms - 1.0) > inputs._UNIT_TOLERANCE):
         bad = int(np.flatnonzero(np.abs(norms - 1.0) > inputs._UNIT_TOLERANCE)[0])
         raise ValueError(f"q0 must be unit quaternions (x, y, z, w); sample {bad} has norm "
                          f"{norms[bad]}")
-    quaternions = quaternions / norms[:, None]
-    t = inputs._times(times)
-    starts, torques = _torques(torque, count)
+    return np.asarray(quaternions / norms[:, None], dtype=np.float64)
+
+
+def _propagate(inertia: ArrayLike, w0: FloatArray, quaternions: FloatArray,
+               starts: FloatArray, torques: FloatArray, t: FloatArray,
+               settings: dict[str, Any], estimate_on: bool) -> BatchResult:
+    """The batch of validated states, each sample's schedule ``starts`` ``(N, P)`` (``inf``:
+    a piece that never starts) and ``torques`` ``(N, P, 3)`` (body frame)."""
+    count = len(w0)
     bodies, body_index = _inertias(inertia, count)
     given = PropagationSettings(**{**DEFAULT_SETTINGS.as_kwargs(), **settings})
     n_times = len(t)
@@ -148,17 +197,18 @@ def propagate_batch(
         for lo in range(0, count, _BLOCK):
             block = slice(lo, min(lo + _BLOCK, count))
             alone.extend(lo + i for i in _perturbation_samples(
-                given, estimate_on, t, starts, torques[block], w0[block], quaternions[block],
+                given, estimate_on, t, starts[block], torques[block], w0[block],
+                quaternions[block],
                 moments, axes, body_index[block], omega[block], quaternion[block],
                 acceleration[block], spin_rate[block], spin_angle[block], estimate[block],
                 eps[block], valid[block]))
     else:
         alone = list(range(count))
     propagators: dict[int, prop.Propagator] = {}
-    schedule = [(float(s), v) for s, v in zip(starts, torques[0], strict=True)]
     for i in alone:
-        sample_torque = ([(s, torques[i][k]) for k, (s, _) in enumerate(schedule)]
-                         if len(schedule) > 1 else torques[i][0])
+        used = int(np.count_nonzero(np.isfinite(starts[i])))
+        sample_torque = ([(float(starts[i, k]), torques[i, k]) for k in range(used)]
+                         if used > 1 else torques[i][0])
         b = int(body_index[i])
         if b not in propagators:
             propagators[b] = (prop._propagator(bodies[b], given) if estimate_on else
@@ -247,7 +297,8 @@ def _perturbation_samples(
         paper = np.empty((len(members), n_times, 8))
         group_estimate = np.zeros((len(members), n_times, 2))
         group_eps, ok = np.empty(len(members)), np.empty(len(members), dtype=np.bool_)
-        _run_samples(t, starts, torques_p[members], interval, settings.eps_max,
+        sample_starts = np.ascontiguousarray(starts[covered[members]])
+        _run_samples(t, sample_starts, torques_p[members], interval, settings.eps_max,
                      prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES, low[g_low].ints,
                      np.ascontiguousarray(floats[used]), values_low,
                      high[g_high].ints, np.ascontiguousarray(floats[used]),
@@ -258,7 +309,7 @@ def _perturbation_samples(
         samples = covered[members]
         o, q, a = (np.empty((len(members), n_times, 3)), np.empty((len(members), n_times, 4)),
                    np.empty((len(members), n_times, 3)))
-        _body_frames(paper, t, starts, torques_p[members],
+        _body_frames(paper, t, sample_starts, torques_p[members],
                      np.ascontiguousarray(packed[members]), o, q, a)
         omega[samples], quaternion[samples], acceleration[samples] = o, q, a
         spin_rate[samples], spin_angle[samples] = paper[..., 2], paper[..., 7]
@@ -285,9 +336,9 @@ def _body_frames(paper: FloatArray, t: FloatArray, starts: FloatArray, torques: 
                  packed: FloatArray, omega: FloatArray, quaternion: FloatArray,
                  acceleration: FloatArray) -> None:  # pragma: no cover (compiled)
     """:func:`kernels.body_frame` of every sample ``(S, M, 8)``, each its own frame
-    ``packed[s]`` and paper-frame torques ``torques[s]``, in parallel."""
+    ``packed[s]`` and paper-frame schedule ``starts[s]``, ``torques[s]``, in parallel."""
     for s in numba.prange(paper.shape[0]):
-        kernels.body_frame(paper[s], t, starts, torques[s], packed[s], omega[s],
+        kernels.body_frame(paper[s], t, starts[s], torques[s], packed[s], omega[s],
                            quaternion[s], acceleration[s])
 
 
@@ -322,12 +373,13 @@ def _run_samples(t: FloatArray, starts: FloatArray, torques: FloatArray, interva
                  states: FloatArray,
                  paper: FloatArray, estimate: FloatArray, eps: FloatArray,
                  ok: Any) -> None:  # pragma: no cover (compiled)
-    """The chain of every sample (:func:`chain.run` per torque piece), in parallel;
-    ``floats``, ``values`` (and the higher order's) hold one row per body, ``body[s]``
-    that of sample ``s``; ``ok[s]``: every segment of sample ``s`` was a valid
-    perturbation segment; ``estimate_on`` False: no error estimate (``estimate`` unused)."""
+    """The chain of every sample (:func:`chain.run` per torque piece of its schedule
+    ``starts[s]``, ``torques[s]``), in parallel; ``floats``, ``values`` (and the higher
+    order's) hold one row per body, ``body[s]`` that of sample ``s``; ``ok[s]``: every
+    segment of sample ``s`` was a valid perturbation segment; ``estimate_on`` False: no
+    error estimate (``estimate`` unused)."""
     t_end = t[-1]
-    pieces = starts.shape[0]
+    pieces = starts.shape[1]
     # one companion chain per sample, allocated before the parallel loop: allocated inside
     # it, numba 0.68's parallel lowering wrote out of bounds (seen with NUMBA_BOUNDSCHECK=1)
     companions = np.zeros((states.shape[0], chain.COMPANION_SIZE))
@@ -342,9 +394,9 @@ def _run_samples(t: FloatArray, starts: FloatArray, torques: FloatArray, interva
         good = False
         while True:
             start = progress[0]
-            while piece + 1 < pieces and starts[piece + 1] <= start:
+            while piece + 1 < pieces and starts[s, piece + 1] <= start:
                 piece += 1
-            limit = min(starts[piece + 1] if piece + 1 < pieces else math.inf, t_end)
+            limit = min(starts[s, piece + 1] if piece + 1 < pieces else math.inf, t_end)
             done = chain.run(t, t_end, limit, interval, eps_max, min_k, eps_samples,
                              torques[s, piece], ints, floats[body[s]], values[body[s]],
                              h_ints, h_floats[body[s]], h_values[body[s]], estimate_on,

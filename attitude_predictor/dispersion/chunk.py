@@ -6,7 +6,7 @@ and the sample index), so a chunk recomputed after a lost worker gives the same 
 Torques go to the batch path in the form it takes: one ``(N, 3)`` torque per sample
 when the schedule has a single entry from t = 0; the shared schedule when no sample's
 schedule differs from the first; otherwise (dispersed start times or torques of a
-multi-entry schedule) each sample is its own batch of one with its own schedule.
+multi-entry schedule) one batch with a schedule per sample.
 
 A sample whose propagation raises (its numerical fallback exhausts its step or segment
 budget) does not stop the chunk: the failing batch is split in halves until the failing
@@ -135,13 +135,10 @@ def _propagate(task: ChunkTask, inputs: DrawnInputs) -> _batch.BatchResult:
         shared = [(float(s), tuple(v)) for s, v in zip(t[0], torque[0], strict=True)]
         return _batch.propagate_batch(inputs.inertia, inputs.omega0, inputs.q0, shared,
                                       task.times, **settings)
-    parts = [_batch.propagate_batch(
-        inputs.inertia[i:i + 1], inputs.omega0[i:i + 1], inputs.q0[i:i + 1],
-        [(float(s), tuple(v)) for s, v in zip(t[i], torque[i], strict=True)], task.times,
-        **settings) for i in range(n)]
-    return _batch.BatchResult(task.times, *(
-        np.concatenate([getattr(p, f.name) for p in parts])
-        for f in dataclasses.fields(_batch.BatchResult) if f.name != "times"))
+    return _batch.propagate_batch_schedules(
+        inputs.inertia, inputs.omega0, inputs.q0,
+        [[(float(s), tuple(v)) for s, v in zip(t[i], torque[i], strict=True)]
+         for i in range(n)], task.times, **settings)
 
 
 def run_chunk(task: ChunkTask) -> ChunkResult:

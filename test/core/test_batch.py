@@ -150,3 +150,30 @@ def test_per_sample_tensors_near_resonance_near_disc_and_named_spin_axis() -> No
     batch = ap.propagate_batch(inertia, w, q, torque, TIMES, spin_axis="z")
     assert batch.valid.all()
     _assert_samples_equal(batch, inertia, w, q, torque, spin_axis="z")
+
+
+def test_a_schedule_per_sample() -> None:
+    """propagate_batch_schedules: each sample its own schedule (different start times,
+    lengths and torques, one a constant torque), each equal to its own propagate()."""
+    from attitude_predictor.core.batch import propagate_batch_schedules
+
+    w, q = _states(5)
+    schedules: list[object] = [
+        [(0.0, (0.1, 0.0, 0.0)), (12.5, (0.0, 0.05, 0.02)), (30.0, (0.0, 0.0, 0.0))],
+        [(3.0, (0.0, -0.1, 0.01))],
+        (0.02, 0.03, -0.01),
+        [(0.0, (0.05, 0.0, 0.0)), (17.25, (0.0, 0.0, 0.0))],
+        [(-1.0, (0.0, 0.02, 0.0)), (5.0, (0.1, 0.0, 0.0)), (9.0, (0.0, 0.0, 0.03)),
+         (41.0, (1.0, 1.0, 1.0))],  # the last piece starts after the last time
+    ]
+    inertia = np.array([[100.0, 2.0, 0.0], [2.0, 120.0, 0.0], [0.0, 0.0, 150.0]])
+    batch = propagate_batch_schedules(inertia, w, q, schedules, TIMES)  # type: ignore[arg-type]
+    for i, schedule in enumerate(schedules):
+        _assert_samples_equal(_sample(batch, i), inertia, w[i: i + 1], q[i: i + 1], schedule)
+
+
+def _sample(batch: ap.BatchResult, i: int) -> ap.BatchResult:
+    import dataclasses
+
+    return ap.BatchResult(batch.times, *(getattr(batch, f.name)[i: i + 1]
+                                         for f in dataclasses.fields(batch) if f.name != "times"))
