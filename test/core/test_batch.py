@@ -127,3 +127,53 @@ def test_without_the_error_estimate() -> None:
     per_body = ap.propagate_batch(np.tile(inertia, (12, 1)), w, q, torque, TIMES,
                                   error_estimate=False)
     np.testing.assert_array_equal(per_body.omega, bare.omega)
+
+
+def test_per_sample_tensors_near_resonance_near_disc_and_named_spin_axis() -> None:
+    """Every sample its own rotated tensor (the set-up of all bodies at once: batched eigh,
+    frames, one tape replay per structure), including a body near K = 1/2, a near-disc and
+    minor-axis spinners, the spin axis named, both spin signs."""
+    moments = [(100.0, 100.1, 150.05), (100.0, 150.0, 249.95), (90.0, 120.0, 60.0),
+               (80.0, 110.0, 150.0), (95.0, 118.0, 70.0), (100.0, 120.0, 150.0)]
+    tensors = []
+    for m in moments:
+        small = RNG.normal(0.0, 0.05, 2)  # a small rotation keeps "z" the spin axis
+        c, s = math.cos(small[0]), math.sin(small[0])
+        rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        c, s = math.cos(small[1]), math.sin(small[1])
+        rotation = rotation @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+        tensors.append(rotation @ np.diag(m) @ rotation.T)
+    inertia = np.array(tensors)
+    w, q = _states(len(moments))
+    w[1] *= -1.0
+    torque = np.array([0.05, -0.02, 0.01])
+    batch = ap.propagate_batch(inertia, w, q, torque, TIMES, spin_axis="z")
+    assert batch.valid.all()
+    _assert_samples_equal(batch, inertia, w, q, torque, spin_axis="z")
+
+
+def test_a_schedule_per_sample() -> None:
+    """propagate_batch_schedules: each sample its own schedule (different start times,
+    lengths and torques, one a constant torque), each equal to its own propagate()."""
+    from attitude_predictor.core.batch import propagate_batch_schedules
+
+    w, q = _states(5)
+    schedules: list[object] = [
+        [(0.0, (0.1, 0.0, 0.0)), (12.5, (0.0, 0.05, 0.02)), (30.0, (0.0, 0.0, 0.0))],
+        [(3.0, (0.0, -0.1, 0.01))],
+        (0.02, 0.03, -0.01),
+        [(0.0, (0.05, 0.0, 0.0)), (17.25, (0.0, 0.0, 0.0))],
+        [(-1.0, (0.0, 0.02, 0.0)), (5.0, (0.1, 0.0, 0.0)), (9.0, (0.0, 0.0, 0.03)),
+         (41.0, (1.0, 1.0, 1.0))],  # the last piece starts after the last time
+    ]
+    inertia = np.array([[100.0, 2.0, 0.0], [2.0, 120.0, 0.0], [0.0, 0.0, 150.0]])
+    batch = propagate_batch_schedules(inertia, w, q, schedules, TIMES)  # type: ignore[arg-type]
+    for i, schedule in enumerate(schedules):
+        _assert_samples_equal(_sample(batch, i), inertia, w[i: i + 1], q[i: i + 1], schedule)
+
+
+def _sample(batch: ap.BatchResult, i: int) -> ap.BatchResult:
+    import dataclasses
+
+    return ap.BatchResult(batch.times, *(getattr(batch, f.name)[i: i + 1]
+                                         for f in dataclasses.fields(batch) if f.name != "times"))
