@@ -1,14 +1,16 @@
 """attitude_predictor: on-line attitude prediction with van der Ha's perturbation solution.
 
 The public API is :func:`propagate` and its :class:`PropagationResult`, and
-:func:`propagate_batch` (many samples at once) and its :class:`BatchResult`; the physics
+:func:`propagate_batch` (many samples at once; :func:`propagate_batch_schedules` with a
+torque schedule per sample) and its :class:`BatchResult`; the physics
 lives in :mod:`attitude_predictor.core`, which imports no ROS.
 """
 
-from attitude_predictor.core.batch import BatchResult, propagate_batch
+from attitude_predictor.core.batch import BatchResult, propagate_batch, propagate_batch_schedules
 from attitude_predictor.core.propagation import PropagationResult, Propagator, propagate
 
-__all__ = ["BatchResult", "PropagationResult", "Propagator", "propagate", "propagate_batch"]
+__all__ = ["BatchResult", "PropagationResult", "Propagator", "propagate", "propagate_batch",
+           "propagate_batch_schedules"]
 __version__ = "0.1.0"
 
 
