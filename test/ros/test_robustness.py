@@ -407,10 +407,11 @@ def test_a_burst_of_torque_commands_is_bounded_and_the_node_responsive(
     h.send(torque_msg(T0))  # the command stream has begun (a first sequence number)
     for k in range(1, BURST):
         h.torque_pub.publish(torque_msg(T0 + 0.01 + 2e-4 * k, [0.0, 0.0, 1e-3 * (k % 7)]))
-    last = -1
-    while h.arrived() != last:  # until nothing more arrives for 0.5 s
-        last = h.arrived()
-        h.spin_for(0.5)
+    def all_accounted() -> bool:  # each one arrived, or a later one's number counts it lost
+        torque = h.predictor.counters().inputs[pr.TORQUE]
+        return torque.count + torque.lost == BURST
+
+    h.spin_until(all_accounted, "every command taken or counted lost")
     c = h.predictor.counters()
     torque = c.inputs[pr.TORQUE]
     cfg = h.predictor.config
