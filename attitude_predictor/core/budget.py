@@ -22,6 +22,7 @@ import warnings
 from collections.abc import Sequence
 
 import numpy as np
+from numba.extending import register_jitable
 from numpy.typing import NDArray
 
 from attitude_predictor.core import dop853, reference
@@ -33,6 +34,7 @@ __all__ = [
     "SegmentBudgetExceeded",
     "check_segments",
     "estimate_segments",
+    "piece_segments",
     "probe_steps",
 ]
 
@@ -47,6 +49,7 @@ class SegmentBudgetExceeded(ValueError):
     """The horizon needs more perturbation segments than the budget allows."""
 
 
+@register_jitable(inline="always")
 def _periods(spin: float, rate: float, duration: float, big_k: float) -> float:
     """Nutation periods in ``duration`` s at spin ``spin + rate t``: int K |Omega| / 2 pi."""
     end = spin + rate * duration
@@ -70,14 +73,23 @@ def estimate_segments(*, spin: float, big_k: float, iz: float,
         stop = min(schedule[k + 1][0], t_end) if k + 1 < len(schedule) else t_end
         duration = max(stop - start, 0.0)
         rate = float(torque[2]) / iz
-        if rectify_interval is None:
-            total += 1.0 + _periods(omega, rate, duration, big_k)
-        elif math.isinf(rectify_interval):
-            total += 1.0
-        else:
-            total += math.ceil(duration / rectify_interval) if duration > 0 else 1.0
+        total += piece_segments(omega, rate, duration, big_k,
+                                math.nan if rectify_interval is None else rectify_interval)
         omega += rate * duration
     return total
+
+
+@register_jitable(inline="always")
+def piece_segments(spin: float, rate: float, duration: float, big_k: float,
+                   interval: float) -> float:
+    """Estimated segments of one constant-torque piece of ``duration`` s from spin ``spin``
+    rad/s at ``rate`` rad/s^2, restarted every ``interval`` s (NaN: one nutation period,
+    ``inf``: never)."""
+    if math.isnan(interval):
+        return 1.0 + _periods(spin, rate, duration, big_k)
+    if math.isinf(interval):
+        return 1.0
+    return float(math.ceil(duration / interval)) if duration > 0 else 1.0
 
 
 def check_segments(*, spin: float, big_k: float, iz: float,

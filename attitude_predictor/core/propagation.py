@@ -204,6 +204,13 @@ class Propagator:
         self.max_steps = max_steps
         self.error_estimate = bool(error_estimate)
         self._frames: dict[tuple[int, bool, str, int, int], _Frame] = {}
+        self._higher_solutions: dict[int, CompiledSolution | None] = {}
+        # chain.forecast's inputs after the state: last time, interval, eps_max, smallest K,
+        # validity samples, estimate switch
+        self._inputs = np.zeros(chain.INPUTS_SIZE)
+        self._inputs[11:] = (math.nan if self.rectify_interval is None else self.rectify_interval,
+                             self.eps_max, MIN_NUTATION_RATIO, _EPS_SAMPLES,
+                             1.0 if self.error_estimate else 0.0)
         # the principal spin axis when spin_axis names one (as RigidBody.spin_index)
         self._fixed_spin_index = (None if self.spin_axis is None
                                   else self.body.spin_index(np.zeros(3), self.spin_axis))
@@ -237,6 +244,10 @@ class Propagator:
         schedule = normalize_schedule(torque)
         t = _times(times)
         entry = self._frame(w0)
+        if len(schedule) == 1 and entry.compiled is not None:
+            result = self._forecast(entry, w0, q_start, schedule[0][1], t)
+            if result is not None:
+                return result
         frame = entry.frame
         starts = [s for s, _ in schedule]
         torques_p = np.array([v for _, v in schedule]) @ frame.matrix  # (pieces, 3)
@@ -256,6 +267,53 @@ class Propagator:
                             estimate=estimate)
 
     # --- internals -------------------------------------------------------------------------
+
+    def _forecast(self, entry: _Frame, w0: FloatArray, q0: FloatArray, torque: FloatArray,
+                  t: FloatArray) -> PropagationResult | None:
+        """A constant-torque perturbation propagation in one compiled call
+        (:func:`chain.forecast`); None where it does not apply (a segment outside validity,
+        a budget exceeded, a spin not positive): the general path then says or does it."""
+        compiled = entry.compiled
+        assert compiled is not None
+        higher = self._higher_of(entry) if self.error_estimate else compiled
+        assert higher is not None
+        n = len(t)
+        inputs = self._inputs.copy()
+        inputs[:3], inputs[3:7], inputs[7:10], inputs[10] = w0, q0, torque, t[-1]
+        block = np.empty(chain.BLOCK_COLUMNS * n)
+        progress = np.empty(5)
+        plan, h_plan = compiled.plan, higher.plan
+        rows = _LOG_ROWS
+        while True:
+            log = np.empty((rows, 4))
+            done = chain.forecast(t, inputs, plan.ints, plan.floats, plan.values, h_plan.ints,
+                                  h_plan.floats, h_plan.values, entry.packed, block, log,
+                                  progress)
+            status = int(progress[2])
+            if status != chain.LOG_FULL or rows > work.MAX_SEGMENTS:
+                break
+            rows = min(16 * rows, work.MAX_SEGMENTS + 1)
+        if status == chain.NOT_NORMALISED:
+            raise quat.QuaternionError("cannot normalise a zero or non-finite quaternion")
+        if status != chain.DONE or done > work.MAX_SEGMENTS:
+            return None
+        paper, omega, q_body, acceleration, estimate = chain.block_views(block, n)
+        segments = tuple(_segment_report(a, b, e, x) for a, b, e, x in log[:done].tolist())
+        on = self.error_estimate
+        return PropagationResult(
+            times=t, omega=omega, quaternion=q_body,
+            eps=max(s.eps for s in segments), valid=True, method_used="perturbation",
+            spin_axis=entry.spin_axis_body, spin_rate=paper[:, 2], spin_angle=paper[:, 7],
+            angular_acceleration=acceleration, segments=segments,
+            rate_error_estimate=estimate[:, 0] if on else None,
+            attitude_error_estimate=estimate[:, 1] if on else None)
+
+    def _higher_of(self, entry: _Frame) -> CompiledSolution | None:
+        """:meth:`_higher` of a frame's solution, kept per frame."""
+        higher = self._higher_solutions.get(id(entry))
+        if higher is None:
+            higher = self._higher_solutions[id(entry)] = self._higher(entry.compiled)
+        return higher
 
     def _frame(self, w0: FloatArray) -> _Frame:
         """The paper frame for a state (as :meth:`RigidBody.frame_for`), cached."""
@@ -444,6 +502,18 @@ class Propagator:
             rate_error_estimate=None if estimate is None else estimate[:, 0],
             attitude_error_estimate=None if estimate is None else estimate[:, 1],
         )
+
+_new_report = object.__new__
+
+
+def _segment_report(start: float, end: float, eps: float, axial: float) -> SegmentReport:
+    """A perturbation :class:`SegmentReport` (the dataclass's fields, set directly: the
+    frozen constructor costs a large part of a long chained forecast)."""
+    report: SegmentReport = _new_report(SegmentReport)
+    report.__dict__.update(start=start, end=end, method="perturbation", eps=eps,
+                           axial_spin_change=axial)
+    return report
+
 
 def propagate(
     inertia: ArrayLike,

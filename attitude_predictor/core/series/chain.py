@@ -39,12 +39,14 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from attitude_predictor.core.budget import MAX_SEGMENTS, piece_segments
 from attitude_predictor.core.dynamics import nutation_period
-from attitude_predictor.core.quaternion import rotation_angle
+from attitude_predictor.core.quaternion import product, rotation_angle
 from attitude_predictor.core.series import kernels
 from attitude_predictor.core.validity import segment_is_valid
 
-__all__ = ["COMPANION_SIZE", "DONE", "INVALID", "LOG_FULL", "STOPPED_AT_LIMIT",
+__all__ = ["BLOCK_COLUMNS", "COMPANION_SIZE", "DONE", "INPUTS_SIZE", "INVALID", "LOG_FULL",
+           "NOT_NORMALISED", "OVER_BUDGET", "STOPPED_AT_LIMIT", "block_views", "forecast",
            "numerical_segment", "run"]
 
 FloatArray = NDArray[np.float64]
@@ -52,6 +54,7 @@ ComplexArray = NDArray[np.complex128]
 IntArray = NDArray[np.int64]
 
 STOPPED_AT_LIMIT, INVALID, LOG_FULL, DONE = 0, 1, 2, 3
+OVER_BUDGET, NOT_NORMALISED = -2, -1  # of forecast
 _K, _IZ = 0, 6
 COMPANION_SIZE = 11
 _OFFSET, _LAST = 7, 9  # in companion
@@ -178,4 +181,83 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
             progress[2] = STOPPED_AT_LIMIT
             break
     progress[0], progress[1] = start, lower
+    return count
+
+
+# forecast: the layout of its ``inputs`` and of its ``block``
+_IN_OMEGA, _IN_Q, _IN_TORQUE, _IN_T_END, _IN_INTERVAL, _IN_EPS_MAX, _IN_MIN_K, \
+    _IN_SAMPLES, _IN_ESTIMATE = 0, 3, 7, 10, 11, 12, 13, 14, 15
+INPUTS_SIZE = 16
+BLOCK_COLUMNS = 20  # per output point: paper 8, omega 3, quaternion 4, acceleration 3, estimate 2
+
+
+@kernels._inline
+def block_views(block: FloatArray, n: int) -> tuple[FloatArray, FloatArray, FloatArray,
+                                                    FloatArray, FloatArray]:
+    """The ``(N, 8)`` paper states, ``(N, 3)`` rates, ``(N, 4)`` quaternions, ``(N, 3)``
+    accelerations and ``(N, 2)`` estimates of a :func:`forecast` block (each contiguous)."""
+    return (block[: 8 * n].reshape(n, 8), block[8 * n: 11 * n].reshape(n, 3),
+            block[11 * n: 15 * n].reshape(n, 4), block[15 * n: 18 * n].reshape(n, 3),
+            block[18 * n: 20 * n].reshape(n, 2))
+
+
+@kernels._jit
+def forecast(t: FloatArray, inputs: FloatArray, ints: IntArray, floats: FloatArray,
+             values: ComplexArray, h_ints: IntArray, h_floats: FloatArray,
+             h_values: ComplexArray, frame: FloatArray, block: FloatArray,
+             log: FloatArray, progress: FloatArray) -> int:
+    """One constant-torque propagation from the epoch, body frame in and out.
+
+    ``inputs`` ``(INPUTS_SIZE,)``: body rates (3), unit quaternion (4), torque (3), the
+    last output time, the interval (NaN: a nutation period), ``eps_max``, the smallest
+    ``K``, the validity samples and the estimate switch (1.0: on); ``frame``: as
+    :func:`kernels.body_frame`. The rates, quaternion and torque go to the paper frame
+    (``w_paper = w M``, ``q_paper = q (x) frame quaternion``), :func:`run` does the
+    segments, and :func:`kernels.body_frame` maps the states back, into ``block``
+    (:func:`block_views`). Returns the number of segments logged; ``progress[2]`` is
+    :data:`DONE` if the chain reached the last time, :data:`OVER_BUDGET` (nothing done)
+    if :func:`budget.piece_segments` estimates more than ``MAX_SEGMENTS``,
+    :data:`NOT_NORMALISED` for a quaternion that cannot be normalised, else where the
+    chain stopped (the caller then takes the general path).
+    """
+    n = t.shape[0]
+    paper, omega, quaternion, acceleration, estimate = block_views(block, n)
+    state = np.empty(8)
+    torque = np.empty((1, 3))
+    for j in range(3):
+        w = 0.0
+        tq = 0.0
+        for r in range(3):
+            w += inputs[_IN_OMEGA + r] * frame[3 * r + j]
+            tq += inputs[_IN_TORQUE + r] * frame[3 * r + j]
+        state[j] = w
+        torque[0, j] = tq
+    px, py, pz, pw = product(inputs[_IN_Q], inputs[_IN_Q + 1], inputs[_IN_Q + 2],
+                             inputs[_IN_Q + 3], frame[9], frame[10], frame[11], frame[12])
+    state[3], state[4], state[5], state[6], state[7] = px, py, pz, pw, 0.0
+    companion = np.zeros(COMPANION_SIZE)
+    for j in range(7):
+        companion[j] = state[j]
+    for j in range(5):
+        progress[j] = 0.0
+    if state[2] > 0.0:  # (else run stops at once: the general path says why)
+        count_estimate = piece_segments(state[2], torque[0, 2] / floats[_IZ], t[n - 1],
+                                        floats[_K], inputs[_IN_INTERVAL])
+        if not count_estimate <= MAX_SEGMENTS:
+            progress[2] = OVER_BUDGET
+            return 0
+    on = inputs[_IN_ESTIMATE] != 0.0
+    if on:
+        for i in range(n):
+            estimate[i, 0], estimate[i, 1] = 0.0, 0.0
+    count = run(t, inputs[_IN_T_END], inputs[_IN_T_END], inputs[_IN_INTERVAL],
+                inputs[_IN_EPS_MAX], inputs[_IN_MIN_K], int(inputs[_IN_SAMPLES]), torque[0],
+                ints, floats, values, h_ints, h_floats, h_values, on, state, progress, paper,
+                estimate, companion, log)
+    if int(progress[2]) != DONE:
+        return count
+    starts = np.zeros(1)
+    if not kernels.body_frame(paper, t, starts, torque, frame, omega, quaternion,
+                              acceleration):
+        progress[2] = NOT_NORMALISED
     return count
