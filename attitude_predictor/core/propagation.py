@@ -205,10 +205,10 @@ class Propagator:
         self.error_estimate = bool(error_estimate)
         self._frames: dict[tuple[int, bool, str, int, int], _Frame] = {}
         self._higher_solutions: dict[int, CompiledSolution | None] = {}
-        # chain.forecast's inputs after the state: last time, interval, eps_max, smallest K,
-        # validity samples, estimate switch
+        # chain.forecast's inputs: interval, eps_max, smallest K, validity samples, estimate
+        # switch
         self._inputs = np.zeros(chain.INPUTS_SIZE)
-        self._inputs[11:] = (math.nan if self.rectify_interval is None else self.rectify_interval,
+        self._inputs[:] = (math.nan if self.rectify_interval is None else self.rectify_interval,
                              self.eps_max, MIN_NUTATION_RATIO, _EPS_SAMPLES,
                              1.0 if self.error_estimate else 0.0)
         # the principal spin axis when spin_axis names one (as RigidBody.spin_index)
@@ -278,17 +278,15 @@ class Propagator:
         higher = self._higher_of(entry) if self.error_estimate else compiled
         assert higher is not None
         n = len(t)
-        inputs = self._inputs.copy()
-        inputs[:3], inputs[3:7], inputs[7:10], inputs[10] = w0, q0, torque, t[-1]
         block = np.empty(chain.BLOCK_COLUMNS * n)
         progress = np.empty(5)
         plan, h_plan = compiled.plan, higher.plan
         rows = _LOG_ROWS
         while True:
             log = np.empty((rows, 4))
-            done = chain.forecast(t, inputs, plan.ints, plan.floats, plan.values, h_plan.ints,
-                                  h_plan.floats, h_plan.values, entry.packed, block, log,
-                                  progress)
+            done = chain.forecast(t, w0, q0, torque, self._inputs, plan.ints, plan.floats,
+                                  plan.values, h_plan.ints, h_plan.floats, h_plan.values,
+                                  entry.packed, block, log, progress)
             status = int(progress[2])
             if status != chain.LOG_FULL or rows > work.MAX_SEGMENTS:
                 break
@@ -300,13 +298,18 @@ class Propagator:
         paper, omega, q_body, acceleration, estimate = chain.block_views(block, n)
         segments = tuple(_segment_report(a, b, e, x) for a, b, e, x in log[:done].tolist())
         on = self.error_estimate
-        return PropagationResult(
+        # the dataclass's fields set directly (its frozen constructor is a large part of
+        # a short forecast's Python)
+        result: PropagationResult = _new_object(PropagationResult)
+        result.__dict__.update(
             times=t, omega=omega, quaternion=q_body,
             eps=max(s.eps for s in segments), valid=True, method_used="perturbation",
             spin_axis=entry.spin_axis_body, spin_rate=paper[:, 2], spin_angle=paper[:, 7],
             angular_acceleration=acceleration, segments=segments,
             rate_error_estimate=estimate[:, 0] if on else None,
-            attitude_error_estimate=estimate[:, 1] if on else None)
+            attitude_error_estimate=estimate[:, 1] if on else None, rate_covariance=None,
+            attitude_covariance=None, covariance_valid=None)
+        return result
 
     def _higher_of(self, entry: _Frame) -> CompiledSolution | None:
         """:meth:`_higher` of a frame's solution, kept per frame."""
@@ -503,13 +506,13 @@ class Propagator:
             attitude_error_estimate=None if estimate is None else estimate[:, 1],
         )
 
-_new_report = object.__new__
+_new_object = object.__new__
 
 
 def _segment_report(start: float, end: float, eps: float, axial: float) -> SegmentReport:
     """A perturbation :class:`SegmentReport` (the dataclass's fields, set directly: the
     frozen constructor costs a large part of a long chained forecast)."""
-    report: SegmentReport = _new_report(SegmentReport)
+    report: SegmentReport = _new_object(SegmentReport)
     report.__dict__.update(start=start, end=end, method="perturbation", eps=eps,
                            axial_spin_change=axial)
     return report

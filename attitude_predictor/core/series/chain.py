@@ -185,9 +185,8 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
 
 
 # forecast: the layout of its ``inputs`` and of its ``block``
-_IN_OMEGA, _IN_Q, _IN_TORQUE, _IN_T_END, _IN_INTERVAL, _IN_EPS_MAX, _IN_MIN_K, \
-    _IN_SAMPLES, _IN_ESTIMATE = 0, 3, 7, 10, 11, 12, 13, 14, 15
-INPUTS_SIZE = 16
+_IN_INTERVAL, _IN_EPS_MAX, _IN_MIN_K, _IN_SAMPLES, _IN_ESTIMATE = range(5)
+INPUTS_SIZE = 5
 BLOCK_COLUMNS = 20  # per output point: paper 8, omega 3, quaternion 4, acceleration 3, estimate 2
 
 
@@ -202,15 +201,16 @@ def block_views(block: FloatArray, n: int) -> tuple[FloatArray, FloatArray, Floa
 
 
 @kernels._jit
-def forecast(t: FloatArray, inputs: FloatArray, ints: IntArray, floats: FloatArray,
+def forecast(t: FloatArray, omega0: FloatArray, q0: FloatArray, torque_body: FloatArray,
+             inputs: FloatArray, ints: IntArray, floats: FloatArray,
              values: ComplexArray, h_ints: IntArray, h_floats: FloatArray,
              h_values: ComplexArray, frame: FloatArray, block: FloatArray,
              log: FloatArray, progress: FloatArray) -> int:
     """One constant-torque propagation from the epoch, body frame in and out.
 
-    ``inputs`` ``(INPUTS_SIZE,)``: body rates (3), unit quaternion (4), torque (3), the
-    last output time, the interval (NaN: a nutation period), ``eps_max``, the smallest
-    ``K``, the validity samples and the estimate switch (1.0: on); ``frame``: as
+    ``omega0``, ``q0`` (unit), ``torque_body``: the body-frame state and torque;
+    ``inputs`` ``(INPUTS_SIZE,)``: the interval (NaN: a nutation period), ``eps_max``, the
+    smallest ``K``, the validity samples and the estimate switch (1.0: on); ``frame``: as
     :func:`kernels.body_frame`. The rates, quaternion and torque go to the paper frame
     (``w_paper = w M``, ``q_paper = q (x) frame quaternion``), :func:`run` does the
     segments, and :func:`kernels.body_frame` maps the states back, into ``block``
@@ -228,12 +228,12 @@ def forecast(t: FloatArray, inputs: FloatArray, ints: IntArray, floats: FloatArr
         w = 0.0
         tq = 0.0
         for r in range(3):
-            w += inputs[_IN_OMEGA + r] * frame[3 * r + j]
-            tq += inputs[_IN_TORQUE + r] * frame[3 * r + j]
+            w += omega0[r] * frame[3 * r + j]
+            tq += torque_body[r] * frame[3 * r + j]
         state[j] = w
         torque[0, j] = tq
-    px, py, pz, pw = product(inputs[_IN_Q], inputs[_IN_Q + 1], inputs[_IN_Q + 2],
-                             inputs[_IN_Q + 3], frame[9], frame[10], frame[11], frame[12])
+    px, py, pz, pw = product(q0[0], q0[1], q0[2], q0[3], frame[9], frame[10], frame[11],
+                             frame[12])
     state[3], state[4], state[5], state[6], state[7] = px, py, pz, pw, 0.0
     companion = np.zeros(COMPANION_SIZE)
     for j in range(7):
@@ -250,7 +250,8 @@ def forecast(t: FloatArray, inputs: FloatArray, ints: IntArray, floats: FloatArr
     if on:
         for i in range(n):
             estimate[i, 0], estimate[i, 1] = 0.0, 0.0
-    count = run(t, inputs[_IN_T_END], inputs[_IN_T_END], inputs[_IN_INTERVAL],
+    t_end = t[n - 1]
+    count = run(t, t_end, t_end, inputs[_IN_INTERVAL],
                 inputs[_IN_EPS_MAX], inputs[_IN_MIN_K], int(inputs[_IN_SAMPLES]), torque[0],
                 ints, floats, values, h_ints, h_floats, h_values, on, state, progress, paper,
                 estimate, companion, log)

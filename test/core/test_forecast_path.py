@@ -1,0 +1,61 @@
+"""The one-call constant-torque forecast (chain.forecast) against the general path
+(Propagator._chain + _result: a compiled call per piece, Python around it)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from attitude_predictor.core.propagation import PropagationResult, Propagator
+
+_Q0 = np.array([0.1, -0.2, 0.3, 0.9]) / np.linalg.norm([0.1, -0.2, 0.3, 0.9])
+_FIELDS = ("omega", "quaternion", "angular_acceleration", "spin_rate", "spin_angle",
+           "rate_error_estimate", "attitude_error_estimate")
+
+
+def _general(p: Propagator, w0: np.ndarray, torque: np.ndarray,
+             t: np.ndarray) -> PropagationResult:
+    entry = p._frame(w0)
+    frame = entry.frame
+    tp = torque @ frame.matrix
+    paper, segments, estimate = p._chain(frame, entry.compiled, w0 @ frame.matrix,
+                                         entry.to_paper @ _Q0, [(0.0, tp)], t)
+    return p._result(entry, t, paper, np.array([0.0]), tp[None], segments, estimate=estimate)
+
+
+@pytest.mark.parametrize("inertia, w0", [((100.0, 120.0, 150.0), (0.02, -0.01, 1.0)),
+                                         ((150.0, 170.0, 100.0), (0.02, -0.01, 1.0)),
+                                         ((100.0, 150.0, 120.0), (0.9, 0.01, -0.02))])
+@pytest.mark.parametrize("estimate", [False, True])
+@pytest.mark.parametrize("interval", [None, 3.0, math.inf])
+def test_one_call_forecast_equals_general_path(inertia: tuple[float, float, float],
+                                               w0: tuple[float, float, float], estimate: bool,
+                                               interval: float | None) -> None:
+    """Same operations in the same order: equal to 1e-12 relative (measured: bit-equal),
+    segments and flags identical, every dataclass field set."""
+    p = Propagator(inertia, error_estimate=estimate, rectify_interval=interval)
+    w, torque = np.array(w0), np.array([0.1, -0.05, 0.02])
+    for t in (np.linspace(0.0, 20.0, 100), np.linspace(0.0, 1500.0, 10), np.array([0.0]),
+              np.array([0.0, 0.0, 5.0])):
+        fast, general = p.propagate(w, _Q0, torque, t), _general(p, w, torque, t)
+        assert set(vars(fast)) == {f.name for f in dataclasses.fields(PropagationResult)}
+        for name in _FIELDS:
+            a, b = getattr(fast, name), getattr(general, name)
+            if b is None:
+                assert a is None
+                continue
+            assert a.shape == b.shape and a.flags.c_contiguous == b.flags.c_contiguous
+            assert np.max(np.abs(a - b)) <= 1e-12 * max(float(np.max(np.abs(b))), 1e-300)
+        assert fast.segments == general.segments
+        assert (fast.eps, fast.valid, fast.method_used) == (general.eps, general.valid,
+                                                            general.method_used)
+
+
+def test_outside_validity_takes_the_general_path() -> None:
+    """A tumble (eps > eps_max) is integrated numerically as before."""
+    result = Propagator((100.0, 120.0, 150.0)).propagate((4.0, 3.0, 10.0), _Q0,
+                                                         (0.0, 0.0, 0.0), [0.0, 0.05])
+    assert not result.valid and result.method_used == "numerical"
