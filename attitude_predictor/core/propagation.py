@@ -296,14 +296,14 @@ class Propagator:
         if status != chain.DONE or done > work.MAX_SEGMENTS:
             return None
         paper, omega, q_body, acceleration, estimate = chain.block_views(block, n)
-        segments = tuple(_segment_report(a, b, e, x) for a, b, e, x in log[:done].tolist())
+        segments, eps = _perturbation_segments(log[:done].tolist())
         on = self.error_estimate
         # the dataclass's fields set directly (its frozen constructor is a large part of
         # a short forecast's Python)
         result: PropagationResult = _new_object(PropagationResult)
         result.__dict__.update(
-            times=t, omega=omega, quaternion=q_body,
-            eps=max(s.eps for s in segments), valid=True, method_used="perturbation",
+            times=t, omega=omega, quaternion=q_body, eps=eps, valid=True,
+            method_used="perturbation",
             spin_axis=entry.spin_axis_body, spin_rate=paper[:, 2], spin_angle=paper[:, 7],
             angular_acceleration=acceleration, segments=segments,
             rate_error_estimate=estimate[:, 0] if on else None,
@@ -509,13 +509,23 @@ class Propagator:
 _new_object = object.__new__
 
 
-def _segment_report(start: float, end: float, eps: float, axial: float) -> SegmentReport:
-    """A perturbation :class:`SegmentReport` (the dataclass's fields, set directly: the
-    frozen constructor costs a large part of a long chained forecast)."""
-    report: SegmentReport = _new_object(SegmentReport)
-    report.__dict__.update(start=start, end=end, method="perturbation", eps=eps,
-                           axial_spin_change=axial)
-    return report
+_set_attribute = object.__setattr__
+
+
+def _perturbation_segments(log: list[list[float]]) -> tuple[tuple[SegmentReport, ...], float]:
+    """Perturbation :class:`SegmentReport` s of log rows (start, end, eps, axial), and the
+    largest eps. The dataclass's fields are set directly: its frozen constructor was a
+    large part of a long chained forecast."""
+    reports = []
+    largest = -math.inf
+    for start, end, eps, axial in log:
+        report = _new_object(SegmentReport)
+        _set_attribute(report, "__dict__", {"start": start, "end": end,
+                                            "method": "perturbation", "eps": eps,
+                                            "axial_spin_change": axial})
+        reports.append(report)
+        largest = max(largest, eps)
+    return tuple(reports), largest
 
 
 def propagate(
@@ -560,21 +570,41 @@ def propagate(
     ``IntermediateAxisSpinError``, ``UncertaintyError``) for bad input,
     ``StepBudgetExceeded`` if the numerical propagator runs away.
     """
-    settings = PropagationSettings(
-        method=method, rate_order=rate_order, attitude_order=attitude_order,
-        rectify_interval=rectify_interval, spin_axis=spin_axis, eps_max=eps_max)
-    result = _propagator(inertia, settings).propagate(omega0, q0, torque, times)
+    # a repeat call: the propagator of these very arguments (their types in the key, so
+    # that an argument the settings would refuse never meets one they accepted)
+    arguments = (method, rate_order, attitude_order, rectify_interval, spin_axis, eps_max)
+    propagator: Propagator | None = None
+    try:
+        tensor = np.asarray(inertia, dtype=np.float64)
+        found = (tensor.shape, tensor.tobytes(), arguments, tuple(map(type, arguments)))
+        propagator = _REPEATS.get(found)
+        key: tuple[object, ...] | None = found
+    except (TypeError, ValueError):
+        key = None
+    if propagator is None:
+        propagator = _propagator(inertia, PropagationSettings(
+            method=method, rate_order=rate_order, attitude_order=attitude_order,
+            rectify_interval=rectify_interval, spin_axis=spin_axis, eps_max=eps_max))
+        if key is not None:
+            with _PROPAGATORS_LOCK:
+                _REPEATS[key] = propagator
+                while len(_REPEATS) > _PROPAGATORS_KEPT:
+                    del _REPEATS[next(iter(_REPEATS))]
+    result = propagator.propagate(omega0, q0, torque, times)
     if (omega0_covariance is None and q0_covariance is None and inertia_stddev is None
             and torque_stddev is None):
         return result
     from attitude_predictor.core import covariance
 
     return covariance.with_covariance(
-        result, inertia=inertia, omega0=omega0, q0=q0, torque=torque, settings=settings,
+        result, inertia=inertia, omega0=omega0, q0=q0, torque=torque,
+        settings=propagator.settings,
         omega0_covariance=omega0_covariance, q0_covariance=q0_covariance,
         inertia_stddev=inertia_stddev, torque_stddev=torque_stddev)
 
 
+# propagate()'s repeat calls: the raw arguments -> the propagator (first in, first out)
+_REPEATS: dict[tuple[object, ...], Propagator] = {}
 _PROPAGATORS: OrderedDict[tuple[object, ...], Propagator] = OrderedDict()
 _PROPAGATORS_KEPT = 32
 _PROPAGATORS_LOCK = threading.Lock()

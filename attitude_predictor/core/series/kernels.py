@@ -48,6 +48,7 @@ import numpy as np
 from numba.extending import register_jitable
 from numpy.typing import NDArray
 
+from attitude_predictor.core.dynamics import angular_acceleration
 from attitude_predictor.core.quaternion import product
 
 __all__ = [
@@ -306,7 +307,7 @@ def evaluate(times: FloatArray, time_offset: float, angle_offset: float, angle_d
     a_low, a_high = _span(state_table[1])
     b_low, b_high = _span(state_table[2])
     n_powers = max(time_table[0].max(), state_table[0].max()) + 1
-    block = _BLOCK
+    block = max(1, min(_BLOCK, times.shape[1]))  # (scratch no larger than the points)
     n_e = max(t_high - t_low, a_high - a_low) + 1
     n_f = b_high - b_low + 1
     work = np.empty((16 + n_powers + 2 * n_e + 2 * n_f + 2 * n_state, block))  # one allocation
@@ -511,11 +512,14 @@ def body_frame(paper: FloatArray, times: FloatArray, starts: FloatArray, torques
     ``starts[0] <= times[0]``) give the torque in effect. ``frame`` is ``(16,)``: the
     paper axes in the body frame as the columns of a row-major 3x3 matrix, the
     paper-to-body quaternion (x, y, z, w) and the paper moments. Euler's equations
-    (eq. 2) are evaluated in the paper frame, where the inertia is diagonal, and
-    rotated. Writes ``omega``, ``quaternion`` (unit) and ``acceleration``; returns False
-    if a quaternion had a zero or non-finite norm.
+    (eq. 2, :func:`dynamics.angular_acceleration`) are evaluated in the paper frame,
+    where the inertia is diagonal, and rotated. Writes ``omega``, ``quaternion`` (unit)
+    and ``acceleration``; returns False if a quaternion had a zero or non-finite norm.
     """
-    ix, iy, iz = frame[13], frame[14], frame[15]
+    tensor, inverse = np.zeros((3, 3)), np.zeros((3, 3))  # paper frame: diagonal
+    for j in range(3):
+        tensor[j, j] = frame[13 + j]
+        inverse[j, j] = 1.0 / frame[13 + j]
     cx, cy, cz, cw = -frame[9], -frame[10], -frame[11], frame[12]  # conj(frame quaternion)
     ok = True
     piece = 0
@@ -523,9 +527,8 @@ def body_frame(paper: FloatArray, times: FloatArray, starts: FloatArray, torques
         while piece + 1 < starts.shape[0] and starts[piece + 1] <= times[i]:
             piece += 1
         wx, wy, wz = paper[i, 0], paper[i, 1], paper[i, 2]
-        ax = (torques[piece, 0] - (iz - iy) * wy * wz) / ix
-        ay = (torques[piece, 1] - (ix - iz) * wz * wx) / iy
-        az = (torques[piece, 2] - (iy - ix) * wx * wy) / iz
+        ax, ay, az = angular_acceleration(tensor, inverse, torques[piece, 0], torques[piece, 1],
+                                          torques[piece, 2], wx, wy, wz)
         for r in range(3):
             omega[i, r] = frame[3 * r] * wx + frame[3 * r + 1] * wy + frame[3 * r + 2] * wz
             acceleration[i, r] = frame[3 * r] * ax + frame[3 * r + 1] * ay + frame[3 * r + 2] * az
