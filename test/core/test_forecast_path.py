@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+import attitude_predictor as ap
 from attitude_predictor.core.propagation import PropagationResult, Propagator
 
 _Q0 = np.array([0.1, -0.2, 0.3, 0.9]) / np.linalg.norm([0.1, -0.2, 0.3, 0.9])
@@ -59,3 +60,16 @@ def test_outside_validity_takes_the_general_path() -> None:
     result = Propagator((100.0, 120.0, 150.0)).propagate((4.0, 3.0, 10.0), _Q0,
                                                          (0.0, 0.0, 0.0), [0.0, 0.05])
     assert not result.valid and result.method_used == "numerical"
+
+
+def test_repeat_call_lookup_keeps_the_settings_rules() -> None:
+    """propagate() finds a repeat call's propagator by its raw arguments and their types:
+    an argument the settings refuse is refused after an equal one they accepted."""
+    args = ((100.0, 120.0, 150.0), (0.02, -0.01, 1.0), _Q0, (0.1, -0.05, 0.02), [0.0, 1.0])
+    first = ap.propagate(*args, rate_order=1)
+    assert np.array_equal(ap.propagate(*args, rate_order=1).omega, first.omega)
+    for bad in (True, 1.0):
+        with pytest.raises(ValueError, match="rate_order"):
+            ap.propagate(*args, rate_order=bad)
+    with pytest.raises(ValueError, match="eps_max"):
+        ap.propagate(*args, eps_max=float("nan"))
