@@ -204,6 +204,13 @@ class Propagator:
         self.max_steps = max_steps
         self.error_estimate = bool(error_estimate)
         self._frames: dict[tuple[int, bool, str, int, int], _Frame] = {}
+        self._higher_solutions: dict[int, CompiledSolution | None] = {}
+        # chain.forecast's inputs: interval, eps_max, smallest K, validity samples, estimate
+        # switch
+        self._inputs = np.zeros(chain.INPUTS_SIZE)
+        self._inputs[:] = (math.nan if self.rectify_interval is None else self.rectify_interval,
+                             self.eps_max, MIN_NUTATION_RATIO, _EPS_SAMPLES,
+                             1.0 if self.error_estimate else 0.0)
         # the principal spin axis when spin_axis names one (as RigidBody.spin_index)
         self._fixed_spin_index = (None if self.spin_axis is None
                                   else self.body.spin_index(np.zeros(3), self.spin_axis))
@@ -237,6 +244,10 @@ class Propagator:
         schedule = normalize_schedule(torque)
         t = _times(times)
         entry = self._frame(w0)
+        if len(schedule) == 1 and entry.compiled is not None:
+            result = self._forecast(entry, w0, q_start, schedule[0][1], t)
+            if result is not None:
+                return result
         frame = entry.frame
         starts = [s for s, _ in schedule]
         torques_p = np.array([v for _, v in schedule]) @ frame.matrix  # (pieces, 3)
@@ -256,6 +267,56 @@ class Propagator:
                             estimate=estimate)
 
     # --- internals -------------------------------------------------------------------------
+
+    def _forecast(self, entry: _Frame, w0: FloatArray, q0: FloatArray, torque: FloatArray,
+                  t: FloatArray) -> PropagationResult | None:
+        """A constant-torque perturbation propagation in one compiled call
+        (:func:`chain.forecast`); None where it does not apply (a segment outside validity,
+        a budget exceeded, a spin not positive): the general path then says or does it."""
+        compiled = entry.compiled
+        assert compiled is not None
+        higher = self._higher_of(entry) if self.error_estimate else compiled
+        assert higher is not None
+        n = len(t)
+        block = np.empty(chain.BLOCK_COLUMNS * n)
+        progress = np.empty(5)
+        plan, h_plan = compiled.plan, higher.plan
+        rows = _LOG_ROWS
+        while True:
+            log = np.empty((rows, 4))
+            done = chain.forecast(t, w0, q0, torque, self._inputs, plan.ints, plan.floats,
+                                  plan.values, h_plan.ints, h_plan.floats, h_plan.values,
+                                  entry.packed, block, log, progress)
+            status = int(progress[2])
+            if status != chain.LOG_FULL or rows > work.MAX_SEGMENTS:
+                break
+            rows = min(16 * rows, work.MAX_SEGMENTS + 1)
+        if status == chain.NOT_NORMALISED:
+            raise quat.QuaternionError("cannot normalise a zero or non-finite quaternion")
+        if status != chain.DONE or done > work.MAX_SEGMENTS:
+            return None
+        paper, omega, q_body, acceleration, estimate = chain.block_views(block, n)
+        segments, eps = _perturbation_segments(log[:done].tolist())
+        on = self.error_estimate
+        # the dataclass's fields set directly (its frozen constructor is a large part of
+        # a short forecast's Python)
+        result: PropagationResult = _new_object(PropagationResult)
+        result.__dict__.update(
+            times=t, omega=omega, quaternion=q_body, eps=eps, valid=True,
+            method_used="perturbation",
+            spin_axis=entry.spin_axis_body, spin_rate=paper[:, 2], spin_angle=paper[:, 7],
+            angular_acceleration=acceleration, segments=segments,
+            rate_error_estimate=estimate[:, 0] if on else None,
+            attitude_error_estimate=estimate[:, 1] if on else None, rate_covariance=None,
+            attitude_covariance=None, covariance_valid=None)
+        return result
+
+    def _higher_of(self, entry: _Frame) -> CompiledSolution | None:
+        """:meth:`_higher` of a frame's solution, kept per frame."""
+        higher = self._higher_solutions.get(id(entry))
+        if higher is None:
+            higher = self._higher_solutions[id(entry)] = self._higher(entry.compiled)
+        return higher
 
     def _frame(self, w0: FloatArray) -> _Frame:
         """The paper frame for a state (as :meth:`RigidBody.frame_for`), cached."""
@@ -445,6 +506,28 @@ class Propagator:
             attitude_error_estimate=None if estimate is None else estimate[:, 1],
         )
 
+_new_object = object.__new__
+
+
+_set_attribute = object.__setattr__
+
+
+def _perturbation_segments(log: list[list[float]]) -> tuple[tuple[SegmentReport, ...], float]:
+    """Perturbation :class:`SegmentReport` s of log rows (start, end, eps, axial), and the
+    largest eps. The dataclass's fields are set directly: its frozen constructor was a
+    large part of a long chained forecast."""
+    reports = []
+    largest = -math.inf
+    for start, end, eps, axial in log:
+        report = _new_object(SegmentReport)
+        _set_attribute(report, "__dict__", {"start": start, "end": end,
+                                            "method": "perturbation", "eps": eps,
+                                            "axial_spin_change": axial})
+        reports.append(report)
+        largest = max(largest, eps)
+    return tuple(reports), largest
+
+
 def propagate(
     inertia: ArrayLike,
     omega0: ArrayLike,
@@ -487,21 +570,41 @@ def propagate(
     ``IntermediateAxisSpinError``, ``UncertaintyError``) for bad input,
     ``StepBudgetExceeded`` if the numerical propagator runs away.
     """
-    settings = PropagationSettings(
-        method=method, rate_order=rate_order, attitude_order=attitude_order,
-        rectify_interval=rectify_interval, spin_axis=spin_axis, eps_max=eps_max)
-    result = _propagator(inertia, settings).propagate(omega0, q0, torque, times)
+    # a repeat call: the propagator of these very arguments (their types in the key, so
+    # that an argument the settings would refuse never meets one they accepted)
+    arguments = (method, rate_order, attitude_order, rectify_interval, spin_axis, eps_max)
+    propagator: Propagator | None = None
+    try:
+        tensor = np.asarray(inertia, dtype=np.float64)
+        found = (tensor.shape, tensor.tobytes(), arguments, tuple(map(type, arguments)))
+        propagator = _REPEATS.get(found)
+        key: tuple[object, ...] | None = found
+    except (TypeError, ValueError):
+        key = None
+    if propagator is None:
+        propagator = _propagator(inertia, PropagationSettings(
+            method=method, rate_order=rate_order, attitude_order=attitude_order,
+            rectify_interval=rectify_interval, spin_axis=spin_axis, eps_max=eps_max))
+        if key is not None:
+            with _PROPAGATORS_LOCK:
+                _REPEATS[key] = propagator
+                while len(_REPEATS) > _PROPAGATORS_KEPT:
+                    del _REPEATS[next(iter(_REPEATS))]
+    result = propagator.propagate(omega0, q0, torque, times)
     if (omega0_covariance is None and q0_covariance is None and inertia_stddev is None
             and torque_stddev is None):
         return result
     from attitude_predictor.core import covariance
 
     return covariance.with_covariance(
-        result, inertia=inertia, omega0=omega0, q0=q0, torque=torque, settings=settings,
+        result, inertia=inertia, omega0=omega0, q0=q0, torque=torque,
+        settings=propagator.settings,
         omega0_covariance=omega0_covariance, q0_covariance=q0_covariance,
         inertia_stddev=inertia_stddev, torque_stddev=torque_stddev)
 
 
+# propagate()'s repeat calls: the raw arguments -> the propagator (first in, first out)
+_REPEATS: dict[tuple[object, ...], Propagator] = {}
 _PROPAGATORS: OrderedDict[tuple[object, ...], Propagator] = OrderedDict()
 _PROPAGATORS_KEPT = 32
 _PROPAGATORS_LOCK = threading.Lock()
