@@ -42,6 +42,26 @@ def test_bench_json_folder_refused_before_the_run(tmp_path: Path,
         bench.run_bench = original
 
 
+def test_bench_one_section_writes_only_its_keys(tmp_path: Path,
+                                               monkeypatch: pytest.MonkeyPatch,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    import attitude_predictor.bench as bench
+
+    def no_run(*_args: object, **_kwargs: object) -> dict[str, object]:
+        raise AssertionError("--section ran the whole bench")
+
+    monkeypatch.setattr(bench, "run_bench", no_run)
+    figures = {"covariance_forecast_overhead": 3.5,
+               "covariance_forecast_overhead_detail": {"cases": {}}}
+    monkeypatch.setitem(bench.SECTION_NAMES, "uncertainty", lambda _config: dict(figures))
+    out = tmp_path / "b.json"
+    assert main(["bench", "--quick", "--section", "uncertainty", "--json", str(out)]) == 0
+    assert json.loads(out.read_text()) == figures
+    assert "covariance_forecast_overhead" in capsys.readouterr().out
+
+
 def _hostile(tmp_path: Path) -> dict[str, Path]:
     deep = tmp_path / "deep.yaml"
     deep.write_text("inertia: " + "[" * 20_000 + "]" * 20_000 + "\n")

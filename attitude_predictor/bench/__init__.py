@@ -110,10 +110,19 @@ def _uncertainty(config: BenchConfig) -> dict[str, Any]:
 SECTIONS.append(_uncertainty)
 
 
+# ``--section``: one section alone, by name
+SECTION_NAMES = {"speed": _speed, "uncertainty": _uncertainty}
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true",
                         help="smaller sizes and fewer repeats (under a minute)")
     parser.add_argument("--json", metavar="OUT", help="write the figures as JSON to OUT")
+    parser.add_argument("--section", choices=sorted(SECTION_NAMES), default=None,
+                        help="run one section only: speed (new bodies, the single forecast "
+                        "against DOP853 and a compiled RK4, long horizons, the error "
+                        "estimate's cost, the batch API, the fallback) or uncertainty "
+                        "(covariance_forecast_overhead)")
 
 
 def _check_output(path: str) -> None:
@@ -133,20 +142,49 @@ def run(args: argparse.Namespace) -> int:
         _check_output(args.json)
     config = QUICK if args.quick else FULL
     started = time.perf_counter()
+    command = "attitude-predictor bench" + (" --quick" if args.quick else "")
+    if getattr(args, "section", None):
+        results = _public_batch_key(SECTION_NAMES[args.section](config))
+        results = {key: _floats(value) for key, value in results.items()}
+        print(f"{command} --section {args.section}: load {_load()}")
+        for key, value in results.items():
+            if not key.endswith("_detail"):
+                print(f"{key:48s} {value:.4g}" if isinstance(value, (int, float)) else
+                      f"{key:48s} {value}")
+        print(f"(bench took {time.perf_counter() - started:.1f} s)")
+        _write_json(args.json, results)
+        return 0
     results = run_bench(config, log=lambda text: print(text, file=sys.stderr, flush=True))
     from attitude_predictor.bench import dispersion  # (e) Monte Carlo dispersion
 
     results.update(_floats(dispersion.dispersion_bench(
         **dispersion.sizes(quick=args.quick),
         log=lambda text: print(text, file=sys.stderr, flush=True))))
-    _print_table(results, command="attitude-predictor bench" + (" --quick" if args.quick
-                                                                 else ""))
+    _print_table(results, command=command)
     print(f"(bench took {time.perf_counter() - started:.1f} s)")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as out:
+    _write_json(args.json, results)
+    return 0
+
+
+def _write_json(path: str | None, results: dict[str, Any]) -> None:
+    if path:
+        with open(path, "w", encoding="utf-8") as out:
             json.dump(results, out, indent=2, allow_nan=True)
             out.write("\n")
-    return 0
+
+
+def _public_batch_key(results: dict[str, Any]) -> dict[str, Any]:
+    """``batch_points_per_s`` is the public batch API's figure (the speed section's);
+    the forecast batch's own figure goes into its detail when both are there."""
+    if "batch_points_per_s_propagate_batch" in results:
+        detail = results.pop("batch_points_per_s_propagate_batch_detail")
+        if "batch_points_per_s" in results:
+            results["batch_points_per_s_detail"]["forecast_batch_points_per_s"] = results[
+                "batch_points_per_s"]
+        else:
+            results["batch_points_per_s_detail"] = detail
+        results["batch_points_per_s"] = results.pop("batch_points_per_s_propagate_batch")
+    return results
 
 
 def run_bench(config: BenchConfig, *, log: Callable[[str], None] | None = None
@@ -254,11 +292,7 @@ def run_bench(config: BenchConfig, *, log: Callable[[str], None] | None = None
     for section in SECTIONS:
         say(f"bench: {getattr(section, '__name__', 'section').strip('_')}")
         results.update(section(config))
-    if "batch_points_per_s_propagate_batch" in results:  # the public batch API, one core
-        results["batch_points_per_s_detail"]["forecast_batch_points_per_s"] = results[
-            "batch_points_per_s"]
-        results["batch_points_per_s"] = results.pop("batch_points_per_s_propagate_batch")
-        results.pop("batch_points_per_s_propagate_batch_detail")
+    results = _public_batch_key(results)  # the public batch API, one core
     return {key: _floats(value) for key, value in results.items()}
 
 
