@@ -22,8 +22,9 @@ Two caches:
   again per process (about a second), no failure.
 
 What it runs: the predictor of ``config/predictor.yaml``'s defaults (error estimate
-on, 101-point forecasts) through its warm-up, a few measurements, a forecast and a
-state, the path of a node's first forecast.
+on, 101-point forecasts) and the same with ``rectification: filter``, each through its
+warm-up, a few measurements, a forecast (the node's forecast thread's way and the
+predictor's own) and a state, the path of a node's first forecast.
 """
 
 from __future__ import annotations
@@ -58,15 +59,18 @@ def build() -> float:
     started = time.perf_counter()
     from attitude_predictor.core.online import ImuMeasurement, OnlinePredictor, PredictorConfig
 
-    predictor = OnlinePredictor(PredictorConfig.from_mapping({}))
-    predictor.warm_up()
     stamp = 1_765_000_000_000_000_000
-    for k in range(3):
-        t = stamp + k * 1_000_000
-        predictor.add_imu(ImuMeasurement(stamp_ns=t, rates=(0.01, 0.02, 1.15),
-                                         orientation_known=False), now_ns=t)
-    predictor.forecast()
-    predictor.state_at_ns(stamp + 3_000_000)
+    for rectification in ("reset", "filter"):  # the default, and the filter's kernels
+        predictor = OnlinePredictor(PredictorConfig.from_mapping(
+            {"rectification": rectification}))
+        predictor.warm_up()
+        for k in range(3):
+            t = stamp + k * 1_000_000
+            predictor.add_imu(ImuMeasurement(stamp_ns=t, rates=(0.01, 0.02, 1.15),
+                                             orientation_known=False), now_ns=t)
+        predictor.forecaster().compute(predictor.forecast_request())  # type: ignore[arg-type]
+        predictor.forecast()
+        predictor.state_at_ns(stamp + 3_000_000)
     # a tumble (eps > eps_max): the compiled DOP853 of the fallback; and the batch path
     import attitude_predictor as ap
 

@@ -84,7 +84,12 @@ Hot path: ``imu`` and ``torque_cmd`` are raw subscriptions whose CDR bytes
 :mod:`attitude_predictor.ros.codec` reads straight into the predictor's records; the
 trajectories are written into serialised templates and published as bytes; a callback
 also takes what else is queued on its input (up to ``qos_depth``), so a backlog costs one
-executor round. ``latency_probe`` (:data:`LatencyProbe`) is the public timing hook.
+executor round. Forecasts are computed and published by a thread of the node's own
+(``<node name> forecasts``), in order, from the state fixed at the measurement that made
+them due: the executor thread goes straight on to the next measurement (at most
+``qos_depth`` forecasts wait; when more come, the oldest is dropped,
+:attr:`PredictorNode.forecasts_dropped`). ``latency_probe`` (:data:`LatencyProbe`) is the
+public timing hook.
 
 No TF is broadcast (there is no tf2 on PyPI); the odometry carries the attitude.
 
@@ -98,8 +103,10 @@ rule, exit code 2.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import sys
+import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -124,6 +131,8 @@ from attitude_predictor.core.online import (
     IMU,
     TORQUE,
     Forecast,
+    Forecaster,
+    ForecastRequest,
     OnlinePredictor,
     Outcome,
     PredictorConfig,
@@ -132,9 +141,9 @@ from attitude_predictor.ros import codec, params, tables
 from attitude_predictor.ros import conversions as conv
 from attitude_predictor.ros.runner import run
 
-__all__ = ["LATE_JOINER_QOS", "NODE_NAME", "TABLE", "ConfigurationError", "LatencyProbe",
-           "NodeSettings", "PredictorNode", "main", "make_executor", "preview_topic",
-           "status_prefix"]
+__all__ = ["LATE_JOINER_QOS", "NODE_NAME", "SWITCH_INTERVAL_S", "TABLE", "ConfigurationError",
+           "LatencyProbe", "NodeSettings", "PredictorNode", "configure_process", "main",
+           "make_executor", "preview_topic", "status_prefix"]
 
 NODE_NAME = "attitude_predictor"
 TABLE = tables.predictor_table()
@@ -146,6 +155,9 @@ LATE_JOINER_QOS = QoSProfile(  # type: ignore[no-untyped-call, unused-ignore]
 _CONFIG_NAMES = frozenset(f.name for f in dataclasses.fields(PredictorConfig))
 _COMPILE_REPORTED: list[bool] = []  # the compile-at-start line is logged once
 _LOG_EVERY_S = 10.0  # one log line per reason per this many (wall) seconds
+#: The thread switch interval :func:`main` sets, s (CPython's default is 5 ms): how long
+#: the executor thread may wait for the GIL while the forecast thread holds it.
+SWITCH_INTERVAL_S = 0.0002
 
 #: The error class of every parameter refusal (one class for all nodes).
 ConfigurationError = params.ParameterError
@@ -153,9 +165,9 @@ ConfigurationError = params.ParameterError
 
 LatencyProbe = Callable[[str, int | None], None]
 """``probe(event, stamp_ns)``: called on the executor thread right after an IMU message of
-header stamp ``stamp_ns`` is rectified (``event`` ``"rectified"``, also for a rejected one)
-and right after its forecast was handed to the middleware (``"forecast"``). It reads its
-own clock; keep it short (it runs on the hot path)."""
+header stamp ``stamp_ns`` is rectified (``event`` ``"rectified"``, also for a rejected one),
+and on the node's forecast thread right after its forecast was handed to the middleware
+(``"forecast"``). It reads its own clock; keep it short (it runs on the hot path)."""
 
 
 @dataclass(frozen=True)
@@ -259,10 +271,13 @@ class PredictorNode(Node):
             1.0 / config.publish_rate, lambda: self._guarded(self._on_publish))
         self._diagnostics_timer = self.create_timer(
             settings.diagnostics_period, lambda: self._guarded(self._on_diagnostics))
+        self._forecasts = _ForecastThread(self, self._predictor.forecaster(), depth)
         # last: the endpoints above are being discovered (in the middleware's threads)
         # while the compiled kernels load (about a second at start-up)
         started = time.perf_counter()
         self._predictor.warm_up()
+        self._forecasts.warm_up(config)
+        self._forecasts.start()
         compiled, folder = compile_cache.compiled_kernels()
         if compiled and not _COMPILE_REPORTED:
             _COMPILE_REPORTED.append(True)  # once per process
@@ -270,6 +285,25 @@ class PredictorNode(Node):
                 f"compile cache stale or unwritable ({folder}): {compiled} kernels "
                 f"compiled at start ({time.perf_counter() - started:.1f} s); "
                 "python -m attitude_predictor.compile_cache rebuilds it")
+
+    def destroy_node(self) -> None:
+        """Stop the forecast thread (a forecast being computed is finished and published),
+        then destroy the node."""
+        forecasts = getattr(self, "_forecasts", None)
+        if forecasts is not None:
+            forecasts.stop()
+        super().destroy_node()
+
+    def wait_for_forecasts(self, timeout: float | None = None) -> bool:
+        """Block until every forecast handed to the forecast thread has been published
+        (or dropped); False if ``timeout`` s passed first."""
+        return self._forecasts.wait_idle(timeout)
+
+    @property
+    def forecasts_dropped(self) -> int:
+        """Forecasts the forecast thread dropped unpublished: it was ``qos_depth`` behind
+        (the oldest waiting one goes)."""
+        return self._forecasts.dropped
 
     # --- access for tests and tools --------------------------------------------------------
 
@@ -390,16 +424,22 @@ class PredictorNode(Node):
         if outcome.reason is not None or outcome.renormalized or outcome.reset:
             self._report("imu", outcome)
         if outcome.accepted and outcome.forecast_due:
-            forecast = self._predictor.forecast()
-            if forecast is not None:
-                self._last_forecast = forecast
-                multi, spin = self._encoder.encode(forecast)  # bytes: no message objects
-                if forecast.attitude_known:  # its rotations would be placeholders
-                    self._forecast_pub.publish(multi)
-                self._spin_pub.publish(spin)
-                if probe is not None:
-                    probe("forecast", measurement.stamp_ns)
+            request = self._predictor.forecast_request()
+            if request is not None:  # computed and published by the forecast thread
+                self._forecasts.submit(request, measurement.stamp_ns)
         self._report_failures()
+
+    def _publish_forecast(self, forecast: Forecast, stamp_ns: int | None) -> None:
+        """Publish one forecast (the forecast thread): the one of the IMU message of
+        header stamp ``stamp_ns``."""
+        self._last_forecast = forecast
+        multi, spin = self._encoder.encode(forecast)  # bytes: no message objects
+        if forecast.attitude_known:  # its rotations would be placeholders
+            self._forecast_pub.publish(multi)
+        self._spin_pub.publish(spin)
+        probe = self.latency_probe
+        if probe is not None:
+            probe("forecast", stamp_ns)
 
     def _on_torque(self, msg: WrenchStamped | bytes, *, late_joiner: bool = False) -> None:
         """A torque command; ``late_joiner``: delivered by transient-local durability
@@ -511,6 +551,7 @@ class PredictorNode(Node):
         self._settings = settings
         self._config = config
         if self._predictor.reconfigure(config):
+            self._forecasts.clear()  # forecasts of the forgotten state are not published
             self._last_forecast = None
             self._predictor.warm_up()
             self._log().info(
@@ -531,6 +572,82 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
+class _ForecastThread:
+    """Computes and publishes the node's forecasts off the executor thread, in order.
+
+    The executor thread hands over a :class:`~attitude_predictor.core.online.ForecastRequest`
+    (the state fixed at the measurement that made the forecast due) and goes on to the
+    next measurement; this thread computes the forecast with propagators of its own
+    (:class:`~attitude_predictor.core.online.Forecaster`: the same forecast
+    :meth:`OnlinePredictor.forecast` gives) and publishes it. At most ``depth`` requests
+    wait; when more come, the oldest is dropped (counted). Its numba kernels release the
+    GIL; :data:`SWITCH_INTERVAL_S` bounds how long the executor thread waits for it."""
+
+    def __init__(self, node: PredictorNode, forecaster: Forecaster, depth: int) -> None:
+        self._node = node
+        self._forecaster = forecaster
+        self._pending: collections.deque[tuple[ForecastRequest, int | None]] = (
+            collections.deque())
+        self._depth = max(1, depth)
+        self._condition = threading.Condition()
+        self._busy = False
+        self._stopping = False
+        self.dropped = 0
+        self._thread = threading.Thread(target=self._run, daemon=True,
+                                        name=f"{node.get_name()} forecasts")
+
+    def warm_up(self, config: PredictorConfig) -> None:
+        self._forecaster.warm_up(config)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def submit(self, request: ForecastRequest, stamp_ns: int | None) -> None:
+        with self._condition:
+            if len(self._pending) >= self._depth:
+                self._pending.popleft()
+                self.dropped += 1
+            self._pending.append((request, stamp_ns))
+            self._condition.notify_all()
+
+    def clear(self) -> None:
+        with self._condition:
+            self._pending.clear()
+
+    def stop(self) -> None:
+        with self._condition:
+            self._stopping = True
+            self._pending.clear()
+            self._condition.notify_all()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join(timeout=10.0)
+
+    def wait_idle(self, timeout: float | None) -> bool:
+        with self._condition:
+            return self._condition.wait_for(
+                lambda: not self._pending and not self._busy, timeout)
+
+    def _run(self) -> None:
+        while True:
+            with self._condition:
+                self._condition.wait_for(lambda: self._pending or self._stopping)
+                if self._stopping:
+                    return
+                request, stamp_ns = self._pending.popleft()
+                self._busy = True
+            try:
+                self._node._guarded(self._forecast, request, stamp_ns)
+            finally:
+                with self._condition:
+                    self._busy = False
+                    self._condition.notify_all()
+
+    def _forecast(self, request: ForecastRequest, stamp_ns: int | None) -> None:
+        forecast = self._forecaster.compute(request)
+        if forecast is not None:
+            self._node._publish_forecast(forecast, stamp_ns)
+
+
 def make_executor(context: Any = None) -> Any:
     """An executor like the one :func:`main` spins the node in (``SingleThreadedExecutor``).
 
@@ -544,8 +661,16 @@ def make_executor(context: Any = None) -> Any:
     return SingleThreadedExecutor(context=context)
 
 
+def configure_process() -> None:
+    """What :func:`main` sets for the whole process: the interpreter's thread switch
+    interval, :data:`SWITCH_INTERVAL_S` (the executor thread takes the GIL back from the
+    forecast thread within it)."""
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the node: ``ros2 run attitude_predictor predictor_node [--ros-args ...]``."""
+    configure_process()
     return run(PredictorNode, NODE_NAME, args)
 
 

@@ -42,14 +42,21 @@ from attitude_predictor.core.online.monitor import (
     Counters,
     InputCounters,
 )
-from attitude_predictor.core.online.predictor import MeasurementStatus, OnlinePredictor, Outcome
+from attitude_predictor.core.online.predictor import (
+    Forecaster,
+    ForecastRequest,
+    MeasurementStatus,
+    OnlinePredictor,
+    Outcome,
+)
 
 __all__ = [
     "ABSURD_MAGNITUDE", "DUPLICATE_STAMP", "FUTURE_STAMP", "IMU", "INPUTS",
     "MAX_FORECAST_POINTS", "NON_FINITE", "OUT_OF_ORDER", "PARAMETERS", "PROPAGATION_FAILED",
     "QUEUE_FULL", "REASONS", "RESET_GAP", "RESET_REASONS", "RESET_TIME_JUMP",
     "STALE_COMMAND", "TORQUE", "UNCONFIRMED_JUMP", "WRONG_FRAME", "ZERO_QUATERNION",
-    "ZERO_QUATERNION_NORM", "ConfigError", "Counters", "Forecast", "ImuMeasurement",
+    "ZERO_QUATERNION_NORM", "ConfigError", "Counters", "Forecast", "ForecastRequest",
+    "Forecaster", "ImuMeasurement",
     "InputCounters", "MeasurementStatus", "OnlinePredictor", "Outcome", "ParameterSpec",
     "PredictorConfig", "State", "TorqueCommand", "forecast_times", "seconds_to_ns", "stamp_ns",
 ]

@@ -46,6 +46,10 @@ class Engine:
         self.config = config
         self.monitor = monitor
         self.propagator = config.make_propagator()
+        # the same solution without the truncation-error estimate (half the work): for
+        # the per-message prediction of an update that does not use the estimate (reset)
+        self.plain = Propagator(config.inertia, settings=config.propagation_settings(),
+                                error_estimate=False)
         # Spin about the intermediate axis (picked by "auto") is outside the theory:
         # such propagations use the numerical reference, flagged not valid.
         self._fallback = (config.make_propagator("numerical")
@@ -130,9 +134,10 @@ class Engine:
         An axis that cannot be propagated (intermediate, degenerate) is skipped.
         """
         body = self.propagator.body
-        for i in range(3):
-            try:
-                self.propagator.propagate(body.axes[:, i], quat.IDENTITY, np.zeros(3),
-                                          np.array([0.0, 0.01]))
-            except PROPAGATION_ERRORS:  # intermediate axis or degenerate body
-                continue
+        for propagator in (self.propagator, self.plain):
+            for i in range(3):
+                try:
+                    propagator.propagate(body.axes[:, i], quat.IDENTITY, np.zeros(3),
+                                         np.array([0.0, 0.01]))
+                except PROPAGATION_ERRORS:  # intermediate axis or degenerate body
+                    continue

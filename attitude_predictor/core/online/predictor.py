@@ -62,7 +62,7 @@ from attitude_predictor.core.online.intake import (
     TorqueCommand,
 )
 from attitude_predictor.core.online.monitor import RESET_GAP, RESET_TIME_JUMP, Counters, Monitor
-from attitude_predictor.core.online.order import Choice, OrderChooser
+from attitude_predictor.core.online.order import OrderChooser
 from attitude_predictor.core.online.schedule import History, TorqueSchedule
 from attitude_predictor.core.online.update import (
     MeasurementRefused,
@@ -71,7 +71,8 @@ from attitude_predictor.core.online.update import (
 )
 from attitude_predictor.core.propagation import PropagationResult, Propagator
 
-__all__ = ["MeasurementStatus", "OnlinePredictor", "Outcome"]
+__all__ = ["ForecastRequest", "Forecaster", "MeasurementStatus", "OnlinePredictor",
+           "Outcome", "build_forecast"]
 
 FloatArray = NDArray[np.float64]
 MeasurementStatus = Literal["none", "ok", "stale", "lost"]
@@ -133,6 +134,8 @@ class OnlinePredictor:
         self._engine = Engine(config, self._monitor)
         self._orders = OrderChooser(self._engine)
         self._update = make_update(config, self._predict)
+        self._step_propagator = (self._engine.plain if config.rectification == "reset"
+                                 else self._engine.propagator)
         self._times = forecast_times(config)
         self._min_moment = float(np.min(self._engine.propagator.body.moments))
         self._invalidate()
@@ -298,19 +301,27 @@ class OnlinePredictor:
 
     def forecast(self) -> Forecast | None:
         """The forecast from the last rectification; None before any, or if it failed."""
+        if self._forecast_cache is None:
+            request = self.forecast_request()
+            if request is None:
+                return None
+            self._forecast_cache = build_forecast(request, self._engine, self._orders)
+        return self._forecast_cache
+
+    def forecaster(self) -> Forecaster:
+        """A :class:`Forecaster` for this predictor's requests (its counters shared)."""
+        return Forecaster(self._monitor)
+
+    def forecast_request(self) -> ForecastRequest | None:
+        """What the forecast from the last rectification needs, fixed now (None before
+        any measurement): :class:`Forecaster` computes the same forecast as
+        :meth:`forecast` from it, in another thread if need be, while this predictor
+        takes further measurements."""
         last = self._history.last
         if last is None:
             return None
-        if self._forecast_cache is None:
-            choice = self._orders.choose(last.stamp_ns, last.omega, last.q,
-                                         self._relative(last.stamp_ns), self._times)
-            if choice is None:
-                return None
-            self._monitor.forecasts += 1
-            forecast = assemble(choice, self._config, epoch_ns=last.stamp_ns,
-                                attitude_known=last.attitude_known)
-            self._forecast_cache = self._covariance(forecast, choice, last)
-        return self._forecast_cache
+        return ForecastRequest(last=last, schedule=self._relative(last.stamp_ns),
+                               times=self._times, config=self._config)
 
     @property
     def automatic_orders(self) -> bool:
@@ -423,51 +434,12 @@ class OnlinePredictor:
                           propagator: Propagator, last: Rectification,
                           schedule: list[tuple[float, FloatArray]]) -> State:
         """``state`` (the last point of ``result``) with its covariances."""
-        rate, attitude, _ = self._covariances(result, propagator, last, schedule)
+        rate, attitude, _ = _covariances(result, propagator, last, schedule, self._config,
+                                         self._monitor)
         if rate is None or attitude is None:
             return state
         return dataclasses.replace(state, rate_covariance=rate[-1],
                                    attitude_covariance=attitude[-1])
-
-    def _covariances(self, result: PropagationResult, propagator: Propagator,
-                     last: Rectification, schedule: list[tuple[float, FloatArray]]
-                     ) -> tuple[FloatArray | None, FloatArray | None,
-                                NDArray[np.bool_] | None]:
-        """The covariances of a propagation from ``last`` (rates, attitude, valid), from
-        the state's and the configured inertia and torque uncertainty; None (the failure
-        noted in ``last_failure``) if they cannot be computed."""
-        from attitude_predictor.core import covariance
-
-        if last.rate_covariance is None or last.attitude_covariance is None:
-            return None, None, None
-        p = propagator
-        settings = {"method": p.method, "rate_order": p.rate_order,
-                    "attitude_order": p.attitude_order, "rectify_interval": p.rectify_interval,
-                    "spin_axis": p.spin_axis, "eps_max": p.eps_max}
-        try:
-            out = covariance.with_covariance(
-                result, inertia=self._config.inertia, omega0=last.omega, q0=last.q,
-                torque=schedule, settings=settings, omega0_covariance=last.rate_covariance,
-                q0_covariance=last.attitude_covariance, **self._config.uncertainty())
-        except (ValueError, ArithmeticError) as exc:
-            self._monitor.last_failure = f"forecast covariance: {exc}"
-            return None, None, None
-        rate, attitude = out.rate_covariance, out.attitude_covariance
-        if (rate is None or attitude is None or not np.all(np.isfinite(rate))
-                or not np.all(np.isfinite(attitude))):
-            self._monitor.last_failure = "forecast covariance: not finite"
-            return None, None, None
-        return rate, attitude, out.covariance_valid
-
-    def _covariance(self, forecast: Forecast, choice: Choice,
-                    last: Rectification) -> Forecast:
-        """``forecast`` with its covariances (:meth:`_covariances`), or as it is."""
-        rate, attitude, valid = self._covariances(choice.result, choice.propagator, last,
-                                                  self._relative(last.stamp_ns))
-        if rate is None:
-            return forecast
-        return dataclasses.replace(forecast, rate_covariance=rate,
-                                   attitude_covariance=attitude, covariance_valid=valid)
 
     def _reject(self, name: str, rejection: Rejection) -> Outcome:
         self._monitor.reject(name, rejection.reason)
@@ -496,9 +468,10 @@ class OnlinePredictor:
 
     def _predict(self, previous: Rectification, stamp_ns: int) -> PropagationResult | None:
         dt = (stamp_ns - previous.stamp_ns) / 1e9
+        # reset uses only the predicted attitude: no truncation-error estimate (half the work)
         return self._engine.propagate(previous.omega, previous.q,
                                       self._schedule.relative(previous.stamp_ns, dt),
-                                      np.array([dt]))
+                                      np.array([dt]), propagator=self._step_propagator)
 
     def _redo(self, entry: Rectification, previous: Rectification) -> Rectification | None:
         try:
@@ -511,6 +484,100 @@ class OnlinePredictor:
         return None if redone is None else _with_covariances(
             redone, previous, entry.measured_rate_covariance,
             entry.measured_attitude_covariance, self._config)
+
+
+@dataclasses.dataclass(frozen=True)
+class ForecastRequest:
+    """The inputs of one forecast (:meth:`OnlinePredictor.forecast_request`): the
+    rectification it starts from, the torque schedule relative to its stamp, the
+    forecast times and the configuration. Nothing in it changes afterwards."""
+
+    last: Rectification
+    schedule: list[tuple[float, FloatArray]]
+    times: FloatArray
+    config: PredictorConfig
+
+
+class Forecaster:
+    """Computes forecasts from :class:`ForecastRequest` s with propagators of its own
+    (nothing shared with the predictor but the counters, ``monitor``): one forecaster
+    per thread. The result is the predictor's :meth:`OnlinePredictor.forecast` for the
+    same state."""
+
+    def __init__(self, monitor: Monitor) -> None:
+        self._monitor = monitor
+        self._config: PredictorConfig | None = None
+        self._engine: Engine | None = None
+        self._orders: OrderChooser | None = None
+
+    def warm_up(self, config: PredictorConfig) -> None:
+        """Build (and compile) the propagators of ``config`` now."""
+        self._engine_for(config).warm_up()
+
+    def _engine_for(self, config: PredictorConfig) -> Engine:
+        if self._engine is None or config is not self._config:
+            self._config = config
+            self._engine = Engine(config, self._monitor)
+            self._orders = OrderChooser(self._engine)
+        return self._engine
+
+    def compute(self, request: ForecastRequest) -> Forecast | None:
+        """The forecast of ``request``; None if its propagation failed (counted)."""
+        engine = self._engine_for(request.config)
+        assert self._orders is not None
+        self._orders.invalidate()
+        return build_forecast(request, engine, self._orders)
+
+
+def build_forecast(request: ForecastRequest, engine: Engine,
+                   orders: OrderChooser) -> Forecast | None:
+    """The forecast of ``request`` with ``engine``'s propagators (orders chosen by
+    ``orders``) and its covariances; None if the propagation failed."""
+    last, config = request.last, request.config
+    choice = orders.choose(last.stamp_ns, last.omega, last.q, request.schedule,
+                           request.times)
+    if choice is None:
+        return None
+    engine.monitor.forecasts += 1
+    forecast = assemble(choice, config, epoch_ns=last.stamp_ns,
+                        attitude_known=last.attitude_known)
+    rate, attitude, valid = _covariances(choice.result, choice.propagator, last,
+                                         request.schedule, config, engine.monitor)
+    if rate is None:
+        return forecast
+    return dataclasses.replace(forecast, rate_covariance=rate, attitude_covariance=attitude,
+                               covariance_valid=valid)
+
+
+def _covariances(result: PropagationResult, propagator: Propagator, last: Rectification,
+                 schedule: list[tuple[float, FloatArray]], config: PredictorConfig,
+                 monitor: Monitor) -> tuple[FloatArray | None, FloatArray | None,
+                                            NDArray[np.bool_] | None]:
+    """The covariances of a propagation from ``last`` (rates, attitude, valid), from
+    the state's and the configured inertia and torque uncertainty; None (the failure
+    noted in ``last_failure``) if they cannot be computed."""
+    from attitude_predictor.core import covariance
+
+    if last.rate_covariance is None or last.attitude_covariance is None:
+        return None, None, None
+    p = propagator
+    settings = {"method": p.method, "rate_order": p.rate_order,
+                "attitude_order": p.attitude_order, "rectify_interval": p.rectify_interval,
+                "spin_axis": p.spin_axis, "eps_max": p.eps_max}
+    try:
+        out = covariance.with_covariance(
+            result, inertia=config.inertia, omega0=last.omega, q0=last.q,
+            torque=schedule, settings=settings, omega0_covariance=last.rate_covariance,
+            q0_covariance=last.attitude_covariance, **config.uncertainty())
+    except (ValueError, ArithmeticError) as exc:
+        monitor.last_failure = f"forecast covariance: {exc}"
+        return None, None, None
+    rate, attitude = out.rate_covariance, out.attitude_covariance
+    if (rate is None or attitude is None or not np.all(np.isfinite(rate))
+            or not np.all(np.isfinite(attitude))):
+        monitor.last_failure = "forecast covariance: not finite"
+        return None, None, None
+    return rate, attitude, out.covariance_valid
 
 
 def _with_covariances(entry: Rectification, previous: Rectification | None,
