@@ -136,6 +136,7 @@ from attitude_predictor.core.online import (
     OnlinePredictor,
     Outcome,
     PredictorConfig,
+    State,
 )
 from attitude_predictor.ros import codec, params, tables
 from attitude_predictor.ros import conversions as conv
@@ -292,12 +293,17 @@ class PredictorNode(Node):
         forecasts = getattr(self, "_forecasts", None)
         if forecasts is not None:
             forecasts.stop()
-        super().destroy_node()
+        super().destroy_node()  # type: ignore[no-untyped-call, unused-ignore]
 
     def wait_for_forecasts(self, timeout: float | None = None) -> bool:
         """Block until every forecast handed to the forecast thread has been published
         (or dropped); False if ``timeout`` s passed first."""
         return self._forecasts.wait_idle(timeout)
+
+    @property
+    def forecast_thread_id(self) -> int | None:
+        """``threading.get_ident`` of the forecast thread (None before it started)."""
+        return self._forecasts.ident
 
     @property
     def forecasts_dropped(self) -> int:
@@ -489,8 +495,15 @@ class PredictorNode(Node):
     # --- timers ----------------------------------------------------------------------------
 
     def _on_publish(self) -> None:
-        now_ns = self.now_ns()
-        state = self._predictor.state_at_ns(now_ns)
+        """The publish timer: the states at now and now + H are computed and published by
+        the forecast thread (in order with the forecasts), from the state fixed now."""
+        request = self._predictor.forecast_request()
+        if request is not None:
+            self._forecasts.submit_states(request, self.now_ns())
+
+    def _on_publish_states(self, request: ForecastRequest, now_ns: int) -> None:
+        """~/attitude, ~/odometry and the previews at ``now_ns`` (the forecast thread)."""
+        state = self._forecasts.state_at_ns(request, now_ns)
         if state is None:
             return
         if not state.attitude_known:  # /diagnostics says why (attitude_known false)
@@ -503,15 +516,15 @@ class PredictorNode(Node):
             conv.attitude_msg(state, inertial_frame_id=cfg.inertial_frame_id))
         self._odometry_pub.publish(conv.odometry_msg(
             state, inertial_frame_id=cfg.inertial_frame_id, body_frame_id=cfg.body_frame_id))
-        self._publish_previews(now_ns)
+        self._publish_previews(request, now_ns)
 
-    def _publish_previews(self, now_ns: int) -> None:
+    def _publish_previews(self, request: ForecastRequest, now_ns: int) -> None:
         """The prediction for now + H on each preview topic, while now + H lies within the
         forecast horizon of the last rectification."""
         cfg = self._config
         for horizon, publisher in self._preview_pubs.items():
             # None beyond the horizon
-            state = self._predictor.state_at_ns(now_ns + round(horizon * 1e9))
+            state = self._forecasts.state_at_ns(request, now_ns + round(horizon * 1e9))
             if state is not None:
                 publisher.publish(conv.odometry_msg(
                     state, inertial_frame_id=cfg.inertial_frame_id,
@@ -586,7 +599,8 @@ class _ForecastThread:
     def __init__(self, node: PredictorNode, forecaster: Forecaster, depth: int) -> None:
         self._node = node
         self._forecaster = forecaster
-        self._pending: collections.deque[tuple[ForecastRequest, int | None]] = (
+        # (request, stamp of the measurement, or None: the states at now_ns)
+        self._pending: collections.deque[tuple[ForecastRequest, int | None, int | None]] = (
             collections.deque())
         self._depth = max(1, depth)
         self._condition = threading.Condition()
@@ -599,16 +613,42 @@ class _ForecastThread:
     def warm_up(self, config: PredictorConfig) -> None:
         self._forecaster.warm_up(config)
 
+    @property
+    def ident(self) -> int | None:
+        return self._thread.ident
+
     def start(self) -> None:
         self._thread.start()
 
     def submit(self, request: ForecastRequest, stamp_ns: int | None) -> None:
+        """The forecast of ``request``, due at the measurement of stamp ``stamp_ns``."""
+        self._put((request, stamp_ns, None), forecast=True)
+
+    def submit_states(self, request: ForecastRequest, now_ns: int) -> None:
+        """The published states at ``now_ns`` from ``request`` (one waiting at most: a
+        newer one replaces it)."""
+        self._put((request, None, now_ns), forecast=False)
+
+    def _put(self, job: tuple[ForecastRequest, int | None, int | None], *,
+             forecast: bool) -> None:
         with self._condition:
-            if len(self._pending) >= self._depth:
-                self._pending.popleft()
-                self.dropped += 1
-            self._pending.append((request, stamp_ns))
+            pending = self._pending
+            if not forecast:  # the published states of an older now are not worth it
+                for k, (_, _, waiting) in enumerate(pending):
+                    if waiting is not None:
+                        del pending[k]
+                        break
+            elif sum(1 for _, _, waiting in pending if waiting is None) >= self._depth:
+                for k, (_, _, waiting) in enumerate(pending):
+                    if waiting is None:  # the oldest forecast
+                        del pending[k]
+                        self.dropped += 1
+                        break
+            pending.append(job)
             self._condition.notify_all()
+
+    def state_at_ns(self, request: ForecastRequest, t_ns: int) -> State | None:
+        return self._forecaster.state_at_ns(request, t_ns)
 
     def clear(self) -> None:
         with self._condition:
@@ -633,10 +673,13 @@ class _ForecastThread:
                 self._condition.wait_for(lambda: self._pending or self._stopping)
                 if self._stopping:
                     return
-                request, stamp_ns = self._pending.popleft()
+                request, stamp_ns, now_ns = self._pending.popleft()
                 self._busy = True
             try:
-                self._node._guarded(self._forecast, request, stamp_ns)
+                if now_ns is None:
+                    self._node._guarded(self._forecast, request, stamp_ns)
+                else:
+                    self._node._guarded(self._node._on_publish_states, request, now_ns)
             finally:
                 with self._condition:
                     self._busy = False

@@ -321,6 +321,9 @@ def check_command(c: TorqueCommand, config: PredictorConfig,
 def _floats(values: Sequence[float] | FloatArray | None, n: int) -> FloatArray | None:
     """``values`` as n finite floats, or None if it is not that (numbers only: no
     strings, booleans or objects, whatever numpy could make of them)."""
+    if (type(values) is tuple and len(values) == n  # the codec's: Python floats
+            and all(type(v) is float and v - v == 0.0 for v in values)):  # (inf, nan: not 0)
+        return np.array(values)
     if values is None or isinstance(values, (str, bytes)):
         return None
     try:

@@ -72,7 +72,7 @@ from attitude_predictor.core.online.update import (
 from attitude_predictor.core.propagation import PropagationResult, Propagator
 
 __all__ = ["ForecastRequest", "Forecaster", "MeasurementStatus", "OnlinePredictor",
-           "Outcome", "build_forecast"]
+           "Outcome", "build_forecast", "state_at"]
 
 FloatArray = NDArray[np.float64]
 MeasurementStatus = Literal["none", "ok", "stale", "lost"]
@@ -149,6 +149,7 @@ class OnlinePredictor:
         self._invalidate()
 
     def _invalidate(self) -> None:
+        self._request: ForecastRequest | None = None
         self._forecast_cache = None
         self._state_cache = None
         self._orders.invalidate()
@@ -320,8 +321,10 @@ class OnlinePredictor:
         last = self._history.last
         if last is None:
             return None
-        return ForecastRequest(last=last, schedule=self._relative(last.stamp_ns),
-                               times=self._times, config=self._config)
+        if self._request is None:  # the same object until the state changes
+            self._request = ForecastRequest(last=last, schedule=self._relative(last.stamp_ns),
+                                            times=self._times, config=self._config)
+        return self._request
 
     @property
     def automatic_orders(self) -> bool:
@@ -341,39 +344,15 @@ class OnlinePredictor:
         up to ``future_tolerance`` before it gives the rectified state); None outside,
         before any measurement, or if the propagation failed.
         """
-        last = self._history.last
-        if last is None:
-            return None
         cached = self._state_cache
         if cached is not None and cached.stamp_ns == t_ns:
             return cached
-        cfg = self._config
-        dt_ns = t_ns - last.stamp_ns
-        if (dt_ns < -intake.seconds_to_ns(cfg.future_tolerance)
-                or dt_ns > intake.seconds_to_ns(cfg.forecast_horizon)):
+        request = self.forecast_request()
+        if request is None:
             return None
-        if dt_ns <= 0:
-            torque = self._schedule.torque_at(last.stamp_ns)
-            acc = self._engine.propagator.body.angular_acceleration(last.omega, torque)
-            state = dataclasses.replace(
-                epoch_state(last, t_ns, np.asarray(acc, dtype=np.float64)),
-                rate_covariance=last.rate_covariance,
-                attitude_covariance=last.attitude_covariance)
-        else:
-            schedule = self._relative(last.stamp_ns)
-            propagator = self._orders.state_propagator(last.stamp_ns, last.omega, last.q,
-                                                       schedule, self._times)
-            result = None if propagator is None else self._engine.propagate(
-                last.omega, last.q, schedule, np.array([dt_ns / 1e9]), propagator=propagator)
-            if result is None:
-                return None
-            state = predicted_state(result, t_ns, attitude_known=last.attitude_known)
-            assert propagator is not None
-            state = self._state_covariance(state, result, propagator, last, schedule)
-        if not finite_state(state):
-            self._engine.fail("non-finite state")
-            return None
-        self._state_cache = state
+        state = state_at(request, t_ns, self._engine, self._orders)
+        if state is not None:
+            self._state_cache = state
         return state
 
     def last_measurement_age(self, now: float) -> float | None:
@@ -429,17 +408,6 @@ class OnlinePredictor:
         return self._schedule.torque_at(intake.seconds_to_ns(t)).copy()
 
     # --- internals -------------------------------------------------------------------------
-
-    def _state_covariance(self, state: State, result: PropagationResult,
-                          propagator: Propagator, last: Rectification,
-                          schedule: list[tuple[float, FloatArray]]) -> State:
-        """``state`` (the last point of ``result``) with its covariances."""
-        rate, attitude, _ = _covariances(result, propagator, last, schedule, self._config,
-                                         self._monitor)
-        if rate is None or attitude is None:
-            return state
-        return dataclasses.replace(state, rate_covariance=rate[-1],
-                                   attitude_covariance=attitude[-1])
 
     def _reject(self, name: str, rejection: Rejection) -> Outcome:
         self._monitor.reject(name, rejection.reason)
@@ -509,6 +477,7 @@ class Forecaster:
         self._config: PredictorConfig | None = None
         self._engine: Engine | None = None
         self._orders: OrderChooser | None = None
+        self._request: ForecastRequest | None = None
 
     def warm_up(self, config: PredictorConfig) -> None:
         """Build (and compile) the propagators of ``config`` now."""
@@ -521,12 +490,23 @@ class Forecaster:
             self._orders = OrderChooser(self._engine)
         return self._engine
 
-    def compute(self, request: ForecastRequest) -> Forecast | None:
-        """The forecast of ``request``; None if its propagation failed (counted)."""
+    def _for(self, request: ForecastRequest) -> tuple[Engine, OrderChooser]:
         engine = self._engine_for(request.config)
         assert self._orders is not None
-        self._orders.invalidate()
-        return build_forecast(request, engine, self._orders)
+        if request is not self._request:  # the chosen orders are per request
+            self._request = request
+            self._orders.invalidate()
+        return engine, self._orders
+
+    def compute(self, request: ForecastRequest) -> Forecast | None:
+        """The forecast of ``request``; None if its propagation failed (counted)."""
+        engine, orders = self._for(request)
+        return build_forecast(request, engine, orders)
+
+    def state_at_ns(self, request: ForecastRequest, t_ns: int) -> State | None:
+        """:meth:`OnlinePredictor.state_at_ns` of the state of ``request``."""
+        engine, orders = self._for(request)
+        return state_at(request, t_ns, engine, orders)
 
 
 def build_forecast(request: ForecastRequest, engine: Engine,
@@ -547,6 +527,43 @@ def build_forecast(request: ForecastRequest, engine: Engine,
         return forecast
     return dataclasses.replace(forecast, rate_covariance=rate, attitude_covariance=attitude,
                                covariance_valid=valid)
+
+
+def state_at(request: ForecastRequest, t_ns: int, engine: Engine,
+             orders: OrderChooser) -> State | None:
+    """The prediction at ``t_ns`` from the state of ``request``
+    (:meth:`OnlinePredictor.state_at_ns`); None outside its span or if it failed."""
+    last, cfg = request.last, request.config
+    dt_ns = t_ns - last.stamp_ns
+    if (dt_ns < -intake.seconds_to_ns(cfg.future_tolerance)
+            or dt_ns > intake.seconds_to_ns(cfg.forecast_horizon)):
+        return None
+    schedule = request.schedule
+    if dt_ns <= 0:
+        torque = schedule[0][1]  # in effect at the epoch
+        acc = engine.propagator.body.angular_acceleration(last.omega, torque)
+        state = dataclasses.replace(
+            epoch_state(last, t_ns, np.asarray(acc, dtype=np.float64)),
+            rate_covariance=last.rate_covariance,
+            attitude_covariance=last.attitude_covariance)
+    else:
+        propagator = orders.state_propagator(last.stamp_ns, last.omega, last.q, schedule,
+                                             request.times)
+        result = None if propagator is None else engine.propagate(
+            last.omega, last.q, schedule, np.array([dt_ns / 1e9]), propagator=propagator)
+        if result is None:
+            return None
+        assert propagator is not None
+        state = predicted_state(result, t_ns, attitude_known=last.attitude_known)
+        rate, attitude, _ = _covariances(result, propagator, last, schedule, cfg,
+                                         engine.monitor)
+        if rate is not None and attitude is not None:
+            state = dataclasses.replace(state, rate_covariance=rate[-1],
+                                        attitude_covariance=attitude[-1])
+    if not finite_state(state):
+        engine.fail("non-finite state")
+        return None
+    return state
 
 
 def _covariances(result: PropagationResult, propagator: Propagator, last: Rectification,
