@@ -125,7 +125,9 @@ def test_a_programming_error_in_a_propagation_is_not_counted_but_raised() -> Non
     def broken(*_args: Any, **_kwargs: Any) -> Any:
         raise TypeError("a bug, not bad input")
 
+    # (reset's per-message prediction runs the propagator without the error estimate)
     p._engine.propagator.propagate = broken  # type: ignore[method-assign]
+    p._engine.plain.propagate = broken  # type: ignore[method-assign]
     with pytest.raises(TypeError, match="a bug"):
         imu(p, T0 + NS // 10)
     assert p.counters().propagation_failures == 0

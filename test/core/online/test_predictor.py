@@ -376,6 +376,7 @@ def test_a_failing_propagation_keeps_the_last_good_state() -> None:
         raise FloatingPointError("boom")
 
     p._engine.propagator.propagate = broken  # type: ignore[method-assign]
+    p._engine.plain.propagate = broken  # type: ignore[method-assign]  # (reset's step)
     out = imu(p, 1.1)  # no orientation: needs a propagation
     assert out.reason == pr.PROPAGATION_FAILED
     assert p.counters().propagation_failures == 1 and "boom" in (p.last_failure or "")
