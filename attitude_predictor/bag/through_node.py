@@ -226,7 +226,6 @@ def replay_through_node(
             (imu_pub if topic == topics.imu else torque_pub).publish(data)
             spin_until(partial(_changed, counts, before),
                        f"take the {topic} message at {timestamp * 1e-9:.9f} s")
-            node.wait_for_forecasts(timeout)  # (its forecast thread: made and handed over)
             spin_until(forecasts_in, "publish its forecast")
             if topic == topics.imu and node.predictor.counters().inputs[IMU].accepted > len(
                     imu_times):

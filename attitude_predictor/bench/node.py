@@ -7,11 +7,9 @@ from the previous one), its header stamp the wall clock (``time.time_ns``) when 
 publishes. The node (``attitude_predictor``, the defaults of ``config/predictor.yaml``:
 error estimate on, 101-point forecasts at 10 Hz) spins in this process in the executor
 its own ``main`` uses (:func:`attitude_predictor.ros.predictor_node.make_executor`), in a
-thread, with the process setting its ``main`` makes
-(:func:`~attitude_predictor.ros.predictor_node.configure_process`). Its public
-``latency_probe`` records, per message, the wall clock when the predictor has the
-rectified state and when ``~/forecast`` has been handed to the middleware (by the node's
-forecast thread): latency = that minus the stamp, i.e. from the feeder's publish time (the
+thread. Its public ``latency_probe`` records, per message, the wall clock when the
+predictor has the rectified state and when ``~/forecast`` has been handed to the
+middleware: latency = that minus the stamp, i.e. from the feeder's publish time (the
 transport included). Lost = published (the feeder's count) - rectified; the node's own
 loss counters (sequence numbers, QoS events, stamp gaps) are reported too. The first
 ``warm_up_s`` are left out of the latency statistics (not of the losses).
@@ -69,11 +67,7 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
     from rclpy.utilities import try_shutdown
 
     from attitude_predictor.core.propagation import Propagator
-    from attitude_predictor.ros.predictor_node import (
-        PredictorNode,
-        configure_process,
-        make_executor,
-    )
+    from attitude_predictor.ros.predictor_node import PredictorNode, make_executor
 
     count = round(rate_hz * duration_s)
     period = 1.0 / rate_hz
@@ -87,8 +81,6 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
         if stamp is not None:
             (rectified if event == "rectified" else forecast)[stamp] = clock()
 
-    switch_interval = sys.getswitchinterval()
-    configure_process()  # as the node's main
     context = Context()
     rclpy.init(context=context)
     executor = make_executor(context)
@@ -135,7 +127,6 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
             wall = time.perf_counter() - wall_start
             cpu_total = time.process_time() - cpu_start
             counters = node.predictor.counters()
-            forecast_cpu = _thread_cpu(node.forecast_thread_id)
         finally:
             spinning.clear()  # (an EventsExecutor's shutdown or wake from another
             if spinner.is_alive():  # thread waits for its spin to end)
@@ -144,7 +135,6 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
             if node is not None:
                 node.destroy_node()
             try_shutdown(context=context)
-            sys.setswitchinterval(switch_interval)
     first = fed["first_stamp_ns"]
     kept = {s: t for s, t in rectified.items() if s - first >= warm_up_s * 1e9}
     rectify_ms = [(t - s) * 1e-6 for s, t in sorted(kept.items())]
@@ -170,12 +160,10 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
         "forecast_latency": _summary(forecast_ms),
         "feeder_late_p99_ms": float(fed["late_p99_ms"]),
         "process_cpu_us_per_message": cpu_total / max(published, 1) * 1e6,
-        # CPU time of the executor thread (its whole spin: rectifications, the executor's
-        # own work) per message, and of the node's forecast thread per forecast
+        # CPU time of the executor thread (its whole spin: rectifications, forecasts,
+        # states, the executor's own work) per published message
         "executor_thread_cpu_us_per_message": (spin_cpu[0] / max(published, 1) * 1e6
                                                if spin_cpu else float("nan")),
-        "forecast_thread_cpu_us_per_forecast": (forecast_cpu / max(len(forecast), 1) * 1e6
-                                                if forecast_cpu is not None else float("nan")),
         "forecasts_dropped": int(node.forecasts_dropped),
         "wall_s": wall,
         # last quarter's median latency minus the first quarter's: a backlog grows it
@@ -188,16 +176,6 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
                       "feeder in a separate process) to the rectified state / to ~/forecast "
                       "handed to the middleware; the node in its own main's executor",
     }
-
-
-def _thread_cpu(ident: int | None) -> float | None:
-    """CPU seconds a live thread of this process used so far (None if not known)."""
-    if ident is None:
-        return None
-    try:
-        return time.clock_gettime(time.pthread_getcpuclockid(ident))
-    except (OSError, AttributeError):  # gone, or no per-thread clocks here
-        return None
 
 
 def node_startup(*, timeout_s: float = 120.0) -> dict[str, Any]:

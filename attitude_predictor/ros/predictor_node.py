@@ -84,12 +84,12 @@ Hot path: ``imu`` and ``torque_cmd`` are raw subscriptions whose CDR bytes
 :mod:`attitude_predictor.ros.codec` reads straight into the predictor's records; the
 trajectories are written into serialised templates and published as bytes; a callback
 also takes what else is queued on its input (up to ``qos_depth``), so a backlog costs one
-executor round. Forecasts are computed and published by a thread of the node's own
-(``<node name> forecasts``), in order, from the state fixed at the measurement that made
-them due: the executor thread goes straight on to the next measurement (at most
-``qos_depth`` forecasts wait; when more come, the oldest is dropped,
-:attr:`PredictorNode.forecasts_dropped`). ``latency_probe`` (:data:`LatencyProbe`) is the
-public timing hook.
+executor round. Forecasts and the published states wait until nothing is queued on
+``imu``: a callback rectifies what is queued first, then computes and publishes them one
+at a time (each from the state fixed when it became due, the forecast of the measurement
+that made it due), taking the queue again before each (at most ``qos_depth`` forecasts
+wait; more: the oldest is dropped, :attr:`PredictorNode.forecasts_dropped`).
+``latency_probe`` (:data:`LatencyProbe`) is the public timing hook.
 
 No TF is broadcast (there is no tf2 on PyPI); the odometry carries the attitude.
 
@@ -106,7 +106,6 @@ from __future__ import annotations
 import collections
 import dataclasses
 import sys
-import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -142,9 +141,9 @@ from attitude_predictor.ros import codec, params, tables
 from attitude_predictor.ros import conversions as conv
 from attitude_predictor.ros.runner import run
 
-__all__ = ["LATE_JOINER_QOS", "NODE_NAME", "SWITCH_INTERVAL_S", "TABLE", "ConfigurationError",
-           "LatencyProbe", "NodeSettings", "PredictorNode", "configure_process", "main",
-           "make_executor", "preview_topic", "status_prefix"]
+__all__ = ["LATE_JOINER_QOS", "NODE_NAME", "TABLE", "ConfigurationError", "LatencyProbe",
+           "NodeSettings", "PredictorNode", "main", "make_executor", "preview_topic",
+           "status_prefix"]
 
 NODE_NAME = "attitude_predictor"
 TABLE = tables.predictor_table()
@@ -156,9 +155,6 @@ LATE_JOINER_QOS = QoSProfile(  # type: ignore[no-untyped-call, unused-ignore]
 _CONFIG_NAMES = frozenset(f.name for f in dataclasses.fields(PredictorConfig))
 _COMPILE_REPORTED: list[bool] = []  # the compile-at-start line is logged once
 _LOG_EVERY_S = 10.0  # one log line per reason per this many (wall) seconds
-#: The thread switch interval :func:`main` sets, s (CPython's default is 5 ms): how long
-#: the executor thread may wait for the GIL while the forecast thread holds it.
-SWITCH_INTERVAL_S = 0.0002
 
 #: The error class of every parameter refusal (one class for all nodes).
 ConfigurationError = params.ParameterError
@@ -166,9 +162,9 @@ ConfigurationError = params.ParameterError
 
 LatencyProbe = Callable[[str, int | None], None]
 """``probe(event, stamp_ns)``: called on the executor thread right after an IMU message of
-header stamp ``stamp_ns`` is rectified (``event`` ``"rectified"``, also for a rejected one),
-and on the node's forecast thread right after its forecast was handed to the middleware
-(``"forecast"``). It reads its own clock; keep it short (it runs on the hot path)."""
+header stamp ``stamp_ns`` is rectified (``event`` ``"rectified"``, also for a rejected one)
+and right after its forecast was handed to the middleware (``"forecast"``). It reads its
+own clock; keep it short (it runs on the hot path)."""
 
 
 @dataclass(frozen=True)
@@ -272,13 +268,12 @@ class PredictorNode(Node):
             1.0 / config.publish_rate, lambda: self._guarded(self._on_publish))
         self._diagnostics_timer = self.create_timer(
             settings.diagnostics_period, lambda: self._guarded(self._on_diagnostics))
-        self._forecasts = _ForecastThread(self, self._predictor.forecaster(), depth)
+        self._forecasts = _Deferred(self, self._predictor.forecaster(), depth)
         # last: the endpoints above are being discovered (in the middleware's threads)
         # while the compiled kernels load (about a second at start-up)
         started = time.perf_counter()
         self._predictor.warm_up()
         self._forecasts.warm_up(config)
-        self._forecasts.start()
         compiled, folder = compile_cache.compiled_kernels()
         if compiled and not _COMPILE_REPORTED:
             _COMPILE_REPORTED.append(True)  # once per process
@@ -287,28 +282,10 @@ class PredictorNode(Node):
                 f"compiled at start ({time.perf_counter() - started:.1f} s); "
                 "python -m attitude_predictor.compile_cache rebuilds it")
 
-    def destroy_node(self) -> None:
-        """Stop the forecast thread (a forecast being computed is finished and published),
-        then destroy the node."""
-        forecasts = getattr(self, "_forecasts", None)
-        if forecasts is not None:
-            forecasts.stop()
-        super().destroy_node()  # type: ignore[no-untyped-call, unused-ignore]
-
-    def wait_for_forecasts(self, timeout: float | None = None) -> bool:
-        """Block until every forecast handed to the forecast thread has been published
-        (or dropped); False if ``timeout`` s passed first."""
-        return self._forecasts.wait_idle(timeout)
-
-    @property
-    def forecast_thread_id(self) -> int | None:
-        """``threading.get_ident`` of the forecast thread (None before it started)."""
-        return self._forecasts.ident
-
     @property
     def forecasts_dropped(self) -> int:
-        """Forecasts the forecast thread dropped unpublished: it was ``qos_depth`` behind
-        (the oldest waiting one goes)."""
+        """Forecasts dropped unpublished: more than ``qos_depth`` were waiting (the oldest
+        waiting one goes; only with ``forecast_rate`` 0 and a backlog)."""
         return self._forecasts.dropped
 
     # --- access for tests and tools --------------------------------------------------------
@@ -353,6 +330,7 @@ class PredictorNode(Node):
         def guarded(msg: Any, info: Any) -> None:  # (two parameters: with message info)
             self._guarded(callback, msg, info)
             self._drain(source, callback)
+            self._forecasts.run()  # forecasts and states once nothing is queued
 
         handler: Any = guarded  # (rclpy's stubs type a callback of one parameter)
 
@@ -431,13 +409,12 @@ class PredictorNode(Node):
             self._report("imu", outcome)
         if outcome.accepted and outcome.forecast_due:
             request = self._predictor.forecast_request()
-            if request is not None:  # computed and published by the forecast thread
+            if request is not None:  # computed and published once nothing is queued
                 self._forecasts.submit(request, measurement.stamp_ns)
         self._report_failures()
 
     def _publish_forecast(self, forecast: Forecast, stamp_ns: int | None) -> None:
-        """Publish one forecast (the forecast thread): the one of the IMU message of
-        header stamp ``stamp_ns``."""
+        """Publish one forecast: the one of the IMU message of header stamp ``stamp_ns``."""
         self._last_forecast = forecast
         multi, spin = self._encoder.encode(forecast)  # bytes: no message objects
         if forecast.attitude_known:  # its rotations would be placeholders
@@ -495,15 +472,23 @@ class PredictorNode(Node):
     # --- timers ----------------------------------------------------------------------------
 
     def _on_publish(self) -> None:
-        """The publish timer: the states at now and now + H are computed and published by
-        the forecast thread (in order with the forecasts), from the state fixed now."""
+        """The publish timer: the states at now and now + H from the state fixed now,
+        computed and published once no measurement is queued (in order with the
+        forecasts)."""
         request = self._predictor.forecast_request()
         if request is not None:
             self._forecasts.submit_states(request, self.now_ns())
+        self._drain(IMU, self._on_imu_message)  # measurements first
+        self._forecasts.run()
 
     def _on_publish_states(self, request: ForecastRequest, now_ns: int) -> None:
-        """~/attitude, ~/odometry and the previews at ``now_ns`` (the forecast thread)."""
-        state = self._forecasts.state_at_ns(request, now_ns)
+        """~/attitude, ~/odometry at ``now_ns`` and the previews, the prediction for now + H
+        on each preview topic while now + H lies within the forecast horizon of the last
+        rectification (all from one propagation)."""
+        publishers = list(self._preview_pubs.items())
+        states = self._forecasts.states_at_ns(
+            request, [now_ns] + [now_ns + round(h * 1e9) for h, _ in publishers])
+        state = states[0]
         if state is None:
             return
         if not state.attitude_known:  # /diagnostics says why (attitude_known false)
@@ -516,18 +501,10 @@ class PredictorNode(Node):
             conv.attitude_msg(state, inertial_frame_id=cfg.inertial_frame_id))
         self._odometry_pub.publish(conv.odometry_msg(
             state, inertial_frame_id=cfg.inertial_frame_id, body_frame_id=cfg.body_frame_id))
-        self._publish_previews(request, now_ns)
-
-    def _publish_previews(self, request: ForecastRequest, now_ns: int) -> None:
-        """The prediction for now + H on each preview topic, while now + H lies within the
-        forecast horizon of the last rectification."""
-        cfg = self._config
-        for horizon, publisher in self._preview_pubs.items():
-            # None beyond the horizon
-            state = self._forecasts.state_at_ns(request, now_ns + round(horizon * 1e9))
-            if state is not None:
+        for (_, publisher), preview in zip(publishers, states[1:], strict=True):
+            if preview is not None:  # None beyond the horizon
                 publisher.publish(conv.odometry_msg(
-                    state, inertial_frame_id=cfg.inertial_frame_id,
+                    preview, inertial_frame_id=cfg.inertial_frame_id,
                     body_frame_id=cfg.body_frame_id))
 
     def _on_diagnostics(self) -> None:
@@ -585,16 +562,18 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
-class _ForecastThread:
-    """Computes and publishes the node's forecasts off the executor thread, in order.
+class _Deferred:
+    """The node's forecasts and published states, computed after the measurements.
 
-    The executor thread hands over a :class:`~attitude_predictor.core.online.ForecastRequest`
-    (the state fixed at the measurement that made the forecast due) and goes on to the
-    next measurement; this thread computes the forecast with propagators of its own
-    (:class:`~attitude_predictor.core.online.Forecaster`: the same forecast
-    :meth:`OnlinePredictor.forecast` gives) and publishes it. At most ``depth`` requests
-    wait; when more come, the oldest is dropped (counted). Its numba kernels release the
-    GIL; :data:`SWITCH_INTERVAL_S` bounds how long the executor thread waits for it."""
+    The executor thread rectifies a measurement and fixes what its forecast needs (a
+    :class:`~attitude_predictor.core.online.ForecastRequest`: the state at that
+    measurement); the forecast is computed (by a
+    :class:`~attitude_predictor.core.online.Forecaster`: what
+    :meth:`OnlinePredictor.forecast` gives for that state) and published by :meth:`run`
+    once the input queue is empty, and before each further job the queue is taken
+    again: a measurement never waits behind more than one job. At most ``depth``
+    forecasts wait (more: the oldest is dropped, counted); one set of published states
+    (a newer one replaces it)."""
 
     def __init__(self, node: PredictorNode, forecaster: Forecaster, depth: int) -> None:
         self._node = node
@@ -603,87 +582,57 @@ class _ForecastThread:
         self._pending: collections.deque[tuple[ForecastRequest, int | None, int | None]] = (
             collections.deque())
         self._depth = max(1, depth)
-        self._condition = threading.Condition()
-        self._busy = False
-        self._stopping = False
+        self._running = False
         self.dropped = 0
-        self._thread = threading.Thread(target=self._run, daemon=True,
-                                        name=f"{node.get_name()} forecasts")
 
     def warm_up(self, config: PredictorConfig) -> None:
         self._forecaster.warm_up(config)
 
-    @property
-    def ident(self) -> int | None:
-        return self._thread.ident
-
-    def start(self) -> None:
-        self._thread.start()
-
     def submit(self, request: ForecastRequest, stamp_ns: int | None) -> None:
         """The forecast of ``request``, due at the measurement of stamp ``stamp_ns``."""
-        self._put((request, stamp_ns, None), forecast=True)
+        pending = self._pending
+        if sum(1 for _, _, waiting in pending if waiting is None) >= self._depth:
+            for k, (_, _, waiting) in enumerate(pending):
+                if waiting is None:  # the oldest forecast
+                    del pending[k]
+                    self.dropped += 1
+                    break
+        pending.append((request, stamp_ns, None))
 
     def submit_states(self, request: ForecastRequest, now_ns: int) -> None:
-        """The published states at ``now_ns`` from ``request`` (one waiting at most: a
-        newer one replaces it)."""
-        self._put((request, None, now_ns), forecast=False)
-
-    def _put(self, job: tuple[ForecastRequest, int | None, int | None], *,
-             forecast: bool) -> None:
-        with self._condition:
-            pending = self._pending
-            if not forecast:  # the published states of an older now are not worth it
-                for k, (_, _, waiting) in enumerate(pending):
-                    if waiting is not None:
-                        del pending[k]
-                        break
-            elif sum(1 for _, _, waiting in pending if waiting is None) >= self._depth:
-                for k, (_, _, waiting) in enumerate(pending):
-                    if waiting is None:  # the oldest forecast
-                        del pending[k]
-                        self.dropped += 1
-                        break
-            pending.append(job)
-            self._condition.notify_all()
-
-    def state_at_ns(self, request: ForecastRequest, t_ns: int) -> State | None:
-        return self._forecaster.state_at_ns(request, t_ns)
+        """The published states at ``now_ns`` from ``request``."""
+        pending = self._pending
+        for k, (_, _, waiting) in enumerate(pending):
+            if waiting is not None:  # the states of an older now are not worth it
+                del pending[k]
+                break
+        pending.append((request, None, now_ns))
 
     def clear(self) -> None:
-        with self._condition:
-            self._pending.clear()
+        self._pending.clear()
 
-    def stop(self) -> None:
-        with self._condition:
-            self._stopping = True
-            self._pending.clear()
-            self._condition.notify_all()
-        if self._thread.is_alive() and self._thread is not threading.current_thread():
-            self._thread.join(timeout=10.0)
+    def states_at_ns(self, request: ForecastRequest,
+                     times_ns: list[int]) -> list[State | None]:
+        return self._forecaster.states_at_ns(request, times_ns)
 
-    def wait_idle(self, timeout: float | None) -> bool:
-        with self._condition:
-            return self._condition.wait_for(
-                lambda: not self._pending and not self._busy, timeout)
-
-    def _run(self) -> None:
-        while True:
-            with self._condition:
-                self._condition.wait_for(lambda: self._pending or self._stopping)
-                if self._stopping:
-                    return
+    def run(self) -> None:
+        """Run what waits, one job at a time, each after the measurements queued by then
+        (not re-entered from those measurements' callbacks)."""
+        if self._running:
+            return
+        self._running = True
+        node = self._node
+        try:
+            while self._pending:
                 request, stamp_ns, now_ns = self._pending.popleft()
-                self._busy = True
-            try:
                 if now_ns is None:
-                    self._node._guarded(self._forecast, request, stamp_ns)
+                    node._guarded(self._forecast, request, stamp_ns)
                 else:
-                    self._node._guarded(self._node._on_publish_states, request, now_ns)
-            finally:
-                with self._condition:
-                    self._busy = False
-                    self._condition.notify_all()
+                    node._guarded(node._on_publish_states, request, now_ns)
+                if self._pending:
+                    node._drain(IMU, node._on_imu_message)
+        finally:
+            self._running = False
 
     def _forecast(self, request: ForecastRequest, stamp_ns: int | None) -> None:
         forecast = self._forecaster.compute(request)
@@ -704,16 +653,8 @@ def make_executor(context: Any = None) -> Any:
     return SingleThreadedExecutor(context=context)
 
 
-def configure_process() -> None:
-    """What :func:`main` sets for the whole process: the interpreter's thread switch
-    interval, :data:`SWITCH_INTERVAL_S` (the executor thread takes the GIL back from the
-    forecast thread within it)."""
-    sys.setswitchinterval(SWITCH_INTERVAL_S)
-
-
 def main(args: list[str] | None = None) -> int:
     """Run the node: ``ros2 run attitude_predictor predictor_node [--ros-args ...]``."""
-    configure_process()
     return run(PredictorNode, NODE_NAME, args)
 
 

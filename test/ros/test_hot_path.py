@@ -4,7 +4,6 @@ callback without losing order or counts."""
 
 from __future__ import annotations
 
-import threading
 import time
 
 import pytest
@@ -54,14 +53,10 @@ def test_probe_sees_every_rectification_and_the_forecasts(context: Context) -> N
             imu.publish(_imu(stamp))
         spin_until(executor, lambda: len(forecasts) >= 3 and len(spins) >= 3,
                    "three forecasts")
-        thread = node.forecast_thread_id
-        assert thread in {t.ident for t in threading.enumerate()}
     finally:
         executor.shutdown()
         tester.destroy_node()
         node.destroy_node()
-    # the forecasts came from the node's own thread, which its destruction ends
-    assert thread not in {t.ident for t in threading.enumerate()}
     assert [s for e, s in events if e == "rectified"] == stamps  # in order, none twice
     assert [s for e, s in events if e == "forecast"] == stamps
     last = forecasts[-1]

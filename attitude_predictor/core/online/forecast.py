@@ -151,13 +151,16 @@ def epoch_state(entry: Rectification, t_ns: int, acceleration: FloatArray) -> St
                  attitude_known=entry.attitude_known)
 
 
-def predicted_state(result: PropagationResult, t_ns: int, *, attitude_known: bool) -> State:
-    """The last point of a propagation as a :class:`State` stamped ``t_ns``."""
+def predicted_state(result: PropagationResult, t_ns: int, *, attitude_known: bool,
+                    index: int = -1) -> State:
+    """Point ``index`` (default the last) of a propagation as a :class:`State` stamped
+    ``t_ns``."""
     rate_est, att_est = result.rate_error_estimate, result.attitude_error_estimate
-    return State(stamp=t_ns / 1e9, quaternion=result.quaternion[-1], omega=result.omega[-1],
-                 angular_acceleration=result.angular_acceleration[-1],
-                 rate_error_estimate=0.0 if rate_est is None else float(rate_est[-1]),
-                 attitude_error_estimate=0.0 if att_est is None else float(att_est[-1]),
+    i = index
+    return State(stamp=t_ns / 1e9, quaternion=result.quaternion[i], omega=result.omega[i],
+                 angular_acceleration=result.angular_acceleration[i],
+                 rate_error_estimate=0.0 if rate_est is None else float(rate_est[i]),
+                 attitude_error_estimate=0.0 if att_est is None else float(att_est[i]),
                  stamp_ns=t_ns, attitude_known=attitude_known)
 
 

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
@@ -72,7 +73,7 @@ from attitude_predictor.core.online.update import (
 from attitude_predictor.core.propagation import PropagationResult, Propagator
 
 __all__ = ["ForecastRequest", "Forecaster", "MeasurementStatus", "OnlinePredictor",
-           "Outcome", "build_forecast", "state_at"]
+           "Outcome", "build_forecast", "state_at", "states_at"]
 
 FloatArray = NDArray[np.float64]
 MeasurementStatus = Literal["none", "ok", "stale", "lost"]
@@ -508,6 +509,12 @@ class Forecaster:
         engine, orders = self._for(request)
         return state_at(request, t_ns, engine, orders)
 
+    def states_at_ns(self, request: ForecastRequest,
+                     times_ns: Sequence[int]) -> list[State | None]:
+        """:meth:`state_at_ns` at each of ``times_ns``, from one propagation."""
+        engine, orders = self._for(request)
+        return states_at(request, times_ns, engine, orders)
+
 
 def build_forecast(request: ForecastRequest, engine: Engine,
                    orders: OrderChooser) -> Forecast | None:
@@ -533,37 +540,55 @@ def state_at(request: ForecastRequest, t_ns: int, engine: Engine,
              orders: OrderChooser) -> State | None:
     """The prediction at ``t_ns`` from the state of ``request``
     (:meth:`OnlinePredictor.state_at_ns`); None outside its span or if it failed."""
+    return states_at(request, [t_ns], engine, orders)[0]
+
+
+def states_at(request: ForecastRequest, times_ns: Sequence[int], engine: Engine,
+              orders: OrderChooser) -> list[State | None]:
+    """:func:`state_at` at each of ``times_ns``, from one propagation (and one covariance
+    computation) through the later ones: the same states (a point of a propagation does
+    not depend on the other output times)."""
     last, cfg = request.last, request.config
-    dt_ns = t_ns - last.stamp_ns
-    if (dt_ns < -intake.seconds_to_ns(cfg.future_tolerance)
-            or dt_ns > intake.seconds_to_ns(cfg.forecast_horizon)):
-        return None
+    low = -intake.seconds_to_ns(cfg.future_tolerance)
+    high = intake.seconds_to_ns(cfg.forecast_horizon)
     schedule = request.schedule
-    if dt_ns <= 0:
-        torque = schedule[0][1]  # in effect at the epoch
-        acc = engine.propagator.body.angular_acceleration(last.omega, torque)
-        state = dataclasses.replace(
-            epoch_state(last, t_ns, np.asarray(acc, dtype=np.float64)),
-            rate_covariance=last.rate_covariance,
-            attitude_covariance=last.attitude_covariance)
-    else:
+    states: list[State | None] = [None] * len(times_ns)
+    later = sorted({t - last.stamp_ns for t in times_ns if 0 < t - last.stamp_ns <= high})
+    for k, t_ns in enumerate(times_ns):
+        dt_ns = t_ns - last.stamp_ns
+        if low <= dt_ns <= 0:
+            torque = schedule[0][1]  # in effect at the epoch
+            acc = engine.propagator.body.angular_acceleration(last.omega, torque)
+            states[k] = dataclasses.replace(
+                epoch_state(last, t_ns, np.asarray(acc, dtype=np.float64)),
+                rate_covariance=last.rate_covariance,
+                attitude_covariance=last.attitude_covariance)
+    if later:
         propagator = orders.state_propagator(last.stamp_ns, last.omega, last.q, schedule,
                                              request.times)
         result = None if propagator is None else engine.propagate(
-            last.omega, last.q, schedule, np.array([dt_ns / 1e9]), propagator=propagator)
-        if result is None:
-            return None
-        assert propagator is not None
-        state = predicted_state(result, t_ns, attitude_known=last.attitude_known)
-        rate, attitude, _ = _covariances(result, propagator, last, schedule, cfg,
-                                         engine.monitor)
-        if rate is not None and attitude is not None:
-            state = dataclasses.replace(state, rate_covariance=rate[-1],
-                                        attitude_covariance=attitude[-1])
-    if not finite_state(state):
-        engine.fail("non-finite state")
-        return None
-    return state
+            last.omega, last.q, schedule, np.array(later, dtype=np.float64) / 1e9,
+            propagator=propagator)
+        if result is not None:
+            assert propagator is not None
+            rate, attitude, _ = _covariances(result, propagator, last, schedule, cfg,
+                                             engine.monitor)
+            row = {dt: i for i, dt in enumerate(later)}
+            for k, t_ns in enumerate(times_ns):
+                i = row.get(t_ns - last.stamp_ns)
+                if i is None:
+                    continue
+                state = predicted_state(result, t_ns, attitude_known=last.attitude_known,
+                                        index=i)
+                if rate is not None and attitude is not None:
+                    state = dataclasses.replace(state, rate_covariance=rate[i],
+                                                attitude_covariance=attitude[i])
+                states[k] = state
+    for k, found in enumerate(states):
+        if found is not None and not finite_state(found):
+            engine.fail("non-finite state")
+            states[k] = None
+    return states
 
 
 def _covariances(result: PropagationResult, propagator: Propagator, last: Rectification,

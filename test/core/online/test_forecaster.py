@@ -86,3 +86,25 @@ def test_the_step_without_the_error_estimate_is_the_same_state() -> None:
         np.testing.assert_array_equal(a.quaternion, b.quaternion)
         np.testing.assert_array_equal(a.omega, b.omega)
         assert b.attitude_error_estimate is None and a.attitude_error_estimate is not None
+
+
+@pytest.mark.parametrize("rectification", ["reset", "filter"])
+def test_states_from_one_propagation_are_the_single_states(rectification: str) -> None:
+    """The node's published states (now, now + 1 s, now + 10 s) come from one propagation
+    through all three: each the same, to the bit, as the state computed alone; outside
+    the span None, before the epoch (within future_tolerance) the rectified state."""
+    p = _predictor(rectification=rectification)
+    for k in range(4):
+        add_imu(p, stamp=1.0 + 0.01 * k, rates=W, now=1.0 + 0.01 * k)
+    add_torque(p, stamp=1.5, torque=(0.01, 0.0, 0.002), now=1.04)
+    request = p.forecast_request()
+    assert request is not None
+    epoch = request.last.stamp_ns
+    times = [epoch + 7_000_000, epoch + 1_007_000_000, epoch + 10_007_000_000,
+             epoch - 1_000_000, epoch + 10_000_000_000]
+    together = p.forecaster().states_at_ns(request, times)
+    assert together[2] is None  # beyond the 10 s horizon
+    for k, (t, state) in enumerate(zip(times, together, strict=True)):
+        if k != 2:
+            _same(state, p.forecaster().state_at_ns(request, t))
+            _same(state, p.state_at_ns(t))
