@@ -473,13 +473,13 @@ class PredictorNode(Node):
 
     def _on_publish(self) -> None:
         """The publish timer: the states at now and now + H from the state fixed now,
-        computed and published once no measurement is queued (in order with the
-        forecasts)."""
+        computed and published after the forecasts that wait."""
         request = self._predictor.forecast_request()
         if request is not None:
             self._forecasts.submit_states(request, self.now_ns())
-        self._drain(IMU, self._on_imu_message)  # measurements first
-        self._forecasts.run()
+        # (no input is taken here: a timer does not know whether the clock messages that
+        # precede the queued measurements have been taken; the imu callbacks do that)
+        self._forecasts.run(take_inputs=False)
 
     def _on_publish_states(self, request: ForecastRequest, now_ns: int) -> None:
         """~/attitude, ~/odometry at ``now_ns`` and the previews, the prediction for now + H
@@ -615,9 +615,9 @@ class _Deferred:
                      times_ns: list[int]) -> list[State | None]:
         return self._forecaster.states_at_ns(request, times_ns)
 
-    def run(self) -> None:
+    def run(self, *, take_inputs: bool = True) -> None:
         """Run what waits, one job at a time, each after the measurements queued by then
-        (not re-entered from those measurements' callbacks)."""
+        (``take_inputs``; not re-entered from those measurements' callbacks)."""
         if self._running:
             return
         self._running = True
@@ -629,7 +629,7 @@ class _Deferred:
                     node._guarded(self._forecast, request, stamp_ns)
                 else:
                     node._guarded(node._on_publish_states, request, now_ns)
-                if self._pending:
+                if self._pending and take_inputs:
                     node._drain(IMU, node._on_imu_message)
         finally:
             self._running = False
