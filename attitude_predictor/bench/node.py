@@ -87,9 +87,13 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
     spinning = threading.Event()
     spinning.set()
 
+    spin_cpu: list[float] = []
+
     def spin() -> None:  # spin_once loops: the thread that spins also stops spinning
+        started = time.thread_time()
         while spinning.is_set() and context.ok():
             executor.spin_once(timeout_sec=0.05)
+        spin_cpu.append(time.thread_time() - started)
 
     spinner = threading.Thread(target=spin, daemon=True)
     node: Any = None
@@ -156,6 +160,11 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
         "forecast_latency": _summary(forecast_ms),
         "feeder_late_p99_ms": float(fed["late_p99_ms"]),
         "process_cpu_us_per_message": cpu_total / max(published, 1) * 1e6,
+        # CPU time of the executor thread (its whole spin: rectifications, forecasts,
+        # states, the executor's own work) per published message
+        "executor_thread_cpu_us_per_message": (spin_cpu[0] / max(published, 1) * 1e6
+                                               if spin_cpu else float("nan")),
+        "forecasts_dropped": int(node.forecasts_dropped),
         "wall_s": wall,
         # last quarter's median latency minus the first quarter's: a backlog grows it
         "queue_growth_ms": growth,

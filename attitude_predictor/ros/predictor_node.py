@@ -84,7 +84,12 @@ Hot path: ``imu`` and ``torque_cmd`` are raw subscriptions whose CDR bytes
 :mod:`attitude_predictor.ros.codec` reads straight into the predictor's records; the
 trajectories are written into serialised templates and published as bytes; a callback
 also takes what else is queued on its input (up to ``qos_depth``), so a backlog costs one
-executor round. ``latency_probe`` (:data:`LatencyProbe`) is the public timing hook.
+executor round. Forecasts and the published states wait until nothing is queued on
+``imu``: a callback rectifies what is queued first, then computes and publishes them one
+at a time (each from the state fixed when it became due, the forecast of the measurement
+that made it due), taking the queue again before each (at most ``qos_depth`` forecasts
+wait; more: the oldest is dropped, :attr:`PredictorNode.forecasts_dropped`).
+``latency_probe`` (:data:`LatencyProbe`) is the public timing hook.
 
 No TF is broadcast (there is no tf2 on PyPI); the odometry carries the attitude.
 
@@ -98,6 +103,7 @@ rule, exit code 2.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import sys
 import time
@@ -124,9 +130,12 @@ from attitude_predictor.core.online import (
     IMU,
     TORQUE,
     Forecast,
+    Forecaster,
+    ForecastRequest,
     OnlinePredictor,
     Outcome,
     PredictorConfig,
+    State,
 )
 from attitude_predictor.ros import codec, params, tables
 from attitude_predictor.ros import conversions as conv
@@ -259,10 +268,12 @@ class PredictorNode(Node):
             1.0 / config.publish_rate, lambda: self._guarded(self._on_publish))
         self._diagnostics_timer = self.create_timer(
             settings.diagnostics_period, lambda: self._guarded(self._on_diagnostics))
+        self._forecasts = _Deferred(self, self._predictor.forecaster(), depth)
         # last: the endpoints above are being discovered (in the middleware's threads)
         # while the compiled kernels load (about a second at start-up)
         started = time.perf_counter()
         self._predictor.warm_up()
+        self._forecasts.warm_up(config)
         compiled, folder = compile_cache.compiled_kernels()
         if compiled and not _COMPILE_REPORTED:
             _COMPILE_REPORTED.append(True)  # once per process
@@ -270,6 +281,12 @@ class PredictorNode(Node):
                 f"compile cache stale or unwritable ({folder}): {compiled} kernels "
                 f"compiled at start ({time.perf_counter() - started:.1f} s); "
                 "python -m attitude_predictor.compile_cache rebuilds it")
+
+    @property
+    def forecasts_dropped(self) -> int:
+        """Forecasts dropped unpublished: more than ``qos_depth`` were waiting (the oldest
+        waiting one goes; only with ``forecast_rate`` 0 and a backlog)."""
+        return self._forecasts.dropped
 
     # --- access for tests and tools --------------------------------------------------------
 
@@ -313,6 +330,7 @@ class PredictorNode(Node):
         def guarded(msg: Any, info: Any) -> None:  # (two parameters: with message info)
             self._guarded(callback, msg, info)
             self._drain(source, callback)
+            self._forecasts.run()  # forecasts and states once nothing is queued
 
         handler: Any = guarded  # (rclpy's stubs type a callback of one parameter)
 
@@ -390,16 +408,21 @@ class PredictorNode(Node):
         if outcome.reason is not None or outcome.renormalized or outcome.reset:
             self._report("imu", outcome)
         if outcome.accepted and outcome.forecast_due:
-            forecast = self._predictor.forecast()
-            if forecast is not None:
-                self._last_forecast = forecast
-                multi, spin = self._encoder.encode(forecast)  # bytes: no message objects
-                if forecast.attitude_known:  # its rotations would be placeholders
-                    self._forecast_pub.publish(multi)
-                self._spin_pub.publish(spin)
-                if probe is not None:
-                    probe("forecast", measurement.stamp_ns)
+            request = self._predictor.forecast_request()
+            if request is not None:  # computed and published once nothing is queued
+                self._forecasts.submit(request, measurement.stamp_ns)
         self._report_failures()
+
+    def _publish_forecast(self, forecast: Forecast, stamp_ns: int | None) -> None:
+        """Publish one forecast: the one of the IMU message of header stamp ``stamp_ns``."""
+        self._last_forecast = forecast
+        multi, spin = self._encoder.encode(forecast)  # bytes: no message objects
+        if forecast.attitude_known:  # its rotations would be placeholders
+            self._forecast_pub.publish(multi)
+        self._spin_pub.publish(spin)
+        probe = self.latency_probe
+        if probe is not None:
+            probe("forecast", stamp_ns)
 
     def _on_torque(self, msg: WrenchStamped | bytes, *, late_joiner: bool = False) -> None:
         """A torque command; ``late_joiner``: delivered by transient-local durability
@@ -449,8 +472,23 @@ class PredictorNode(Node):
     # --- timers ----------------------------------------------------------------------------
 
     def _on_publish(self) -> None:
-        now_ns = self.now_ns()
-        state = self._predictor.state_at_ns(now_ns)
+        """The publish timer: the states at now and now + H from the state fixed now,
+        computed and published after the forecasts that wait."""
+        request = self._predictor.forecast_request()
+        if request is not None:
+            self._forecasts.submit_states(request, self.now_ns())
+        # (no input is taken here: a timer does not know whether the clock messages that
+        # precede the queued measurements have been taken; the imu callbacks do that)
+        self._forecasts.run(take_inputs=False)
+
+    def _on_publish_states(self, request: ForecastRequest, now_ns: int) -> None:
+        """~/attitude, ~/odometry at ``now_ns`` and the previews, the prediction for now + H
+        on each preview topic while now + H lies within the forecast horizon of the last
+        rectification (all from one propagation)."""
+        publishers = list(self._preview_pubs.items())
+        states = self._forecasts.states_at_ns(
+            request, [now_ns] + [now_ns + round(h * 1e9) for h, _ in publishers])
+        state = states[0]
         if state is None:
             return
         if not state.attitude_known:  # /diagnostics says why (attitude_known false)
@@ -463,18 +501,10 @@ class PredictorNode(Node):
             conv.attitude_msg(state, inertial_frame_id=cfg.inertial_frame_id))
         self._odometry_pub.publish(conv.odometry_msg(
             state, inertial_frame_id=cfg.inertial_frame_id, body_frame_id=cfg.body_frame_id))
-        self._publish_previews(now_ns)
-
-    def _publish_previews(self, now_ns: int) -> None:
-        """The prediction for now + H on each preview topic, while now + H lies within the
-        forecast horizon of the last rectification."""
-        cfg = self._config
-        for horizon, publisher in self._preview_pubs.items():
-            # None beyond the horizon
-            state = self._predictor.state_at_ns(now_ns + round(horizon * 1e9))
-            if state is not None:
+        for (_, publisher), preview in zip(publishers, states[1:], strict=True):
+            if preview is not None:  # None beyond the horizon
                 publisher.publish(conv.odometry_msg(
-                    state, inertial_frame_id=cfg.inertial_frame_id,
+                    preview, inertial_frame_id=cfg.inertial_frame_id,
                     body_frame_id=cfg.body_frame_id))
 
     def _on_diagnostics(self) -> None:
@@ -511,6 +541,7 @@ class PredictorNode(Node):
         self._settings = settings
         self._config = config
         if self._predictor.reconfigure(config):
+            self._forecasts.clear()  # forecasts of the forgotten state are not published
             self._last_forecast = None
             self._predictor.warm_up()
             self._log().info(
@@ -529,6 +560,84 @@ class PredictorNode(Node):
 
 def _one_line(text: str) -> str:
     return " ".join(str(text).split())
+
+
+class _Deferred:
+    """The node's forecasts and published states, computed after the measurements.
+
+    The executor thread rectifies a measurement and fixes what its forecast needs (a
+    :class:`~attitude_predictor.core.online.ForecastRequest`: the state at that
+    measurement); the forecast is computed (by a
+    :class:`~attitude_predictor.core.online.Forecaster`: what
+    :meth:`OnlinePredictor.forecast` gives for that state) and published by :meth:`run`
+    once the input queue is empty, and before each further job the queue is taken
+    again: a measurement never waits behind more than one job. At most ``depth``
+    forecasts wait (more: the oldest is dropped, counted); one set of published states
+    (a newer one replaces it)."""
+
+    def __init__(self, node: PredictorNode, forecaster: Forecaster, depth: int) -> None:
+        self._node = node
+        self._forecaster = forecaster
+        # (request, stamp of the measurement, or None: the states at now_ns)
+        self._pending: collections.deque[tuple[ForecastRequest, int | None, int | None]] = (
+            collections.deque())
+        self._depth = max(1, depth)
+        self._running = False
+        self.dropped = 0
+
+    def warm_up(self, config: PredictorConfig) -> None:
+        self._forecaster.warm_up(config)
+
+    def submit(self, request: ForecastRequest, stamp_ns: int | None) -> None:
+        """The forecast of ``request``, due at the measurement of stamp ``stamp_ns``."""
+        pending = self._pending
+        if sum(1 for _, _, waiting in pending if waiting is None) >= self._depth:
+            for k, (_, _, waiting) in enumerate(pending):
+                if waiting is None:  # the oldest forecast
+                    del pending[k]
+                    self.dropped += 1
+                    break
+        pending.append((request, stamp_ns, None))
+
+    def submit_states(self, request: ForecastRequest, now_ns: int) -> None:
+        """The published states at ``now_ns`` from ``request``."""
+        pending = self._pending
+        for k, (_, _, waiting) in enumerate(pending):
+            if waiting is not None:  # the states of an older now are not worth it
+                del pending[k]
+                break
+        pending.append((request, None, now_ns))
+
+    def clear(self) -> None:
+        self._pending.clear()
+
+    def states_at_ns(self, request: ForecastRequest,
+                     times_ns: list[int]) -> list[State | None]:
+        return self._forecaster.states_at_ns(request, times_ns)
+
+    def run(self, *, take_inputs: bool = True) -> None:
+        """Run what waits, one job at a time, each after the measurements queued by then
+        (``take_inputs``; not re-entered from those measurements' callbacks)."""
+        if self._running:
+            return
+        self._running = True
+        node = self._node
+        try:
+            while self._pending:
+                request, stamp_ns, now_ns = self._pending.popleft()
+                if now_ns is None:
+                    node._guarded(self._forecast, request, stamp_ns)
+                else:
+                    node._guarded(node._on_publish_states, request, now_ns)
+                if self._pending and take_inputs:
+                    node._drain(IMU, node._on_imu_message)
+        finally:
+            self._running = False
+
+    def _forecast(self, request: ForecastRequest, stamp_ns: int | None) -> None:
+        forecast = self._forecaster.compute(request)
+        if forecast is not None:
+            self._node._publish_forecast(forecast, stamp_ns)
 
 
 def make_executor(context: Any = None) -> Any:
