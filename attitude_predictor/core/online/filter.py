@@ -112,11 +112,19 @@ class FilterUpdate:
 
     def update(self, stamp_ns: int, omega: FloatArray, measured_q: FloatArray | None,
                previous: Rectification | None, *, rate_noise: FloatArray,
-               attitude_noise: float) -> Rectification | None:
+               attitude_noise: float, rate_covariance: FloatArray | None = None,
+               attitude_covariance: FloatArray | None = None) -> Rectification | None:
         """Predict to ``stamp_ns`` and correct (module doc); None when the prediction
-        failed; raises :class:`InnovationOutlier` for a gated measurement."""
+        failed; raises :class:`InnovationOutlier` for a gated measurement. The
+        measurement covariance ``R`` is the full 3x3 ``rate_covariance`` and
+        ``attitude_covariance`` (body frame) where given, else ``diag(rate_noise)`` and
+        ``attitude_noise I``."""
+        r_rate = (np.diag(rate_noise) if rate_covariance is None
+                  else np.asarray(rate_covariance, dtype=np.float64))
+        r_att = (attitude_noise * np.eye(3) if attitude_covariance is None
+                 else np.asarray(attitude_covariance, dtype=np.float64))
         if previous is None or previous.covariance is None:
-            w, q, bias, p = self.initial(omega, measured_q, rate_noise, attitude_noise)
+            w, q, bias, p = self.initial(omega, measured_q, r_rate, r_att)
             return self._entry(stamp_ns, w, q, bias, p, omega, measured_q, rate_noise,
                                attitude_noise, known=True)
         result = self._predict(previous, stamp_ns)
@@ -137,10 +145,9 @@ class FilterUpdate:
             q1 = measured_q
             p[3:6, :] = 0.0
             p[:, 3:6] = 0.0
-            p[3:6, 3:6] = attitude_noise * np.eye(3)
+            p[3:6, 3:6] = r_att
             known = True
-        w, q, bias, p = self.correct(w1, q1, bias, p, omega, measured_q, rate_noise,
-                                     attitude_noise)
+        w, q, bias, p = self.correct(w1, q1, bias, p, omega, measured_q, r_rate, r_att)
         if not (np.all(np.isfinite(w)) and np.all(np.isfinite(q)) and np.all(np.isfinite(p))):
             return None
         return self._entry(stamp_ns, w, q, bias, p, omega, measured_q, rate_noise,
@@ -185,12 +192,13 @@ class FilterUpdate:
     # --- first measurement -------------------------------------------------------------
 
     def initial(self, omega: FloatArray, measured_q: FloatArray | None,
-                rate_noise: FloatArray, attitude_noise: float
+                rate_covariance: FloatArray, attitude_covariance: FloatArray
                 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """Rates, attitude, bias and ``P`` from the first measurement (module doc)."""
+        """Rates, attitude, bias and ``P`` from the first measurement (module doc; the
+        measurement's 3x3 covariances, body frame)."""
         n = self._n
         p = np.zeros((n, n))
-        p[:3, :3] = np.diag(rate_noise)
+        p[:3, :3] = rate_covariance
         bias = np.zeros(3)
         if n == 9:
             s2 = self._config.gyro_bias_stddev ** 2
@@ -199,24 +207,29 @@ class FilterUpdate:
             p[:3, 6:] = p[6:, :3] = -s2 * np.eye(3)  # omega = z - b: errors anti-correlated
         q = self._initial if measured_q is None else measured_q
         if measured_q is not None:
-            p[3:6, 3:6] = attitude_noise * np.eye(3)
+            p[3:6, 3:6] = attitude_covariance
         return omega.copy(), np.asarray(q, dtype=np.float64), bias, p
 
     # --- the update --------------------------------------------------------------------
 
     def correct(self, w: FloatArray, q: FloatArray, bias: FloatArray, p: FloatArray,
-                omega: FloatArray, measured_q: FloatArray | None, rate_noise: FloatArray,
-                attitude_noise: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """The Kalman update of the predicted state by one measurement (module doc);
-        raises :class:`InnovationOutlier` when the gate refuses it."""
+                omega: FloatArray, measured_q: FloatArray | None, rate_covariance: FloatArray,
+                attitude_covariance: FloatArray
+                ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """The Kalman update of the predicted state by one measurement (module doc) with
+        the measurement's full 3x3 covariances (body frame) as ``R``; raises
+        :class:`InnovationOutlier` when the gate refuses it."""
         rows = 6 if measured_q is not None else 3
         state = np.empty(10)
         state[:3], state[3:7], state[7:] = w, q, bias
         p = np.array(p, dtype=np.float64)
+        noise = np.zeros((rows, rows))
+        noise[:3, :3] = rate_covariance
+        if measured_q is not None:
+            noise[3:, 3:] = attitude_covariance
         distance = _correct(p, state, np.asarray(omega, dtype=np.float64),
                             np.zeros(4) if measured_q is None else measured_q,
-                            measured_q is not None, np.asarray(rate_noise, dtype=np.float64),
-                            float(attitude_noise), self._n == 9)
+                            measured_q is not None, noise, self._n == 9)
         limit = gate_threshold(self._config.gate_probability, rows)
         if not distance <= limit:  # (NaN: the innovation covariance was not positive)
             raise InnovationOutlier(
@@ -340,25 +353,22 @@ def _torque(w: FloatArray, acceleration: FloatArray,
 
 @numba.njit(cache=True, nogil=True)
 def _correct(p: FloatArray, state: FloatArray, omega: FloatArray, measured_q: FloatArray,
-             with_attitude: bool, rate_noise: FloatArray, attitude_noise: float,
+             with_attitude: bool, noise: FloatArray,
              bias: bool) -> float:  # pragma: no cover (compiled)
     """The Kalman update (module doc) of ``state`` (rates, q, bias: 10) and ``p`` in
     place: ``H`` selects the rates (plus the bias with ``bias``) and, ``with_attitude``,
-    the attitude error, innovation ``Log(q^-1 (x) measured_q)``; ``R`` diagonal.
+    the attitude error, innovation ``Log(q^-1 (x) measured_q)``; ``noise`` is ``R``
+    (3x3 or 6x6, rates then attitude).
     Returns the innovation's chi-square; when the gate is to refuse it the caller
     discards ``state`` and ``p`` (NaN: ``S`` not positive definite, both untouched)."""
     n, rows = p.shape[0], 6 if with_attitude else 3
     innovation = np.empty(rows)
-    noise = np.empty(rows)
     for i in range(3):
         innovation[i] = omega[i] - state[i] - (state[7 + i] if bias else 0.0)
-        noise[i] = rate_noise[i]
     if with_attitude:
         x, y, z, w = quat.product(-state[3], -state[4], -state[5], state[6], measured_q[0],
                                   measured_q[1], measured_q[2], measured_q[3])
         innovation[3], innovation[4], innovation[5] = quat.log_components(x, y, z, w)
-        for i in range(3):
-            noise[3 + i] = attitude_noise
     h = np.zeros((rows, n))
     for i in range(3):
         h[i, i] = 1.0
@@ -367,9 +377,7 @@ def _correct(p: FloatArray, state: FloatArray, omega: FloatArray, measured_q: Fl
         if with_attitude:
             h[3 + i, 3 + i] = 1.0
     ph = p @ h.T
-    s = h @ ph
-    for i in range(rows):
-        s[i, i] += noise[i]
+    s = h @ ph + noise
     s = 0.5 * (s + s.T)
     for i in range(rows):  # a cheap test before the factorisation
         if not s[i, i] > 0.0:
@@ -383,11 +391,7 @@ def _correct(p: FloatArray, state: FloatArray, omega: FloatArray, measured_q: Fl
     gain = np.linalg.solve(s, ph.T).T  # P H^T S^-1
     dx = gain @ innovation
     keep = np.eye(n) - gain @ h
-    new = keep @ p @ keep.T
-    for i in range(rows):
-        for a in range(n):
-            for b in range(n):
-                new[a, b] += gain[a, i] * noise[i] * gain[b, i]
+    new = keep @ p @ keep.T + gain @ noise @ gain.T  # Joseph form
     reset = np.eye(n)  # the error state about the corrected attitude
     reset[3:6, 3:6] -= 0.5 * _skew(dx[3:6])
     new = reset @ new @ reset.T

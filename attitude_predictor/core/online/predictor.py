@@ -206,7 +206,9 @@ class OnlinePredictor:
         try:
             entry = self._update.update(stamp, checked.omega, checked.orientation, previous,
                                         rate_noise=checked.rate_noise,
-                                        attitude_noise=checked.attitude_noise)
+                                        attitude_noise=checked.attitude_noise,
+                                        rate_covariance=checked.rate_covariance,
+                                        attitude_covariance=checked.attitude_covariance)
         except MeasurementRefused as refused:  # (the filter's gate): the state is kept
             return self._reject(IMU, Rejection(refused.reason, refused.detail))
         if entry is None:
@@ -447,7 +449,9 @@ class OnlinePredictor:
             redone = self._update.update(entry.stamp_ns, entry.measured_omega,
                                          entry.measured_q, previous,
                                          rate_noise=entry.rate_noise,
-                                         attitude_noise=entry.attitude_noise)
+                                         attitude_noise=entry.attitude_noise,
+                                         rate_covariance=entry.measured_rate_covariance,
+                                         attitude_covariance=entry.measured_attitude_covariance)
         except MeasurementRefused:  # refused now: keep the entry as it was
             return None
         return None if redone is None else _with_covariances(

@@ -95,7 +95,11 @@ class MeasurementUpdate(Protocol):
 
     def update(self, stamp_ns: int, omega: FloatArray, measured_q: FloatArray | None,
                previous: Rectification | None, *, rate_noise: FloatArray,
-               attitude_noise: float) -> Rectification | None: ...
+               attitude_noise: float, rate_covariance: FloatArray | None = None,
+               attitude_covariance: FloatArray | None = None) -> Rectification | None:
+        """``rate_noise`` (3,) and ``attitude_noise`` (rad^2): the measurement's variances
+        per axis and on average; ``rate_covariance`` / ``attitude_covariance``: its full
+        3x3 matrices in the body frame, where an update uses them (the filter)."""
 
 
 class ResetUpdate:
@@ -107,7 +111,8 @@ class ResetUpdate:
 
     def update(self, stamp_ns: int, omega: FloatArray, measured_q: FloatArray | None,
                previous: Rectification | None, *, rate_noise: FloatArray,
-               attitude_noise: float) -> Rectification | None:
+               attitude_noise: float, rate_covariance: FloatArray | None = None,
+               attitude_covariance: FloatArray | None = None) -> Rectification | None:
         known = True
         if measured_q is not None:
             q = measured_q
@@ -134,7 +139,8 @@ class WeightedUpdate:
 
     def update(self, stamp_ns: int, omega: FloatArray, measured_q: FloatArray | None,
                previous: Rectification | None, *, rate_noise: FloatArray,
-               attitude_noise: float) -> Rectification | None:
+               attitude_noise: float, rate_covariance: FloatArray | None = None,
+               attitude_covariance: FloatArray | None = None) -> Rectification | None:
         cfg = self._config
         r, ra = rate_noise, attitude_noise
         if previous is None or previous.rate_variance is None:  # the first: take it as is

@@ -261,3 +261,46 @@ def test_the_filter_covariance_is_what_the_next_prediction_starts_from() -> None
                                         np.zeros(3), 0.1)
     np.testing.assert_allclose(cov, carried, rtol=2e-4, atol=2e-4 * float(np.max(carried)))
     assert not np.allclose(carried, first.covariance, rtol=1e-6)  # it was carried
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def test_the_update_uses_the_full_measurement_covariance() -> None:
+    """A gyro whose axes' errors are correlated (the REP-145 matrix, off-diagonal terms):
+    the first state's rate covariance is that matrix, and one update is the textbook
+    Kalman update with the full ``R`` (Joseph form, then the attitude error reset about
+    the corrected attitude), not with its diagonal."""
+    p = OnlinePredictor(PredictorConfig(inertia=INERTIA, spin_axis="z",
+                                        rectification="filter", method="numerical"))
+    r = np.array([[4.0, 1.5, -1.0], [1.5, 3.0, 0.5], [-1.0, 0.5, 2.0]]) * 1e-6
+    assert add_imu(p, stamp=0.0, rates=W0, orientation=quat.IDENTITY, now=0.0,
+                   angular_velocity_covariance=r.reshape(-1).tolist()).accepted
+    first = p._history.last
+    assert first is not None and first.covariance is not None
+    np.testing.assert_allclose(first.covariance[:3, :3], r, rtol=1e-15, atol=0.0)
+
+    update = p._update
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(6, 6)) * 1e-3
+    prior = a @ a.T + 1e-6 * np.eye(6)  # a correlated prior, rates and attitude
+    w, q, bias = np.array(W0, dtype=np.float64), quat.IDENTITY, np.zeros(3)
+    z = w + np.array([2e-3, -1e-3, 1.5e-3])
+    w1, q1, _, posterior = update.correct(w, q, bias, prior, z, None, r, np.eye(3))
+    h = np.hstack([np.eye(3), np.zeros((3, 3))])
+    s = h @ prior @ h.T + r
+    gain = prior @ h.T @ np.linalg.inv(s)
+    dx = gain @ (z - w)
+    keep = np.eye(6) - gain @ h
+    expected = keep @ prior @ keep.T + gain @ r @ gain.T
+    reset = np.eye(6)
+    reset[3:, 3:] -= 0.5 * _skew(dx[3:])
+    expected = reset @ expected @ reset.T
+    np.testing.assert_allclose(w1, w + dx[:3], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(posterior, 0.5 * (expected + expected.T), rtol=1e-9,
+                               atol=1e-9 * float(np.max(np.abs(expected))))
+    # with the diagonal only, the update differs by far more than that tolerance
+    _, _, _, diagonal = update.correct(w, q, bias, prior, z, None, np.diag(np.diag(r)),
+                                       np.eye(3))
+    assert float(np.max(np.abs(diagonal - posterior))) > 1e-3 * float(np.max(posterior))
