@@ -66,19 +66,10 @@ analytic solution (full covariance, multiplicative attitude update, optional gyr
 chi-square gate: ``innovation_outlier``), see :mod:`attitude_predictor.core.online.update`.
 Automatic order choice: ``attitude_tolerance_rad`` / ``rate_tolerance_rad_s`` > 0.
 
-Losses (messages that never reached a callback), counted three ways that overlap;
-``lost`` in /diagnostics is the largest:
-
-* ``lost.sequence``: jumps in the publication sequence number of the message info, on
-  both inputs, unless several publishers are matched (their numbers interleave: not
-  counted). Exact, including messages the ``qos_depth`` queue overwrote because the
-  node was behind; rmw_fastrtps_cpp fills it in.
-* ``lost.qos``: the middleware's QoS message-lost events (rmw_fastrtps_cpp reports
-  samples a best-effort reader saw skipped on the wire, not queue overwrites). A
-  middleware without the event (``UnsupportedEventTypeError``) is logged once at start.
-* ``lost.gaps``: IMU messages missing from gaps in the stamps (the predictor's own
-  rule, the same in the bag replay; it undercounts when the node is so far behind
-  that it never takes two consecutive messages).
+Losses (messages that never reached a callback): ``lost.sequence`` from the message
+info's publication sequence numbers, ``lost.qos`` from the middleware's message-lost
+events, ``lost.gaps`` from the IMU stamps; ``lost`` in /diagnostics is the largest (the
+counters and their limits: README "Losses" and :mod:`attitude_predictor.core.online.monitor`).
 
 Hot path: ``imu`` and ``torque_cmd`` are raw subscriptions whose CDR bytes
 :mod:`attitude_predictor.ros.codec` reads straight into the predictor's records; the

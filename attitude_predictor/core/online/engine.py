@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core.dynamics import nutation_period, nutation_ratio
 from attitude_predictor.core.online.config import PredictorConfig
 from attitude_predictor.core.online.monitor import Monitor
 from attitude_predictor.core.propagation import PropagationResult, Propagator
@@ -96,12 +97,13 @@ class Engine:
         except ValueError:  # degenerate body: no nutation period
             return math.inf
         ix, iy, iz = (float(m) for m in frame.moments)
-        product = (iz - ix) * (iz - iy) / (ix * iy)
+        if (iz - ix) * (iz - iy) <= 0.0:  # the intermediate axis (or K = 0): no nutation
+            return math.inf
         spin = abs(float(np.dot(omega, frame.spin_axis_body)))
-        rate = math.sqrt(product) * spin if product > 0.0 else 0.0
+        rate = float(nutation_ratio(ix, iy, iz)) * spin
         if not rate > 0.0:  # (a subnormal spin underflows the product to 0)
             return math.inf
-        return 2.0 * math.pi / rate
+        return float(nutation_period(rate / spin, spin))
 
     def segment_length(self, omega: FloatArray) -> float:
         """The work unit at this state, s (module doc); inf for a body at rest."""
