@@ -130,7 +130,7 @@ from attitude_predictor.core.online import (
 )
 from attitude_predictor.ros import codec, params, tables
 from attitude_predictor.ros import conversions as conv
-from attitude_predictor.ros.runner import run
+from attitude_predictor.ros.runner import log_line, run
 
 __all__ = ["LATE_JOINER_QOS", "NODE_NAME", "TABLE", "ConfigurationError", "LatencyProbe",
            "NodeSettings", "PredictorNode", "main", "make_executor", "preview_topic",
@@ -452,13 +452,7 @@ class PredictorNode(Node):
         if last is not None and now - last < _LOG_EVERY_S:
             return
         self._last_log[key] = now
-        logger = self._log()
-        # one call site per severity: rclpy refuses a severity change at a call site
-        # ("Logger severity cannot be changed between calls")
-        if warn:
-            logger.warning(text)
-        else:
-            logger.info(text)
+        log_line(self._log(), text, warn=warn)
 
     # --- timers ----------------------------------------------------------------------------
 

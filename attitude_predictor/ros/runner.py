@@ -22,9 +22,31 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.utilities import try_shutdown
 
-__all__ = ["CallbackFailures", "run", "spin_surviving"]
+__all__ = ["CallbackFailures", "log_line", "run", "spin_surviving"]
 
 _LOG_EVERY_S = 10.0
+
+
+def log_line(logger: Any, text: str, *, warn: bool = True) -> None:
+    """``text`` through ``logger`` (an rclpy logger) at WARN or INFO, to the console and
+    ``/rosout`` as ``logger.warning``/``info`` would send it, without rclpy's caller
+    lookup: that lookup (``inspect.getframeinfo``, which may scan ``sys.modules``) took
+    1 to 160 ms a line on the executor thread, measured, while the line itself takes
+    ~15 us. It calls rclpy's C logging function, rclpy's only way in without the lookup
+    (no public API; the caller named is this function); if that is not there, the
+    public call."""
+    from rclpy.impl.logging_severity import LoggingSeverity
+
+    severity = LoggingSeverity.WARN if warn else LoggingSeverity.INFO
+    try:
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+        emit = _rclpy.rclpy_logging_rcutils_log
+    except (ImportError, AttributeError):  # another rclpy: the public call
+        (logger.warning if warn else logger.info)(text)
+        return
+    if logger.is_enabled_for(severity):
+        emit(severity, logger.name, text, "log_line", __file__, 0)
 
 
 class CallbackFailures:
