@@ -19,6 +19,7 @@ so tracing (about a second for the error estimate's orders) happens once per mac
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import os
 import tempfile
@@ -34,6 +35,7 @@ from numpy.typing import NDArray
 from attitude_predictor.core.series import exppoly as ep
 from attitude_predictor.core.series import kernels, tape
 from attitude_predictor.core.series import perturbation as pt
+from attitude_predictor.core.series.tape import Registers
 
 __all__ = ["TRACED", "Structure", "cache_directory", "fill", "fill_many", "structure_for",
            "trace"]
@@ -63,6 +65,11 @@ class Structure:
     value_nodes: IntArray  # (nnz,): the tape node of each plan value
     n_time: int
     n_state: int
+
+    @functools.cached_property
+    def registers(self) -> Registers:
+        """The tape on reused slots (:func:`tape.registers`), made once per process."""
+        return tape.registers(self.tape.ops, self.value_nodes)
 
     def save(self, path: Path) -> None:
         arrays = {"ops": self.tape.ops, "template": self.tape.template,
@@ -212,8 +219,10 @@ def fill_many(w: NDArray[np.float64], kappa: NDArray[np.float64], k: NDArray[np.
         inputs[0], inputs[1], inputs[2] = w[members], kappa[members], k[members]
         inputs[3] = 1j * w[members] / np.sqrt(k[members])  # pt._factor
         filled = np.empty((len(members), len(structure.value_nodes)), dtype=np.complex128)
-        tape.replay_values(structure.tape.ops, structure.tape.template, inputs,
-                           structure.value_nodes, _CHUNK, filled)
+        slots = structure.registers
+        tape.replay_registers(structure.tape.ops, slots.slots, slots.size,
+                              structure.tape.template, inputs, slots.value_start,
+                              slots.value_columns, _CHUNK, filled)
         values.append(filled)
     return found, assigned, values
 

@@ -32,11 +32,14 @@ from attitude_predictor.core.series import exppoly as ep
 
 __all__ = [
     "INPUTS",
+    "Registers",
     "Tape",
     "Traced",
     "Tracer",
     "classify",
+    "registers",
     "replay",
+    "replay_registers",
     "replay_values",
 ]
 
@@ -317,3 +320,114 @@ def replay_values(ops: IntArray, template: ComplexArray, inputs: ComplexArray,
             row = out[first + m]
             for j in range(value_nodes.shape[0]):
                 row[j] = part[value_nodes[j], m]
+
+
+@dataclass(frozen=True)
+class Registers:
+    """A tape's operations on reused slots, for :func:`replay_registers`: ``slots``
+    ``(n, 3)`` the slot of each node and of its operands (node ``i``'s value lives in
+    slot ``slots[i, 0]`` from its operation to its last use), ``size`` the number of
+    slots, and the plan values each node fills: ``value_columns[value_start[i]:
+    value_start[i + 1]]``."""
+
+    slots: IntArray
+    size: int
+    value_start: IntArray
+    value_columns: IntArray
+
+
+def registers(ops: IntArray, value_nodes: IntArray) -> Registers:
+    """The slots of :class:`Registers` for a tape ``ops`` whose outputs are
+    ``value_nodes``: a slot is free again after its node's last use, so that only the
+    nodes alive at once take memory (about a tenth of the tape)."""
+    value_nodes = np.asarray(value_nodes, dtype=np.int64)
+    slots = np.empty((len(ops), 3), dtype=np.int64)
+    size = _allocate(ops, slots)
+    order = np.argsort(value_nodes, kind="stable")
+    counts = np.bincount(value_nodes, minlength=len(ops))
+    start = np.zeros(len(ops) + 1, dtype=np.int64)
+    np.cumsum(counts, out=start[1:])
+    return Registers(slots=slots, size=int(size), value_start=start,
+                     value_columns=np.ascontiguousarray(order, dtype=np.int64))
+
+
+@numba.njit(cache=True)
+def _allocate(ops: IntArray, slots: IntArray) -> int:  # pragma: no cover (compiled)
+    n = ops.shape[0]
+    last = np.full(n, -1, dtype=np.int64)
+    for i in range(n):
+        op = ops[i, 0]
+        if op >= _ADD:
+            last[ops[i, 1]] = i
+            if op != _NEG and op != _CONJ:
+                last[ops[i, 2]] = i
+    free = np.empty(n, dtype=np.int64)
+    top = 0
+    size = 0
+    for i in range(n):
+        op, a, b = ops[i, 0], ops[i, 1], ops[i, 2]
+        slots[i, 1] = a
+        slots[i, 2] = b
+        if op >= _ADD:
+            slots[i, 1] = slots[a, 0]
+            if last[a] == i:  # read before the result is written, element by element
+                free[top] = slots[a, 0]
+                top += 1
+            if op != _NEG and op != _CONJ:
+                slots[i, 2] = slots[b, 0]
+                if last[b] == i and b != a:
+                    free[top] = slots[b, 0]
+                    top += 1
+        if top:
+            top -= 1
+            slots[i, 0] = free[top]
+        else:
+            slots[i, 0] = size
+            size += 1
+        if last[i] == -1:  # an output only: copied out as soon as it is computed
+            free[top] = slots[i, 0]
+            top += 1
+    return size
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def replay_registers(ops: IntArray, slots: IntArray, size: int, template: ComplexArray,
+                     inputs: ComplexArray, value_start: IntArray, value_columns: IntArray,
+                     chunk: int, out: ComplexArray) -> None:  # pragma: no cover (compiled)
+    """:func:`replay_values` on the slots of :class:`Registers` (the same operations in
+    the same order, so the same numbers): ``inputs`` ``(4, B)``, ``out`` ``(B, nnz)``,
+    ``chunk`` bodies at a time in ``size`` slots."""
+    bodies = inputs.shape[1]
+    reg = np.empty((size, chunk), dtype=np.complex128)
+    for first in range(0, bodies, chunk):
+        count = min(chunk, bodies - first)
+        for i in range(ops.shape[0]):
+            op, d, a, b = ops[i, 0], slots[i, 0], slots[i, 1], slots[i, 2]
+            if op == _MUL:
+                for m in range(count):
+                    reg[d, m] = reg[a, m] * reg[b, m]
+            elif op == _ADD:
+                for m in range(count):
+                    reg[d, m] = reg[a, m] + reg[b, m]
+            elif op == _SUB:
+                for m in range(count):
+                    reg[d, m] = reg[a, m] - reg[b, m]
+            elif op == _CONST:
+                for m in range(count):
+                    reg[d, m] = template[i]
+            elif op == _INPUT:
+                for m in range(count):
+                    reg[d, m] = inputs[a, first + m]
+            elif op == _DIV:
+                for m in range(count):
+                    reg[d, m] = reg[a, m] / reg[b, m]
+            elif op == _NEG:
+                for m in range(count):
+                    reg[d, m] = -reg[a, m]
+            else:
+                for m in range(count):
+                    reg[d, m] = reg[a, m].conjugate()
+            for j in range(value_start[i], value_start[i + 1]):
+                column = value_columns[j]
+                for m in range(count):
+                    out[first + m, column] = reg[d, m]

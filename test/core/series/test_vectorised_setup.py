@@ -23,7 +23,7 @@ from attitude_predictor.core.rigid_body import (
     principal_axes,
 )
 from attitude_predictor.core.series import perturbation as pt
-from attitude_predictor.core.series import structure
+from attitude_predictor.core.series import structure, tape
 
 RNG = np.random.default_rng(4411)
 
@@ -88,6 +88,31 @@ def test_series_values_equal_single_body() -> None:
             scale = float(np.max(np.abs(single.plan.values)))
             np.testing.assert_allclose(values[g][row], single.plan.values, rtol=0,
                                        atol=1e-12 * scale)
+
+
+def test_replay_on_reused_slots_equals_the_full_replay() -> None:
+    """The replay on reused slots does the same operations in the same order as the replay
+    that keeps every node, so its values are the same numbers (bit for bit), for any chunk
+    of bodies (including a last, partial chunk)."""
+    tensors = np.array(_bodies())
+    _, moments, axes = principal_axes(tensors)
+    frames = paper_frames(moments, axes, np.full(len(tensors), 2),
+                          np.ones(len(tensors), dtype=np.bool_))
+    floats, kappa = pt.body_constants_many(frames.moments[::2])  # major-axis spinners
+    w, k = floats[:, 2], floats[:, 1]
+    found = structure.structure_for(4, 3, int(floats[0, 3]), float(w[0]))
+    served = np.flatnonzero(found.tape.serves_many(w) & (floats[:, 3] == floats[0, 3]))
+    inputs = np.array([w[served], kappa[served], k[served],
+                       1j * w[served] / np.sqrt(k[served])], dtype=np.complex128)
+    full = np.empty((len(found.tape.ops), len(served)), dtype=np.complex128)
+    tape.replay(found.tape.ops, found.tape.template, inputs, full)
+    slots = found.registers
+    assert slots.size < len(found.tape.ops) // 4  # only the nodes alive at once
+    for chunk in (1, 3, 16):
+        out = np.empty((len(served), len(found.value_nodes)), dtype=np.complex128)
+        tape.replay_registers(found.tape.ops, slots.slots, slots.size, found.tape.template,
+                              inputs, slots.value_start, slots.value_columns, chunk, out)
+        np.testing.assert_array_equal(out, full[found.value_nodes].T)
 
 
 def test_a_bad_body_raises_the_single_body_error() -> None:
