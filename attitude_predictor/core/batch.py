@@ -294,8 +294,13 @@ def _perturbation_samples(
         used, local = np.unique(bodies, return_inverse=True)
         values_low = _rows_of(low_of, g_low, used, low_values[g_low])
         values_high = _rows_of(high_of, g_high, used, high_values[g_high])
+        samples = covered[members]
+        # a run of consecutive samples (the usual case) is written in place, no copies
+        span = (slice(int(samples[0]), int(samples[-1]) + 1)
+                if int(samples[-1]) - int(samples[0]) + 1 == len(samples) else None)
         paper = np.empty((len(members), n_times, 8))
-        group_estimate = np.zeros((len(members), n_times, 2))
+        group_estimate = (estimate[span] if span is not None and estimate_on
+                          else np.zeros((len(members), n_times, 2)))
         group_eps, ok = np.empty(len(members)), np.empty(len(members), dtype=np.bool_)
         sample_starts = np.ascontiguousarray(starts[covered[members]])
         _run_samples(t, sample_starts, torques_p[members], interval, settings.eps_max,
@@ -306,15 +311,19 @@ def _perturbation_samples(
                      np.ascontiguousarray(local.ravel(), dtype=np.int64),
                      np.ascontiguousarray(states[members]), paper, group_estimate, group_eps,
                      ok)
-        samples = covered[members]
-        o, q, a = (np.empty((len(members), n_times, 3)), np.empty((len(members), n_times, 4)),
-                   np.empty((len(members), n_times, 3)))
+        if span is not None:
+            o, q, a = omega[span], quaternion[span], acceleration[span]
+        else:
+            o, q, a = (np.empty((len(members), n_times, 3)),
+                       np.empty((len(members), n_times, 4)),
+                       np.empty((len(members), n_times, 3)))
         _body_frames(paper, t, sample_starts, torques_p[members],
                      np.ascontiguousarray(packed[members]), o, q, a)
-        omega[samples], quaternion[samples], acceleration[samples] = o, q, a
+        if span is None:
+            omega[samples], quaternion[samples], acceleration[samples] = o, q, a
+            if estimate_on:
+                estimate[samples] = group_estimate
         spin_rate[samples], spin_angle[samples] = paper[..., 2], paper[..., 7]
-        if estimate_on:
-            estimate[samples] = group_estimate
         eps[samples], valid[samples] = group_eps, True
         failed.append(samples[~ok])
     return sorted(alone + np.concatenate(failed).tolist())
