@@ -34,6 +34,9 @@ FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 _LOG_ROWS = 64
 _BLOCK = 2048  # samples per block of the perturbation path
+# samples a thread takes at a time in the parallel loops: handed out as threads come free,
+# so a thread whose core is busy with another process does not hold back half the batch
+_PARALLEL_CHUNK = 64
 
 
 @dataclass(frozen=True)
@@ -192,16 +195,20 @@ def _propagate(inertia: ArrayLike, w0: FloatArray, quaternions: FloatArray,
     _, moments, axes = principal_axes(np.array(bodies))
     if given.method == "perturbation":
         alone: list[int] = []
+        previous = numba.set_parallel_chunksize(_PARALLEL_CHUNK)
         # blocks of samples: each body's series values (36 kB with the estimate's orders)
         # are filled, used and dropped block by block, so memory stays bounded
-        for lo in range(0, count, _BLOCK):
-            block = slice(lo, min(lo + _BLOCK, count))
-            alone.extend(lo + i for i in _perturbation_samples(
-                given, estimate_on, t, starts[block], torques[block], w0[block],
-                quaternions[block],
-                moments, axes, body_index[block], omega[block], quaternion[block],
-                acceleration[block], spin_rate[block], spin_angle[block], estimate[block],
-                eps[block], valid[block]))
+        try:
+            for lo in range(0, count, _BLOCK):
+                block = slice(lo, min(lo + _BLOCK, count))
+                alone.extend(lo + i for i in _perturbation_samples(
+                    given, estimate_on, t, starts[block], torques[block], w0[block],
+                    quaternions[block],
+                    moments, axes, body_index[block], omega[block], quaternion[block],
+                    acceleration[block], spin_rate[block], spin_angle[block],
+                    estimate[block], eps[block], valid[block]))
+        finally:
+            numba.set_parallel_chunksize(previous)
     else:
         alone = list(range(count))
     propagators: dict[int, prop.Propagator] = {}
