@@ -85,7 +85,7 @@ def compute_outcomes(*, times: FloatArray, window_index: int, omega: FloatArray,
     cumulative = np.concatenate([np.zeros((n, 1)), np.cumsum(
         0.5 * (w_s[:, 1:] + w_s[:, :-1]) * np.diff(w_t), axis=1)], axis=1)
     start = np.clip(duration - period, w_t[0], duration)
-    at_start = np.array([np.interp(start[i], w_t, cumulative[i]) for i in range(n)])
+    at_start = _interp_rows(start, w_t, cumulative)
     length = duration - start
     mean = np.where(length > 0, (cumulative[:, -1] - at_start) / np.where(length > 0, length,
                                                                           1.0), spin[:, -1])
@@ -94,13 +94,13 @@ def compute_outcomes(*, times: FloatArray, window_index: int, omega: FloatArray,
     else:
         momentum = np.einsum("nij,nmj->nmi", inertia, omega)
     along = np.einsum("nmk,nk->nm", momentum, spin_axis_body)
-    across = np.linalg.norm(np.cross(momentum, spin_axis_body[:, None, :]), axis=2)
+    across = _cross_norm(momentum, spin_axis_body[:, None, :])
     nutation = np.arctan2(across, along)
     axis_end = quat.rotate(quaternion[:, -1], spin_axis_body)
     if nominal_axis_inertial is None:
         drift = np.zeros(n)
     else:
-        drift = np.arctan2(np.linalg.norm(np.cross(axis_end, nominal_axis_inertial), axis=1),
+        drift = np.arctan2(_cross_norm(axis_end, nominal_axis_inertial),
                            axis_end @ nominal_axis_inertial)
     return {
         "spin_rate_end_rad_s": spin[:, -1].copy(),
@@ -111,6 +111,26 @@ def compute_outcomes(*, times: FloatArray, window_index: int, omega: FloatArray,
         "spin_axis_drift_rad": np.asarray(drift, dtype=np.float64),
         "limit_crossing_time_s": _crossing(times, spin, limit),
     }
+
+
+def _cross_norm(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``|a x b|`` over the last axis (broadcast), component by component as ``np.cross``
+    forms them, without its temporaries."""
+    x = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    y = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    z = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return np.asarray(np.sqrt(x * x + y * y + z * z), dtype=np.float64)
+
+
+def _interp_rows(x: FloatArray, xp: FloatArray, fp: FloatArray) -> FloatArray:
+    """``np.interp(x[i], xp, fp[i])`` for every row ``i`` at once (``xp`` increasing,
+    ``x`` within ``[xp[0], xp[-1]]``)."""
+    j = np.clip(np.searchsorted(xp, x, side="right") - 1, 0, len(xp) - 2)
+    rows = np.arange(len(x))
+    left, right = fp[rows, j], fp[rows, j + 1]
+    slope = (right - left) / (xp[j + 1] - xp[j])
+    return np.asarray(np.where(x == xp[j + 1], right, slope * (x - xp[j]) + left),
+                      dtype=np.float64)
 
 
 def _crossing(times: FloatArray, spin: FloatArray,
