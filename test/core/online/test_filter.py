@@ -287,7 +287,7 @@ def test_the_update_uses_the_full_measurement_covariance() -> None:
     prior = a @ a.T + 1e-6 * np.eye(6)  # a correlated prior, rates and attitude
     w, q, bias = np.array(W0, dtype=np.float64), quat.IDENTITY, np.zeros(3)
     z = w + np.array([2e-3, -1e-3, 1.5e-3])
-    w1, q1, _, posterior = update.correct(w, q, bias, prior, z, None, r, np.eye(3))
+    w1, _, _, posterior = update.correct(w, q, bias, prior, z, None, r, np.eye(3))
     h = np.hstack([np.eye(3), np.zeros((3, 3))])
     s = h @ prior @ h.T + r
     gain = prior @ h.T @ np.linalg.inv(s)
