@@ -509,22 +509,25 @@ class Propagator:
 _new_object = object.__new__
 
 
-_set_attribute = object.__setattr__
-
-
 def _perturbation_segments(log: list[list[float]]) -> tuple[tuple[SegmentReport, ...], float]:
     """Perturbation :class:`SegmentReport` s of log rows (start, end, eps, axial), and the
-    largest eps. The dataclass's fields are set directly: its frozen constructor was a
-    large part of a long chained forecast."""
-    reports = []
+    largest eps (NaN skipped, as ``max``). The dataclass's fields are set in the new
+    object's own ``__dict__``: its frozen constructor was a large part of a long chained
+    forecast."""
+    reports: list[SegmentReport] = []
+    append = reports.append
     largest = -math.inf
     for start, end, eps, axial in log:
         report = _new_object(SegmentReport)
-        _set_attribute(report, "__dict__", {"start": start, "end": end,
-                                            "method": "perturbation", "eps": eps,
-                                            "axial_spin_change": axial})
-        reports.append(report)
-        largest = max(largest, eps)
+        fields = report.__dict__
+        fields["start"] = start
+        fields["end"] = end
+        fields["method"] = "perturbation"
+        fields["eps"] = eps
+        fields["axial_spin_change"] = axial
+        append(report)
+        if eps > largest:
+            largest = eps
     return tuple(reports), largest
 
 

@@ -97,6 +97,9 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
     largest = np.empty(1)
     w3, q4, t3 = np.empty((1, 3)), np.empty((1, 4)), np.empty((1, 3))
     hw3, hq4 = np.empty((1, 3)), np.empty((1, 4))
+    # one segment's times and states, at most every output row and the segment's end
+    times_space, out_space = np.empty(n + 1), np.empty(8 * (n + 1))
+    high_space = np.empty(8 * (n + 1) if estimate_on else 0)
     for j in range(3):
         t3[0, j] = torque[j]
     count = 0
@@ -126,11 +129,11 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
         final = stop >= t_end
         upper = n if final else int(np.searchsorted(t, stop, side="left"))
         count_rows = upper - lower
-        times = np.empty((1, count_rows + 1))
+        times = times_space[: count_rows + 1].reshape(1, count_rows + 1)
         for i in range(count_rows):
             times[0, i] = t[lower + i]
         times[0, count_rows] = stop
-        out = np.empty((1, count_rows + 1, 8))
+        out = out_space[: 8 * (count_rows + 1)].reshape(1, count_rows + 1, 8)
         kernels.evaluate(times, start, state[7], big_k, row, ints, floats, out)
         for i in range(count_rows):
             for j in range(8):
@@ -150,7 +153,7 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
                 if finite[0] or attempt == 1:
                     break
                 _restart(companion, state)
-            high = np.empty((1, count_rows + 1, 8))
+            high = high_space[: 8 * (count_rows + 1)].reshape(1, count_rows + 1, 8)
             kernels.evaluate(times, start, 0.0, 1.0, h_row, h_ints, h_floats, high)
             for i in range(count_rows + 1):
                 dr = math.sqrt((high[0, i, 0] - out[0, i, 0]) ** 2
