@@ -94,7 +94,10 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
     h_row = np.empty((1, kernels.ROW_STATE + 4 * h_ints[1] + 2 * h_ints[0]),
                      dtype=np.complex128)
     finite = np.empty(1, dtype=np.bool_)
-    largest = np.empty(1)
+    # the validity grid's exp(i s tau), made again only where its end changes (every full
+    # segment has the same)
+    grid_re, grid_im = np.empty(eps_samples), np.empty(eps_samples)
+    grid_values, grid_end = np.empty(eps_samples), math.nan
     w3, q4, t3 = np.empty((1, 3)), np.empty((1, 4)), np.empty((1, 3))
     hw3, hq4 = np.empty((1, 3)), np.empty((1, 4))
     # one segment's times and states, at most every output row and the segment's end
@@ -119,9 +122,13 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
         step = nutation_period(big_k, spin) if math.isnan(interval) else interval
         stop = min(start + step, limit)
         tau_end = big_k * spin * (stop - start)
-        kernels.max_zeroth_order_transverse(min(tau_end, 2.0 * math.pi), eps_samples, row,
-                                            floats, largest)
-        eps = largest[0] / spin
+        tau_max = min(tau_end, 2.0 * math.pi)
+        if tau_max != grid_end:
+            kernels.transverse_grid(tau_max, eps_samples, floats, grid_re, grid_im)
+            grid_end = tau_max
+        # eq. (17): kernels.max_zeroth_order_transverse's numbers
+        eps = kernels.largest_transverse(row, 0, floats, grid_re, grid_im, grid_values,
+                                         eps_samples) / spin
         axial = abs(torque[2]) * (stop - start) / (iz * spin)
         if not segment_is_valid(eps, axial, big_k, eps_max, finite[0]):
             progress[2], progress[3], progress[4] = INVALID, eps, axial

@@ -449,22 +449,38 @@ def max_zeroth_order_transverse(tau_max: float, samples: int, rows: ComplexArray
     """``out[m]``: the largest zeroth-order transverse rate (rad/s, eq. 17) of segment ``m``
     on the grid ``numpy.linspace(0, tau_max, samples)`` (the same numbers: ``j * (tau_max /
     (samples - 1))``, the last ``tau_max``); NaN if any is."""
+    er, ei, values = np.empty(samples), np.empty(samples), np.empty(samples)
+    transverse_grid(tau_max, samples, floats, er, ei)
+    for m in range(rows.shape[0]):
+        out[m] = largest_transverse(rows, m, floats, er, ei, values, samples)
+
+
+@_inline
+def transverse_grid(tau_max: float, samples: int, floats: FloatArray, er: FloatArray,
+                    ei: FloatArray) -> None:
+    """``exp(i s tau)`` on :func:`max_zeroth_order_transverse`'s grid into ``er``, ``ei``
+    (``(samples,)``; numba only)."""
     step = tau_max / (samples - 1) if samples > 1 else 0.0
     grid = np.empty(samples)
     for j in range(samples):
         grid[j] = j * step
     grid[samples - 1] = tau_max
-    er, ei, values = np.empty(samples), np.empty(samples), np.empty(samples)
     _sincos_block(grid, floats[_SIGN], er, ei, samples)
-    for m in range(rows.shape[0]):
-        _transverse(rows, m, floats, er, ei, values, samples)
-        largest = -math.inf
-        for j in range(samples):
-            largest = max(largest, values[j])
-        for j in range(samples):
-            if math.isnan(values[j]):  # as numpy.max
-                largest = values[j]
-        out[m] = largest
+
+
+@_inline
+def largest_transverse(rows: ComplexArray, m: int, floats: FloatArray, er: FloatArray,
+                       ei: FloatArray, values: FloatArray, samples: int) -> float:
+    """:func:`max_zeroth_order_transverse` of row ``m`` on the grid of
+    :func:`transverse_grid` (``er``, ``ei``; ``values``: scratch; numba only)."""
+    _transverse(rows, m, floats, er, ei, values, samples)
+    largest = -math.inf
+    for j in range(samples):
+        largest = max(largest, values[j])
+    for j in range(samples):
+        if math.isnan(values[j]):  # as numpy.max
+            largest = values[j]
+    return largest
 
 
 @_jit
