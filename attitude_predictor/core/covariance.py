@@ -31,6 +31,13 @@ Method (README "Forecast uncertainty"):
   (``M_k`` the pair's moment, ``b_k = (d+ + d-) / 6`` its bias, ``b`` their sum): the
   cross products of the biases of different inputs are added.
 
+* **Node grid.** With many output times the sigma points run only at a node grid
+  (:func:`node_times`) and their deviations from a nominal run at the same nodes are
+  carried to the outputs by cubic Hermite interpolation with the exact derivatives
+  (:func:`attitude_predictor.core.sigma_kernels.interpolate_points`); measured against
+  the evaluation at every output: at most 1.5e-3 relative (Frobenius) in the covariance
+  where ``covariance_valid``, test_covariance.py.
+
 ``covariance_valid`` flags the points where the second-order picture breaks (the
 covariance is still reported there): the quadratic part of a sigma pair,
 ``(d+ + d-) / 2``, larger than :data:`NONLINEARITY_LIMIT` times its linear part
@@ -55,6 +62,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from attitude_predictor.core import dynamics
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core import sigma_kernels
 from attitude_predictor.core import uncertainty as unc
@@ -68,12 +76,14 @@ __all__ = [
     "MAX_EPS",
     "MAX_PHASE_SIGMA",
     "MAX_RELATIVE_PHASE_SIGMA",
+    "NODES_PER_PERIOD",
     "NONLINEARITY_LIMIT",
     "SIGMA_SCALE",
     "ForecastCovariance",
     "SigmaPoint",
     "error_rotation_vector",
     "forecast_covariance",
+    "node_times",
     "sigma_points",
     "with_covariance",
 ]
@@ -91,6 +101,14 @@ MAX_PHASE_SIGMA = 0.3
 # relative 1-sigma of the nutation phase (that of K, eq. 3) above which the inertia's
 # uncertainty may change the spin-axis type (K^2 within 4 sigma of zero)
 MAX_RELATIVE_PHASE_SIGMA = 0.125
+# nodes per period of the deviations' fastest frequency (node_times): the cubic Hermite
+# error is about (2 pi / 12)^4 / 384 = 2e-4 of a deviation's oscillating part
+NODES_PER_PERIOD = 12
+_GRADING = np.array([0.125, 0.25, 0.5])  # extra nodes in the first interval (node_times)
+# outputs per node from which the grid pays: the chain costs ~140 ns per point and output
+# time against ~50-100 ns for the Hermite step and its node derivatives, and the grid
+# adds the nominal run; measured (CPU time) no gain at 2 outputs per node, ~1/3 off at 20
+_GRID_GAIN = 4
 
 
 @dataclass(frozen=True)
@@ -201,12 +219,29 @@ def forecast_covariance(
         rate_offsets = np.concatenate([offsets, np.zeros((len(fixed.body), 3))])
         torques = np.concatenate([np.broadcast_to(values, (len(offsets), *values.shape)),
                                   fixed.torques])
-        omega, quaternion, phase = _run_set(
-            fixed, bodies=bodies, omega0=w0 + rate_offsets, torques=torques, q0=start_q,
-            starts=starts, times=times)
+        nodes = node_times(times, starts, nominal_omega, fixed.frequency_factor)
+        if nodes is None:
+            omega, quaternion, phase = _run_set(
+                fixed, bodies=bodies, omega0=w0 + rate_offsets, torques=torques, q0=start_q,
+                starts=starts, times=times)
+        else:
+            # the points and the nominal (last) at the nodes, carried to the outputs
+            node_omega, node_quaternion, node_phase = _run_set(
+                fixed, bodies=np.append(bodies, 0),
+                omega0=np.concatenate([w0 + rate_offsets, w0[None]]),
+                torques=np.concatenate([torques, values[None]]), q0=start_q,
+                starts=starts, times=nodes)
+            omega, quaternion = np.empty((count, n, 3)), np.empty((count, n, 4))
+            sigma_kernels.interpolate_points(
+                nodes, node_omega, node_quaternion, fixed.tensors, fixed.inverses,
+                np.append(bodies, 0), np.concatenate([torques, values[None]]), starts,
+                times, nominal_omega, nominal_quaternion, omega, quaternion)
+            phase = node_phase[:-1]
         # nutation phase 1-sigma: linear part of each pair, (phi+ - phi-) / 2 = sqrt(3) J v
         spread = np.sqrt(np.sum((0.5 * (phase[0::2] - phase[1::2]))**2, axis=0) / 3.0)
         centre = np.abs(np.mean(0.5 * (phase[0::2] + phase[1::2]), axis=0))
+        if nodes is not None:  # both grow smoothly (secular): linear between the nodes
+            spread, centre = np.interp(times, nodes, spread), np.interp(times, nodes, centre)
         # relative spread ~ that of K: 1/8 puts K^2 4 sigma from 0 (the spin-axis type)
         relative = np.where(centre > 0.0, spread / np.where(centre > 0.0, centre, 1.0), 0.0)
         sigma_kernels.moments(omega, quaternion, nominal_omega, nominal_quaternion,
@@ -227,6 +262,40 @@ def forecast_covariance(
     valid &= np.trace(att_cov, axis1=1, axis2=2) <= MAX_ATTITUDE_SIGMA**2
     return ForecastCovariance(rate_covariance=rate_cov, attitude_covariance=att_cov,
                               covariance_valid=valid)
+
+
+def node_times(times: FloatArray, starts: FloatArray, nominal_omega: FloatArray,
+               frequency_factor: float) -> FloatArray | None:
+    """The node grid of the sigma points (module docstring, "Node grid"), or ``None``
+    when the outputs are fewer than ``_GRID_GAIN`` per node (the points then run at the
+    outputs).
+
+    The fastest body-frame frequency of the deviations is bounded by
+    ``max |w| * frequency_factor`` (``1 + K``, ``K`` the largest nutation ratio of the
+    body's axes, eq. 3: the spin and the nutation, and their sum); the spacing is
+    :data:`NODES_PER_PERIOD` nodes per period of it, the first and last output and
+    every torque switch in between are nodes. The first interval is graded
+    (``_GRADING``): a deviation that starts from zero (``~ t^2``) has a Hermite error
+    ``~ f^(4) t^2 h^2 / 24`` against its own size ``f'' t^2 / 2``, ``h^2`` rather than
+    ``h^4`` relative, so that interval is split at 1/8, 1/4 and 1/2."""
+    n = len(times)
+    if n < 3:
+        return None
+    first, last = float(times[0]), float(times[-1])
+    rate = math.sqrt(float(np.max(np.sum(nominal_omega * nominal_omega, axis=1))))
+    fastest = rate * frequency_factor
+    if not (last > first and math.isfinite(fastest) and fastest > 0.0):
+        return None
+    intervals = math.ceil((last - first) * fastest * NODES_PER_PERIOD / (2.0 * math.pi))
+    inside = starts[(starts > first) & (starts < last)]
+    if _GRID_GAIN * (intervals + 1 + len(_GRADING) + len(inside)) > n:
+        return None
+    grid = np.linspace(first, last, intervals + 1)
+    grid = np.concatenate([grid, first + (grid[1] - first) * _GRADING, inside])
+    grid.sort()
+    if len(inside):
+        grid = grid[np.concatenate([[True], np.diff(grid) > 0.0])]
+    return np.asarray(grid, dtype=np.float64)
 
 
 _MODELS: OrderedDict[tuple[object, ...], tuple[unc.UncertaintyModel, FloatArray]] = (
@@ -364,6 +433,9 @@ class _SigmaSet:
     torques: FloatArray
     axes: FloatArray  # (B, 3, 3): each body's principal axes
     fixed_index: int | None  # the spin axis when the settings name one
+    tensors: FloatArray  # (B, 3, 3): each body's inertia tensor, user body frame
+    inverses: FloatArray  # (B, 3, 3): their inverses
+    frequency_factor: float  # 1 + the largest nutation ratio K of the bodies' axes
     _frames: dict[bytes, Any]
 
 
@@ -395,11 +467,17 @@ def _sigma_set(model: unc.UncertaintyModel, inertia: FloatArray, values: FloatAr
         else:
             index.append(len(bodies))
             bodies.append(_bare(point.inertia, settings))  # (kept across torques)
+    tensors = np.array([b.body.tensor for b in bodies], dtype=np.float64)
     made = _SigmaSet(bodies=bodies, body=np.array(index, dtype=np.int64),
                      torques=np.array([p.torques for p in points]).reshape(
                          len(points), *values.shape),
                      axes=np.array([b.body.axes for b in bodies]),
-                     fixed_index=bodies[0]._fixed_spin_index, _frames={})
+                     fixed_index=bodies[0]._fixed_spin_index,
+                     tensors=tensors, inverses=np.linalg.inv(tensors),
+                     frequency_factor=1.0 + max(
+                         float(np.max(dynamics.nutation_ratio(*np.roll(b.body.moments, k))))
+                         for b in bodies for k in range(3)),
+                     _frames={})
     with _SETS_LOCK:
         _SETS[key] = made
         while len(_SETS) > _SETS_KEPT:

@@ -2,6 +2,8 @@
 
 * :func:`run_points` runs the sigma points of one body set through the compiled chain
   (one call per set, every point and output time), with each point's nutation phase;
+* :func:`interpolate_points` carries the points from a node grid to the output times
+  (cubic Hermite of their deviations from the nominal run);
 * :func:`moments` accumulates, per output time, the second moments of the points'
   deviations from the nominal run (rates, and attitude as the rotation vector of
   ``q_pred^-1 (x) q_point``) and the per-pair biases;
@@ -21,10 +23,11 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from attitude_predictor.core import dynamics
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.series import chain, kernels
 
-__all__ = ["finish", "moments", "run_points"]
+__all__ = ["finish", "interpolate_points", "moments", "run_points"]
 
 FloatArray = NDArray[np.float64]
 _LOG_ROWS = 64  # segments per compiled call (the chain's log)
@@ -170,3 +173,102 @@ def finish(q0: FloatArray, nominal_quaternion: FloatArray, q0_covariance: FloatA
                 for k in range(j + 1, 3):
                     mean = 0.5 * (covariances[kind, i, j, k] + covariances[kind, i, k, j])
                     covariances[kind, i, j, k] = covariances[kind, i, k, j] = mean
+
+
+@numba.njit(cache=True, nogil=True)
+def _node_deviation(node_omega: FloatArray, node_quaternion: FloatArray, tensors: FloatArray,
+                    inverses: FloatArray, bodies: Any, torques: FloatArray, s: int, j: int,
+                    piece: int, f: FloatArray, g: FloatArray) -> None:  # pragma: no cover
+    """Point ``s``'s deviation ``f`` ``(7,)`` (``dw``, ``e``) from the nominal (the last
+    run) at node ``j`` and its time derivative ``g`` with torque piece ``piece``
+    (:func:`interpolate_points`)."""
+    last = node_omega.shape[0] - 1
+    b, bn = bodies[s], bodies[last]
+    sx, sy, sz = node_omega[s, j, 0], node_omega[s, j, 1], node_omega[s, j, 2]
+    nx, ny, nz = node_omega[last, j, 0], node_omega[last, j, 1], node_omega[last, j, 2]
+    ax, ay, az = dynamics.angular_acceleration(
+        tensors[b], inverses[b], torques[s, piece, 0], torques[s, piece, 1],
+        torques[s, piece, 2], sx, sy, sz)
+    bx, by, bz = dynamics.angular_acceleration(
+        tensors[bn], inverses[bn], torques[last, piece, 0], torques[last, piece, 1],
+        torques[last, piece, 2], nx, ny, nz)
+    f[0], f[1], f[2] = sx - nx, sy - ny, sz - nz
+    g[0], g[1], g[2] = ax - bx, ay - by, az - bz
+    ex, ey, ez, ew = quat.product(
+        -node_quaternion[last, j, 0], -node_quaternion[last, j, 1],
+        -node_quaternion[last, j, 2], node_quaternion[last, j, 3], node_quaternion[s, j, 0],
+        node_quaternion[s, j, 1], node_quaternion[s, j, 2], node_quaternion[s, j, 3])
+    px, py, pz, pw = quat.product(ex, ey, ez, ew, sx, sy, sz, 0.0)
+    qx, qy, qz, qw = quat.product(nx, ny, nz, 0.0, ex, ey, ez, ew)
+    f[3], f[4], f[5], f[6] = ex, ey, ez, ew
+    g[3], g[4], g[5], g[6] = 0.5 * (px - qx), 0.5 * (py - qy), 0.5 * (pz - qz), 0.5 * (pw - qw)
+
+
+@numba.njit(cache=True, nogil=True)
+def interpolate_points(nodes: FloatArray, node_omega: FloatArray, node_quaternion: FloatArray,
+                       tensors: FloatArray, inverses: FloatArray, bodies: Any,
+                       torques: FloatArray, starts: FloatArray, times: FloatArray,
+                       nominal_omega: FloatArray, nominal_quaternion: FloatArray,
+                       omega: FloatArray, quaternion: FloatArray
+                       ) -> None:  # pragma: no cover (compiled)
+    """The sigma points at the output ``times`` from their states at the ``nodes``
+    (covariance module docstring, "Node grid"). The last row of ``node_omega``
+    ``(S+1, M, 3)``, ``node_quaternion`` ``(S+1, M, 4)``, ``bodies`` and ``torques``
+    ``(S+1, P, 3)`` is the nominal run; per point its deviation from it, the rates
+    ``dw = w_s - w_n`` and the error quaternion ``e = q_n^-1 (x) q_s``, is interpolated
+    by cubic Hermite with the exact time derivatives at the nodes, ``dw' = w_s' - w_n'``
+    (Euler's equations, eq. 2, with each run's inertia and torque) and
+    ``e' = 1/2 (e (x) w_s - w_n (x) e)`` (eq. 33 of both), and put on the nominal at the
+    outputs: ``omega[s] = nominal_omega + dw``, ``quaternion[s] = nominal_quaternion (x)
+    e / |e|``. Every node interval lies within one torque piece (the switches are nodes),
+    whose torque the derivatives at both of its ends use."""
+    last = node_omega.shape[0] - 1
+    m = nodes.shape[0]
+    pieces = starts.shape[0]
+    # per interval k: its torque piece; the derivative at its left end uses it (right[k])
+    # and, where the next interval's piece differs (a switch), the right end's own (left)
+    piece_of = np.zeros(m - 1, dtype=np.int64)
+    piece = 0
+    for k in range(m - 1):
+        mid = 0.5 * (nodes[k] + nodes[k + 1])
+        while piece + 1 < pieces and starts[piece + 1] <= mid:
+            piece += 1
+        piece_of[k] = piece
+    f = np.empty((last, m, 7))
+    right = np.empty((last, m, 7))
+    left = np.empty((last, m, 7))
+    for s in range(last):
+        for j in range(m):
+            p = piece_of[min(j, m - 2)]
+            _node_deviation(node_omega, node_quaternion, tensors, inverses, bodies, torques,
+                            s, j, p, f[s, j], right[s, j])
+            left[s, j] = right[s, j]
+            if j > 0 and piece_of[j - 1] != p:
+                _node_deviation(node_omega, node_quaternion, tensors, inverses, bodies,
+                                torques, s, j, piece_of[j - 1], f[s, j], left[s, j])
+    k = 0
+    e = np.empty(4)
+    for i in range(times.shape[0]):
+        t = times[i]
+        while k + 2 < m and nodes[k + 1] < t:
+            k += 1
+        h = nodes[k + 1] - nodes[k]
+        u = (t - nodes[k]) / h if h > 0.0 else 0.0
+        h00 = (1.0 + 2.0 * u) * (1.0 - u) ** 2
+        h10 = h * u * (1.0 - u) ** 2
+        h01 = u * u * (3.0 - 2.0 * u)
+        h11 = h * u * u * (u - 1.0)
+        for s in range(last):
+            f0, f1, g0, g1 = f[s, k], f[s, k + 1], right[s, k], left[s, k + 1]
+            for j in range(3):
+                omega[s, i, j] = nominal_omega[i, j] + (h00 * f0[j] + h10 * g0[j]
+                                                        + h01 * f1[j] + h11 * g1[j])
+            for j in range(4):
+                e[j] = (h00 * f0[3 + j] + h10 * g0[3 + j] + h01 * f1[3 + j]
+                        + h11 * g1[3 + j])
+            norm = math.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2 + e[3] ** 2)
+            x, y, z, w = quat.product(nominal_quaternion[i, 0], nominal_quaternion[i, 1],
+                                      nominal_quaternion[i, 2], nominal_quaternion[i, 3],
+                                      e[0] / norm, e[1] / norm, e[2] / norm, e[3] / norm)
+            quaternion[s, i, 0], quaternion[s, i, 1] = x, y
+            quaternion[s, i, 2], quaternion[s, i, 3] = z, w
