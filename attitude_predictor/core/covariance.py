@@ -34,7 +34,7 @@ Method (README "Forecast uncertainty"):
 * **Node grid.** With many output times the sigma points run only at a node grid
   (:func:`node_times`) and their deviations from a nominal run at the same nodes are
   carried to the outputs by cubic Hermite interpolation with the exact derivatives
-  (:func:`attitude_predictor.core.sigma_kernels.interpolate_points`); measured against
+  (:func:`attitude_predictor.core.sigma_kernels.interpolated_moments`); measured against
   the evaluation at every output: at most 1.5e-3 relative (Frobenius) in the covariance
   where ``covariance_valid``, test_covariance.py.
 
@@ -224,18 +224,18 @@ def forecast_covariance(
             omega, quaternion, phase = _run_set(
                 fixed, bodies=bodies, omega0=w0 + rate_offsets, torques=torques, q0=start_q,
                 starts=starts, times=times)
+            sigma_kernels.moments(omega, quaternion, nominal_omega, nominal_quaternion,
+                                  1.0 / (2.0 * SIGMA_SCALE**2), covariances, linear, quadratic)
         else:
             # the points and the nominal (last) at the nodes, carried to the outputs
+            bodies = np.append(bodies, 0)
+            torques = np.concatenate([torques, values[None]])
             node_omega, node_quaternion, node_phase = _run_set(
-                fixed, bodies=np.append(bodies, 0),
-                omega0=np.concatenate([w0 + rate_offsets, w0[None]]),
-                torques=np.concatenate([torques, values[None]]), q0=start_q,
-                starts=starts, times=nodes)
-            omega, quaternion = np.empty((count, n, 3)), np.empty((count, n, 4))
-            sigma_kernels.interpolate_points(
-                nodes, node_omega, node_quaternion, fixed.tensors, fixed.inverses,
-                np.append(bodies, 0), np.concatenate([torques, values[None]]), starts,
-                times, nominal_omega, nominal_quaternion, omega, quaternion)
+                fixed, bodies=bodies, omega0=np.concatenate([w0 + rate_offsets, w0[None]]),
+                torques=torques, q0=start_q, starts=starts, times=nodes)
+            sigma_kernels.interpolated_moments(
+                nodes, node_omega, node_quaternion, fixed.tensors, fixed.inverses, bodies,
+                torques, starts, times, 1.0 / (2.0 * SIGMA_SCALE**2), covariances, linear, quadratic)
             phase = node_phase[:-1]
         # nutation phase 1-sigma: linear part of each pair, (phi+ - phi-) / 2 = sqrt(3) J v
         spread = np.sqrt(np.sum((0.5 * (phase[0::2] - phase[1::2]))**2, axis=0) / 3.0)
@@ -244,8 +244,6 @@ def forecast_covariance(
             spread, centre = np.interp(times, nodes, spread), np.interp(times, nodes, centre)
         # relative spread ~ that of K: 1/8 puts K^2 4 sigma from 0 (the spin-axis type)
         relative = np.where(centre > 0.0, spread / np.where(centre > 0.0, centre, 1.0), 0.0)
-        sigma_kernels.moments(omega, quaternion, nominal_omega, nominal_quaternion,
-                 1.0 / (2.0 * SIGMA_SCALE**2), covariances, linear, quadratic)
     zero = np.zeros(n)
     sigma_kernels.finish(start_q, nominal_quaternion,
             np.zeros((3, 3)) if model.q0_covariance is None else model.q0_covariance,

@@ -2,8 +2,8 @@
 
 * :func:`run_points` runs the sigma points of one body set through the compiled chain
   (one call per set, every point and output time), with each point's nutation phase;
-* :func:`interpolate_points` carries the points from a node grid to the output times
-  (cubic Hermite of their deviations from the nominal run);
+* :func:`interpolated_moments` the same from the points' states at a node grid (cubic
+  Hermite of their deviations from the nominal run);
 * :func:`moments` accumulates, per output time, the second moments of the points'
   deviations from the nominal run (rates, and attitude as the rotation vector of
   ``q_pred^-1 (x) q_point``) and the per-pair biases;
@@ -27,7 +27,7 @@ from attitude_predictor.core import dynamics
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.series import chain, kernels
 
-__all__ = ["finish", "interpolate_points", "moments", "run_points"]
+__all__ = ["finish", "interpolated_moments", "moments", "run_points"]
 
 FloatArray = NDArray[np.float64]
 _LOG_ROWS = 64  # segments per compiled call (the chain's log)
@@ -96,6 +96,38 @@ def run_points(t: FloatArray, starts: FloatArray, torques: FloatArray, omega0: F
                 phase[s, i] = f[0] * paper[i, 7]  # K (floats[0]) times the spin angle
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _accumulate(d: FloatArray, i: int, weight: float, covariances: FloatArray,
+                linear: FloatArray, quadratic: FloatArray,
+                bias: FloatArray) -> None:  # pragma: no cover (compiled)
+    """One pair's deviations ``d`` ``(2 kinds, 2 sides, 3)`` at output ``i`` into the
+    moments (:func:`moments`); ``bias`` ``(2, 3)`` collects the pairs' bias terms."""
+    for k in range(2):
+        lin = quad = 0.0
+        for j in range(3):
+            lin += (0.5 * (d[k, 0, j] - d[k, 1, j]))**2
+            quad += (0.5 * (d[k, 0, j] + d[k, 1, j]))**2
+            for l in range(3):
+                # the pair's second moment, less its own bias term (added back with the
+                # others' in _close)
+                b_j = weight * (d[k, 0, j] + d[k, 1, j])
+                b_l = weight * (d[k, 0, l] + d[k, 1, l])
+                covariances[k, i, j, l] += weight * (d[k, 0, j] * d[k, 0, l]
+                                                     + d[k, 1, j] * d[k, 1, l]) - b_j * b_l
+            bias[k, j] += weight * (d[k, 0, j] + d[k, 1, j])
+        linear[k, i] = max(linear[k, i], math.sqrt(lin))
+        quadratic[k, i] = max(quadratic[k, i], math.sqrt(quad))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _close(i: int, covariances: FloatArray, bias: FloatArray) -> None:  # pragma: no cover
+    """The mean's square, all pairs' bias terms together, at output ``i``."""
+    for k in range(2):
+        for j in range(3):
+            for l in range(3):
+                covariances[k, i, j, l] += bias[k, j] * bias[k, l]
+
+
 @numba.njit(cache=True, nogil=True)
 def moments(omega: FloatArray, quaternion: FloatArray, nominal_omega: FloatArray,
              nominal_quaternion: FloatArray, weight: float, covariances: FloatArray,
@@ -119,25 +151,8 @@ def moments(omega: FloatArray, quaternion: FloatArray, nominal_omega: FloatArray
                                           quaternion[s, i, 1], quaternion[s, i, 2],
                                           quaternion[s, i, 3])
                 d[1, side, 0], d[1, side, 1], d[1, side, 2] = quat.log_components(x, y, z, w)
-            for k in range(2):
-                lin = quad = 0.0
-                for j in range(3):
-                    lin += (0.5 * (d[k, 0, j] - d[k, 1, j]))**2
-                    quad += (0.5 * (d[k, 0, j] + d[k, 1, j]))**2
-                    for l in range(3):
-                        # the pair's second moment, less its own bias term (added back
-                        # with the others' below)
-                        b_j = weight * (d[k, 0, j] + d[k, 1, j])
-                        b_l = weight * (d[k, 0, l] + d[k, 1, l])
-                        covariances[k, i, j, l] += weight * (d[k, 0, j] * d[k, 0, l]
-                                                             + d[k, 1, j] * d[k, 1, l]) - b_j * b_l
-                    bias[k, j] += weight * (d[k, 0, j] + d[k, 1, j])
-                linear[k, i] = max(linear[k, i], math.sqrt(lin))
-                quadratic[k, i] = max(quadratic[k, i], math.sqrt(quad))
-        for k in range(2):  # the mean's square, all pairs' bias terms together
-            for j in range(3):
-                for l in range(3):
-                    covariances[k, i, j, l] += bias[k, j] * bias[k, l]
+            _accumulate(d, i, weight, covariances, linear, quadratic, bias)
+        _close(i, covariances, bias)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -175,58 +190,57 @@ def finish(q0: FloatArray, nominal_quaternion: FloatArray, q0_covariance: FloatA
                     covariances[kind, i, j, k] = covariances[kind, i, k, j] = mean
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _node_deviation(node_omega: FloatArray, node_quaternion: FloatArray, tensors: FloatArray,
                     inverses: FloatArray, bodies: Any, torques: FloatArray, s: int, j: int,
-                    piece: int, f: FloatArray, g: FloatArray) -> None:  # pragma: no cover
-    """Point ``s``'s deviation ``f`` ``(7,)`` (``dw``, ``e``) from the nominal (the last
-    run) at node ``j`` and its time derivative ``g`` with torque piece ``piece``
-    (:func:`interpolate_points`)."""
+                    piece: int, nominal_rate: FloatArray, f: FloatArray,
+                    g: FloatArray) -> None:  # pragma: no cover (compiled)
+    """Point ``s``'s deviation ``f[s, j]`` ``(7,)`` (``dw``, ``e``) from the nominal (the
+    last run) at node ``j`` and its time derivative ``g[s, j]`` with torque piece ``piece``;
+    ``nominal_rate`` ``(3,)``: the nominal's ``w'`` there (:func:`interpolated_moments`)."""
     last = node_omega.shape[0] - 1
-    b, bn = bodies[s], bodies[last]
+    b = bodies[s]
     sx, sy, sz = node_omega[s, j, 0], node_omega[s, j, 1], node_omega[s, j, 2]
     nx, ny, nz = node_omega[last, j, 0], node_omega[last, j, 1], node_omega[last, j, 2]
     ax, ay, az = dynamics.angular_acceleration(
         tensors[b], inverses[b], torques[s, piece, 0], torques[s, piece, 1],
         torques[s, piece, 2], sx, sy, sz)
-    bx, by, bz = dynamics.angular_acceleration(
-        tensors[bn], inverses[bn], torques[last, piece, 0], torques[last, piece, 1],
-        torques[last, piece, 2], nx, ny, nz)
-    f[0], f[1], f[2] = sx - nx, sy - ny, sz - nz
-    g[0], g[1], g[2] = ax - bx, ay - by, az - bz
+    f[s, j, 0], f[s, j, 1], f[s, j, 2] = sx - nx, sy - ny, sz - nz
+    g[s, j, 0], g[s, j, 1] = ax - nominal_rate[0], ay - nominal_rate[1]
+    g[s, j, 2] = az - nominal_rate[2]
     ex, ey, ez, ew = quat.product(
         -node_quaternion[last, j, 0], -node_quaternion[last, j, 1],
         -node_quaternion[last, j, 2], node_quaternion[last, j, 3], node_quaternion[s, j, 0],
         node_quaternion[s, j, 1], node_quaternion[s, j, 2], node_quaternion[s, j, 3])
     px, py, pz, pw = quat.product(ex, ey, ez, ew, sx, sy, sz, 0.0)
     qx, qy, qz, qw = quat.product(nx, ny, nz, 0.0, ex, ey, ez, ew)
-    f[3], f[4], f[5], f[6] = ex, ey, ez, ew
-    g[3], g[4], g[5], g[6] = 0.5 * (px - qx), 0.5 * (py - qy), 0.5 * (pz - qz), 0.5 * (pw - qw)
+    f[s, j, 3], f[s, j, 4], f[s, j, 5], f[s, j, 6] = ex, ey, ez, ew
+    g[s, j, 3], g[s, j, 4] = 0.5 * (px - qx), 0.5 * (py - qy)
+    g[s, j, 5], g[s, j, 6] = 0.5 * (pz - qz), 0.5 * (pw - qw)
 
 
 @numba.njit(cache=True, nogil=True)
-def interpolate_points(nodes: FloatArray, node_omega: FloatArray, node_quaternion: FloatArray,
-                       tensors: FloatArray, inverses: FloatArray, bodies: Any,
-                       torques: FloatArray, starts: FloatArray, times: FloatArray,
-                       nominal_omega: FloatArray, nominal_quaternion: FloatArray,
-                       omega: FloatArray, quaternion: FloatArray
-                       ) -> None:  # pragma: no cover (compiled)
-    """The sigma points at the output ``times`` from their states at the ``nodes``
-    (covariance module docstring, "Node grid"). The last row of ``node_omega``
+def interpolated_moments(nodes: FloatArray, node_omega: FloatArray,
+                         node_quaternion: FloatArray, tensors: FloatArray,
+                         inverses: FloatArray, bodies: Any, torques: FloatArray,
+                         starts: FloatArray, times: FloatArray, weight: float,
+                         covariances: FloatArray, linear: FloatArray,
+                         quadratic: FloatArray) -> None:  # pragma: no cover (compiled)
+    """:func:`moments` at the output ``times`` from the sigma points' states at the
+    ``nodes`` (covariance module docstring, "Node grid"). The last row of ``node_omega``
     ``(S+1, M, 3)``, ``node_quaternion`` ``(S+1, M, 4)``, ``bodies`` and ``torques``
     ``(S+1, P, 3)`` is the nominal run; per point its deviation from it, the rates
     ``dw = w_s - w_n`` and the error quaternion ``e = q_n^-1 (x) q_s``, is interpolated
     by cubic Hermite with the exact time derivatives at the nodes, ``dw' = w_s' - w_n'``
     (Euler's equations, eq. 2, with each run's inertia and torque) and
-    ``e' = 1/2 (e (x) w_s - w_n (x) e)`` (eq. 33 of both), and put on the nominal at the
-    outputs: ``omega[s] = nominal_omega + dw``, ``quaternion[s] = nominal_quaternion (x)
-    e / |e|``. Every node interval lies within one torque piece (the switches are nodes),
-    whose torque the derivatives at both of its ends use."""
+    ``e' = 1/2 (e (x) w_s - w_n (x) e)`` (eq. 33 of both); the attitude deviation is the
+    rotation vector of ``e / |e|``. Every node interval lies within one torque piece (the
+    switches are nodes), whose torque the derivatives at both of its ends use."""
     last = node_omega.shape[0] - 1
     m = nodes.shape[0]
     pieces = starts.shape[0]
-    # per interval k: its torque piece; the derivative at its left end uses it (right[k])
-    # and, where the next interval's piece differs (a switch), the right end's own (left)
+    # per interval k its torque piece: the derivative at its left end (right[:, k]) and at
+    # its right end (left[:, k + 1]) use it; they differ only at a switch
     piece_of = np.zeros(m - 1, dtype=np.int64)
     piece = 0
     for k in range(m - 1):
@@ -237,17 +251,27 @@ def interpolate_points(nodes: FloatArray, node_omega: FloatArray, node_quaternio
     f = np.empty((last, m, 7))
     right = np.empty((last, m, 7))
     left = np.empty((last, m, 7))
-    for s in range(last):
-        for j in range(m):
-            p = piece_of[min(j, m - 2)]
-            _node_deviation(node_omega, node_quaternion, tensors, inverses, bodies, torques,
-                            s, j, p, f[s, j], right[s, j])
-            left[s, j] = right[s, j]
-            if j > 0 and piece_of[j - 1] != p:
+    rate = np.empty(3)
+    bn = bodies[last]
+    for j in range(m):
+        for side in range(2):
+            p = piece_of[min(j, m - 2)] if side == 0 else piece_of[max(j - 1, 0)]
+            if side == 1 and p == piece_of[min(j, m - 2)]:
+                for s in range(last):
+                    for c in range(7):
+                        left[s, j, c] = right[s, j, c]
+                continue
+            g = right if side == 0 else left
+            rate[0], rate[1], rate[2] = dynamics.angular_acceleration(
+                tensors[bn], inverses[bn], torques[last, p, 0], torques[last, p, 1],
+                torques[last, p, 2], node_omega[last, j, 0], node_omega[last, j, 1],
+                node_omega[last, j, 2])
+            for s in range(last):
                 _node_deviation(node_omega, node_quaternion, tensors, inverses, bodies,
-                                torques, s, j, piece_of[j - 1], f[s, j], left[s, j])
+                                torques, s, j, p, rate, f, g)
+    d = np.empty((2, 2, 3))
+    bias = np.empty((2, 3))
     k = 0
-    e = np.empty(4)
     for i in range(times.shape[0]):
         t = times[i]
         while k + 2 < m and nodes[k + 1] < t:
@@ -258,17 +282,23 @@ def interpolate_points(nodes: FloatArray, node_omega: FloatArray, node_quaternio
         h10 = h * u * (1.0 - u) ** 2
         h01 = u * u * (3.0 - 2.0 * u)
         h11 = h * u * u * (u - 1.0)
-        for s in range(last):
-            f0, f1, g0, g1 = f[s, k], f[s, k + 1], right[s, k], left[s, k + 1]
-            for j in range(3):
-                omega[s, i, j] = nominal_omega[i, j] + (h00 * f0[j] + h10 * g0[j]
-                                                        + h01 * f1[j] + h11 * g1[j])
-            for j in range(4):
-                e[j] = (h00 * f0[3 + j] + h10 * g0[3 + j] + h01 * f1[3 + j]
-                        + h11 * g1[3 + j])
-            norm = math.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2 + e[3] ** 2)
-            x, y, z, w = quat.product(nominal_quaternion[i, 0], nominal_quaternion[i, 1],
-                                      nominal_quaternion[i, 2], nominal_quaternion[i, 3],
-                                      e[0] / norm, e[1] / norm, e[2] / norm, e[3] / norm)
-            quaternion[s, i, 0], quaternion[s, i, 1] = x, y
-            quaternion[s, i, 2], quaternion[s, i, 3] = z, w
+        bias[:] = 0.0
+        for pair in range(last // 2):
+            for side in range(2):
+                s = 2 * pair + side
+                for j in range(3):
+                    d[0, side, j] = (h00 * f[s, k, j] + h10 * right[s, k, j]
+                                     + h01 * f[s, k + 1, j] + h11 * left[s, k + 1, j])
+                x = (h00 * f[s, k, 3] + h10 * right[s, k, 3] + h01 * f[s, k + 1, 3]
+                     + h11 * left[s, k + 1, 3])
+                y = (h00 * f[s, k, 4] + h10 * right[s, k, 4] + h01 * f[s, k + 1, 4]
+                     + h11 * left[s, k + 1, 4])
+                z = (h00 * f[s, k, 5] + h10 * right[s, k, 5] + h01 * f[s, k + 1, 5]
+                     + h11 * left[s, k + 1, 5])
+                w = (h00 * f[s, k, 6] + h10 * right[s, k, 6] + h01 * f[s, k + 1, 6]
+                     + h11 * left[s, k + 1, 6])
+                norm = math.sqrt(x * x + y * y + z * z + w * w)
+                d[1, side, 0], d[1, side, 1], d[1, side, 2] = quat.log_components(
+                    x / norm, y / norm, z / norm, w / norm)
+            _accumulate(d, i, weight, covariances, linear, quadratic, bias)
+        _close(i, covariances, bias)

@@ -160,3 +160,61 @@ def test_bad_uncertainty_input_names_the_argument(kwargs: dict[str, object],
                                                   name: str) -> None:
     with pytest.raises(ValueError, match=name):
         ap.propagate(INERTIA, W0, Q0, TORQUE, TIMES, **kwargs)  # type: ignore[arg-type]
+
+
+# seeds whose forecasts are flagged valid somewhere (3 is flagged nowhere, both ways)
+@pytest.mark.parametrize("seed", [0, 1, 2, 4, 5, 7])
+def test_node_grid_matches_the_evaluation_at_every_output(
+        seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Dense outputs: the sigma points run at the node grid and are carried to the outputs
+    by cubic Hermite interpolation; against the run at every output the covariances agree
+    to 3e-3 relative (Frobenius, per output time, where covariance_valid). Measured worst
+    1.5e-3 (attitude; rates 1e-4) over 51 random bodies, spins, torques (with switches),
+    noise levels and horizons of 1 to 60 s at 12 nodes per period; the Hermite term alone
+    is ~(2 pi / 12)^4 / 384 = 2e-4 of a deviation's oscillating part, the rest comes from
+    the chain's segment restarts, which are no nodes."""
+    rng = np.random.default_rng(100 + seed)
+    m = 100.0 + np.cumsum([0.0, *rng.uniform(15.0, 40.0, 2)])  # K well away from 0
+    inertia = tuple(m) if seed % 2 else (m[2], m[1], m[0])  # major / minor axis spin
+    spin = rng.uniform(0.4, 1.5) * rng.choice([-1.0, 1.0])
+    w0 = np.array([*rng.normal(0.0, 0.02 * abs(spin), 2), spin])
+    q0 = quat.normalize(rng.normal(size=4))
+    torque = rng.normal(0.0, 0.05, 3)
+    horizon = float(rng.choice([10.0, 30.0, 60.0]))
+    schedule = ([(0.0, torque), (0.37 * horizon, np.zeros(3)), (0.71 * horizon, -torque)]
+                if seed % 3 == 0 else torque)
+    times = np.linspace(0.0, horizon, 1000)
+    kwargs = {"omega0_covariance": np.eye(3) * (1e-3 * spin) ** 2,
+              "q0_covariance": np.eye(3) * 1e-6, "inertia_stddev": 0.02,
+              "torque_stddev": (0.05, 0.02)}
+    grid = ap.propagate(inertia, w0, q0, schedule, times, **kwargs)
+    nominal = ap.propagate(inertia, w0, q0, schedule, times)
+    fixed = cov._sigma_set(cov._model(*kwargs.values()), np.asarray(inertia), np.array(
+        [v for _, v in ap.core.propagation.normalize_schedule(schedule)]), DEFAULT_SETTINGS)
+    nodes = cov.node_times(times, np.array([0.0, 0.37 * horizon, 0.71 * horizon]),
+                           nominal.omega, fixed.frequency_factor)
+    assert nodes is not None and len(nodes) < len(times) / 4  # the grid is used
+    monkeypatch.setattr(cov, "node_times", lambda *args: None)
+    full = ap.propagate(inertia, w0, q0, schedule, times, **kwargs)
+    assert grid.covariance_valid is not None and full.covariance_valid is not None
+    assert np.array_equal(grid.covariance_valid, full.covariance_valid)
+    assert np.any(full.covariance_valid)
+    for got, want in ((grid.rate_covariance, full.rate_covariance),
+                      (grid.attitude_covariance, full.attitude_covariance)):
+        assert got is not None and want is not None
+        error = np.linalg.norm(got - want, axis=(1, 2)) / np.linalg.norm(want, axis=(1, 2))
+        assert np.max(error[full.covariance_valid]) <= 3e-3
+
+
+def test_node_grid_only_for_dense_outputs() -> None:
+    """The node grid: first and last output, the torque switches inside, graded first
+    interval; none when the outputs are fewer than _GRID_GAIN per node."""
+    omega = np.tile([0.0, 0.0, 1.0], (1000, 1))
+    times = np.linspace(0.0, 60.0, 1000)
+    nodes = cov.node_times(times, np.array([0.0, 12.5]), omega, 1.5)
+    assert nodes is not None
+    assert nodes[0] == 0.0 and nodes[-1] == 60.0 and 12.5 in nodes
+    assert np.all(np.diff(nodes) > 0.0)
+    # spacing: NODES_PER_PERIOD per period of the fastest frequency, 1.5 rad/s
+    assert np.max(np.diff(nodes)) <= 2 * math.pi / 1.5 / cov.NODES_PER_PERIOD + 1e-12
+    assert cov.node_times(times[::10], np.array([0.0]), omega[::10], 1.5) is None
