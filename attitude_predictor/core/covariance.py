@@ -215,35 +215,26 @@ def forecast_covariance(
     quadratic = np.zeros((2, n))
     count = len(offsets) + len(fixed.body)
     if count:
-        bodies = np.concatenate([np.zeros(len(offsets), dtype=np.int64), fixed.body])
-        rate_offsets = np.concatenate([offsets, np.zeros((len(fixed.body), 3))])
-        torques = np.concatenate([np.broadcast_to(values, (len(offsets), *values.shape)),
-                                  fixed.torques])
+        bodies, rate_offsets, torques = _stacked(fixed, offsets, values)
         nodes = node_times(times, starts, nominal_omega, fixed.frequency_factor)
         if nodes is None:
             omega, quaternion, phase = _run_set(
-                fixed, bodies=bodies, omega0=w0 + rate_offsets, torques=torques, q0=start_q,
-                starts=starts, times=times)
+                fixed, bodies=bodies[:-1], omega0=w0 + rate_offsets[:-1],
+                torques=torques[:-1], q0=start_q, starts=starts, times=times)
             sigma_kernels.moments(omega, quaternion, nominal_omega, nominal_quaternion,
                                   1.0 / (2.0 * SIGMA_SCALE**2), covariances, linear, quadratic)
         else:
             # the points and the nominal (last) at the nodes, carried to the outputs
-            bodies = np.append(bodies, 0)
-            torques = np.concatenate([torques, values[None]])
             node_omega, node_quaternion, node_phase = _run_set(
-                fixed, bodies=bodies, omega0=np.concatenate([w0 + rate_offsets, w0[None]]),
-                torques=torques, q0=start_q, starts=starts, times=nodes)
+                fixed, bodies=bodies, omega0=w0 + rate_offsets, torques=torques, q0=start_q,
+                starts=starts, times=nodes)
             sigma_kernels.interpolated_moments(
                 nodes, node_omega, node_quaternion, fixed.tensors, fixed.inverses, bodies,
                 torques, starts, times, 1.0 / (2.0 * SIGMA_SCALE**2), covariances, linear, quadratic)
             phase = node_phase[:-1]
-        # nutation phase 1-sigma: linear part of each pair, (phi+ - phi-) / 2 = sqrt(3) J v
-        spread = np.sqrt(np.sum((0.5 * (phase[0::2] - phase[1::2]))**2, axis=0) / 3.0)
-        centre = np.abs(np.mean(0.5 * (phase[0::2] + phase[1::2]), axis=0))
-        if nodes is not None:  # both grow smoothly (secular): linear between the nodes
-            spread, centre = np.interp(times, nodes, spread), np.interp(times, nodes, centre)
-        # relative spread ~ that of K: 1/8 puts K^2 4 sigma from 0 (the spin-axis type)
-        relative = np.where(centre > 0.0, spread / np.where(centre > 0.0, centre, 1.0), 0.0)
+        phase_times = times if nodes is None else nodes
+    else:
+        phase, phase_times = np.zeros((0, n)), times
     zero = np.zeros(n)
     sigma_kernels.finish(start_q, nominal_quaternion,
             np.zeros((3, 3)) if model.q0_covariance is None else model.q0_covariance,
@@ -251,15 +242,35 @@ def forecast_covariance(
             zero if attitude_error_estimate is None else attitude_error_estimate,
             covariances)
     rate_cov, att_cov = covariances[0], covariances[1]
-    # a quadratic part under the numbers' floor (1e-12 of the state) is rounding
-    valid = np.all(quadratic <= NONLINEARITY_LIMIT * linear + 1e-12, axis=0)
-    if count:
-        valid &= spread <= MAX_PHASE_SIGMA  # False for NaN
-        valid &= relative <= MAX_RELATIVE_PHASE_SIGMA
-    # the largest eigenvalue is at most the trace
-    valid &= np.trace(att_cov, axis1=1, axis2=2) <= MAX_ATTITUDE_SIGMA**2
+    valid = np.empty(n, dtype=np.bool_)
+    # nutation phase 1-sigma: the pairs' linear part, (phi+ - phi-) / 2 = sqrt(3) J v;
+    # relative 1/8 puts K^2 4 sigma from 0 (the spin-axis type); on the node grid both
+    # grow smoothly (secular) and are linear between the nodes
+    sigma_kernels.validity(phase, phase_times, times, linear, quadratic, covariances,
+                           NONLINEARITY_LIMIT, MAX_PHASE_SIGMA, MAX_RELATIVE_PHASE_SIGMA,
+                           MAX_ATTITUDE_SIGMA, valid)
     return ForecastCovariance(rate_covariance=rate_cov, attitude_covariance=att_cov,
                               covariance_valid=valid)
+
+
+def _stacked(sigma: _SigmaSet, offsets: FloatArray, values: FloatArray
+             ) -> tuple[NDArray[np.int64], FloatArray, FloatArray]:
+    """Every sigma point of a forecast, the initial-rate ones first, then the set's, and
+    last the nominal: body indices ``(S+1,)``, initial-rate offsets ``(S+1, 3)`` and
+    torques ``(S+1, P, 3)``, kept on the set per offsets."""
+    key = offsets.tobytes()
+    found = sigma._stacked.get(key)
+    if found is not None:
+        return found
+    made = (np.concatenate([np.zeros(len(offsets), dtype=np.int64), sigma.body, [0]]),
+            np.concatenate([offsets, np.zeros((len(sigma.body) + 1, 3))]),
+            np.concatenate([np.broadcast_to(values, (len(offsets), *values.shape)),
+                            sigma.torques, values[None]]))
+    with _SETS_LOCK:
+        if len(sigma._stacked) >= _SETS_KEPT:
+            sigma._stacked.clear()
+        sigma._stacked[key] = made
+    return made
 
 
 def node_times(times: FloatArray, starts: FloatArray, nominal_omega: FloatArray,
@@ -435,6 +446,7 @@ class _SigmaSet:
     inverses: FloatArray  # (B, 3, 3): their inverses
     frequency_factor: float  # 1 + the largest nutation ratio K of the bodies' axes
     _frames: dict[bytes, Any]
+    _stacked: dict[bytes, tuple[NDArray[np.int64], FloatArray, FloatArray]]
 
 
 _SETS: OrderedDict[bytes, _SigmaSet] = OrderedDict()
@@ -475,7 +487,7 @@ def _sigma_set(model: unc.UncertaintyModel, inertia: FloatArray, values: FloatAr
                      frequency_factor=1.0 + max(
                          float(np.max(dynamics.nutation_ratio(*np.roll(b.body.moments, k))))
                          for b in bodies for k in range(3)),
-                     _frames={})
+                     _frames={}, _stacked={})
     with _SETS_LOCK:
         _SETS[key] = made
         while len(_SETS) > _SETS_KEPT:

@@ -8,7 +8,8 @@
   deviations from the nominal run (rates, and attitude as the rotation vector of
   ``q_pred^-1 (x) q_point``) and the per-pair biases;
 * :func:`finish` adds the exact initial-attitude term ``C(dq)^T P_q0 C(dq)`` and the
-  truncation floor.
+  truncation floor;
+* :func:`validity` evaluates the ``covariance_valid`` flags.
 
 The weights, the bias terms and the validity flags are defined in the covariance
 module's documentation; these kernels only evaluate them.
@@ -27,7 +28,7 @@ from attitude_predictor.core import dynamics
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.series import chain, kernels
 
-__all__ = ["finish", "interpolated_moments", "moments", "run_points"]
+__all__ = ["finish", "interpolated_moments", "moments", "run_points", "validity"]
 
 FloatArray = NDArray[np.float64]
 _LOG_ROWS = 64  # segments per compiled call (the chain's log)
@@ -302,3 +303,48 @@ def interpolated_moments(nodes: FloatArray, node_omega: FloatArray,
                     x / norm, y / norm, z / norm, w / norm)
             _accumulate(d, i, weight, covariances, linear, quadratic, bias)
         _close(i, covariances, bias)
+
+
+@numba.njit(cache=True, nogil=True)
+def validity(phase: FloatArray, phase_times: FloatArray, times: FloatArray,
+             linear: FloatArray, quadratic: FloatArray, covariances: FloatArray,
+             nonlinearity: float, max_phase: float, max_relative: float,
+             max_attitude: float, valid: Any) -> None:  # pragma: no cover (compiled)
+    """``covariance_valid`` ``(N,)`` (covariance module docstring): the pairs' quadratic
+    part at most ``nonlinearity`` times the linear part (``linear``, ``quadratic``
+    ``(2, N)``; a quadratic part under 1e-12 of the state is rounding); the nutation-phase
+    1-sigma, the linear part of each pair of ``phase`` ``(S, M)`` (at ``phase_times``,
+    linear in time between them), at most ``max_phase`` (False for NaN) and relative to
+    the pairs' mean phase at most ``max_relative``; the attitude covariance's trace (a
+    bound on its largest eigenvalue) at most ``max_attitude^2``."""
+    pairs = phase.shape[0] // 2
+    m = phase_times.shape[0]
+    spread = np.empty(m)
+    centre = np.empty(m)
+    for j in range(m):
+        total = mean = 0.0
+        for p in range(pairs):
+            total += (0.5 * (phase[2 * p, j] - phase[2 * p + 1, j]))**2
+            mean += 0.5 * (phase[2 * p, j] + phase[2 * p + 1, j])
+        spread[j] = math.sqrt(total / 3.0)
+        centre[j] = abs(mean / pairs) if pairs else 0.0
+    k = 0
+    for i in range(times.shape[0]):
+        ok = True
+        for kind in range(2):
+            ok = ok and quadratic[kind, i] <= nonlinearity * linear[kind, i] + 1e-12
+        if pairs:
+            t = times[i]
+            while k + 2 < m and phase_times[k + 1] < t:
+                k += 1
+            if m == 1 or phase_times[k + 1] <= phase_times[k]:
+                sp, ce = spread[k], centre[k]
+            else:
+                u = (t - phase_times[k]) / (phase_times[k + 1] - phase_times[k])
+                u = min(max(u, 0.0), 1.0)
+                sp = spread[k] + u * (spread[k + 1] - spread[k])
+                ce = centre[k] + u * (centre[k + 1] - centre[k])
+            ok = ok and sp <= max_phase
+            ok = ok and (sp / ce if ce > 0.0 else 0.0) <= max_relative
+        trace = covariances[1, i, 0, 0] + covariances[1, i, 1, 1] + covariances[1, i, 2, 2]
+        valid[i] = ok and trace <= max_attitude**2
