@@ -291,7 +291,7 @@ def node_times(times: FloatArray, starts: FloatArray, nominal_omega: FloatArray,
     if n < 3:
         return None
     first, last = float(times[0]), float(times[-1])
-    rate = math.sqrt(float(np.max(np.sum(nominal_omega * nominal_omega, axis=1))))
+    rate = math.sqrt(float(np.einsum("ij,ij->i", nominal_omega, nominal_omega).max()))
     fastest = rate * frequency_factor
     if not (last > first and math.isfinite(fastest) and fastest > 0.0):
         return None
@@ -449,7 +449,7 @@ class _SigmaSet:
     _stacked: dict[bytes, tuple[NDArray[np.int64], FloatArray, FloatArray]]
 
 
-_SETS: OrderedDict[bytes, _SigmaSet] = OrderedDict()
+_SETS: OrderedDict[tuple[object, ...], _SigmaSet] = OrderedDict()
 _SETS_KEPT = 16
 _SETS_LOCK = threading.Lock()
 
@@ -459,10 +459,9 @@ def _sigma_set(model: unc.UncertaintyModel, inertia: FloatArray, values: FloatAr
     """The inertia and torque points of :func:`sigma_points` as a :class:`_SigmaSet`,
     cached (a forecast of the same body, model and torque reuses it)."""
 
-    key = b"|".join([inertia.tobytes(), bytes(str(inertia.shape), "ascii"), values.tobytes(),
-                     bytes(repr(settings), "utf-8"),
-                     bytes(repr((model.inertia_relative, model.torque_stddev)), "utf-8"),
-                     b"-" if model.inertia_stddev is None else model.inertia_stddev.tobytes()])
+    key = (inertia.tobytes(), inertia.shape, values.tobytes(), values.shape, settings,
+           model.inertia_relative, model.torque_stddev,
+           None if model.inertia_stddev is None else model.inertia_stddev.tobytes())
     with _SETS_LOCK:
         found = _SETS.get(key)
         if found is not None:
