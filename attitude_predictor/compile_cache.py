@@ -74,6 +74,13 @@ def build() -> float:
                  (0.0, 0.0, 0.0), [0.0, 0.05, 0.1])
     ap.propagate_batch((100.0, 120.0, 150.0), [(0.02, -0.01, 1.0), (0.01, 0.02, 1.1)],
                        (0.0, 0.0, 0.0, 1.0), (0.1, -0.05, 0.02), [0.0, 1.0, 2.0])
+    # a forecast covariance at few and at dense outputs (the sigma points' node grid)
+    for count in (3, 400):
+        ap.propagate((100.0, 120.0, 150.0), (0.02, -0.01, 1.0), (0.0, 0.0, 0.0, 1.0),
+                     (0.1, -0.05, 0.02), [0.02 * k for k in range(count)],
+                     omega0_covariance=[[1e-8, 0, 0], [0, 1e-8, 0], [0, 0, 1e-8]],
+                     q0_covariance=[[1e-6, 0, 0], [0, 1e-6, 0], [0, 0, 1e-6]],
+                     inertia_stddev=0.02, torque_stddev=(0.03, 0.0175))
     # the simulator (simulator_node, record): its own DOP853 calls
     from attitude_predictor.core.simulation import RigidBodySimulator
 

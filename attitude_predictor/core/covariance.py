@@ -62,9 +62,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from attitude_predictor.core import dynamics
+from attitude_predictor.core import dynamics, sigma_kernels
 from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core import sigma_kernels
 from attitude_predictor.core import uncertainty as unc
 from attitude_predictor.core.settings import DEFAULT_SETTINGS, PropagationSettings
 
@@ -230,7 +229,8 @@ def forecast_covariance(
                 starts=starts, times=nodes)
             sigma_kernels.interpolated_moments(
                 nodes, node_omega, node_quaternion, fixed.tensors, fixed.inverses, bodies,
-                torques, starts, times, 1.0 / (2.0 * SIGMA_SCALE**2), covariances, linear, quadratic)
+                torques, starts, times, 1.0 / (2.0 * SIGMA_SCALE**2), covariances, linear,
+                quadratic)
             phase = node_phase[:-1]
         phase_times = times if nodes is None else nodes
     else:
@@ -482,7 +482,7 @@ def _sigma_set(model: unc.UncertaintyModel, inertia: FloatArray, values: FloatAr
                          len(points), *values.shape),
                      axes=np.array([b.body.axes for b in bodies]),
                      fixed_index=bodies[0]._fixed_spin_index,
-                     tensors=tensors, inverses=np.linalg.inv(tensors),
+                     tensors=tensors, inverses=np.asarray(np.linalg.inv(tensors), dtype=np.float64),
                      frequency_factor=1.0 + max(
                          float(np.max(dynamics.nutation_ratio(*np.roll(b.body.moments, k))))
                          for b in bodies for k in range(3)),
