@@ -114,11 +114,7 @@ def propagate_batch(
     ``Propagator(error_estimate=False)``). Raises ``ValueError`` (naming the
     argument and, for a bad sample, its index) as ``propagate`` does.
     """
-    unknown = set(settings) - {*prop.SETTING_NAMES, "error_estimate"}
-    if unknown:
-        raise ValueError(f"unknown setting(s) {', '.join(sorted(unknown))}; propagate_batch "
-                         f"takes {', '.join(prop.SETTING_NAMES)}, error_estimate")
-    estimate_on = bool(settings.pop("error_estimate", True))
+    estimate_on = _estimate_setting(settings)
     w0 = _rows(omega0, 3, None, "omega0")
     count = len(w0)
     quaternions = _unit_rows(q0, count)
@@ -126,6 +122,15 @@ def propagate_batch(
     starts, torques = _torques(torque, count)
     return _propagate(inertia, w0, quaternions, np.ascontiguousarray(
         np.broadcast_to(starts, (count, len(starts)))), torques, t, settings, estimate_on)
+
+
+def _estimate_setting(settings: dict[str, Any]) -> bool:
+    """Refuse unknown settings; take ``error_estimate`` (default True) out of them."""
+    unknown = set(settings) - {*prop.SETTING_NAMES, "error_estimate"}
+    if unknown:
+        raise ValueError(f"unknown setting(s) {', '.join(sorted(unknown))}; propagate_batch "
+                         f"takes {', '.join(prop.SETTING_NAMES)}, error_estimate")
+    return bool(settings.pop("error_estimate", True))
 
 
 def propagate_batch_schedules(
@@ -139,11 +144,7 @@ def propagate_batch_schedules(
     """:func:`propagate_batch` with a torque schedule of its own per sample:
     ``schedules[i]`` is sample ``i``'s torque as :func:`propagate` takes it (a 3-vector
     or ``[(t_start, (Tx, Ty, Tz)), ...]``, body frame); the rest as there."""
-    unknown = set(settings) - {*prop.SETTING_NAMES, "error_estimate"}
-    if unknown:
-        raise ValueError(f"unknown setting(s) {', '.join(sorted(unknown))}; propagate_batch "
-                         f"takes {', '.join(prop.SETTING_NAMES)}, error_estimate")
-    estimate_on = bool(settings.pop("error_estimate", True))
+    estimate_on = _estimate_setting(settings)
     w0 = _rows(omega0, 3, None, "omega0")
     count = len(w0)
     if len(schedules) != count:
