@@ -25,6 +25,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from attitude_predictor.core import dynamics
 from attitude_predictor.core import quaternion as quat
 
 __all__ = ["OUTCOMES", "WINDOW_POINTS", "compute_outcomes", "nutation_ratio", "output_times"]
@@ -49,10 +50,9 @@ _MAX_POINTS = 20_001
 def nutation_ratio(moments: FloatArray, spin_index: int) -> FloatArray:
     """``K`` of eq. (3) per sample: sqrt(|(Iz - Ix)(Iz - Iy)| / (Ix Iy)), ``(n,)``."""
     m = np.atleast_2d(moments)
-    spin = m[:, spin_index]
     others = np.delete(m, spin_index, axis=1)
-    return np.asarray(np.sqrt(np.abs((spin - others[:, 0]) * (spin - others[:, 1]))
-                              / (others[:, 0] * others[:, 1])), dtype=np.float64)
+    return np.asarray(dynamics.nutation_ratio(others[:, 0], others[:, 1], m[:, spin_index]),
+                      dtype=np.float64)
 
 
 def output_times(duration: float, period: float) -> tuple[FloatArray, int]:
@@ -79,7 +79,7 @@ def compute_outcomes(*, times: FloatArray, window_index: int, omega: FloatArray,
     n = omega.shape[0]
     spin = np.einsum("nmk,nk->nm", omega, spin_axis_body)
     duration = float(times[-1])
-    period = 2.0 * math.pi / (nutation_ratio(moments, spin_index) * np.abs(spin[:, -1]))
+    period = dynamics.nutation_period(nutation_ratio(moments, spin_index), np.abs(spin[:, -1]))
     w_t = times[window_index:]
     w_s = spin[:, window_index:]
     cumulative = np.concatenate([np.zeros((n, 1)), np.cumsum(

@@ -21,6 +21,7 @@ from distributed.diagnostics.plugin import SchedulerPlugin
 from numpy.typing import NDArray
 
 from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core.dynamics import nutation_period
 from attitude_predictor.core.propagation import METHODS, Method, Propagator
 from attitude_predictor.core.rigid_body import RigidBody
 from attitude_predictor.core.scenario import Scenario
@@ -105,7 +106,7 @@ def plan(scenario: Scenario, *, method: str, seed: int, samples: int, chunk_size
     end = nominal.propagate(scenario.initial_rates, scenario.initial_attitude, schedule,
                             [0.0, scenario.duration])
     k = float(nutation_ratio(np.asarray(frame.moments)[None, :], 2)[0])
-    period = 2.0 * math.pi / (k * max(abs(float(end.spin_rate[-1])), 1e-300))
+    period = float(nutation_period(k, max(abs(float(end.spin_rate[-1])), 1e-300)))
     times, window = output_times(scenario.duration, period)
     nominal_axis = quat.rotate(end.quaternion[-1], frame.spin_axis_body)
     tasks = [ChunkTask(scenario=scenario, dispersions=dispersions, seed=seed, start=s,

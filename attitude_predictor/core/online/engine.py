@@ -125,7 +125,7 @@ class Engine:
         rate = math.sqrt(x * x + y * y + z * z)
         interval = self.config.rectify_interval
         shortest = min(interval if interval > 0.0 else math.inf,
-                       2.0 * math.pi / (self._k_max * rate) if rate > 0.0 else math.inf)
+                       float(nutation_period(self._k_max, rate)) if rate > 0.0 else math.inf)
         if math.isinf(shortest) or span_s <= bound * shortest:
             return True
         return self.segments(omega, span_s) <= bound
