@@ -395,36 +395,17 @@ def _run_samples(t: FloatArray, starts: FloatArray, torques: FloatArray, interva
     order's) hold one row per body, ``body[s]`` that of sample ``s``; ``ok[s]``: every
     segment of sample ``s`` was a valid perturbation segment; ``estimate_on`` False: no
     error estimate (``estimate`` unused)."""
-    t_end = t[-1]
-    pieces = starts.shape[1]
     # one companion chain per sample, allocated before the parallel loop: allocated inside
     # it, numba 0.68's parallel lowering wrote out of bounds (seen with NUMBA_BOUNDSCHECK=1)
     companions = np.zeros((states.shape[0], chain.COMPANION_SIZE))
     for s in numba.prange(states.shape[0]):
         state = states[s].copy()
-        progress = np.zeros(5)
         companion = companions[s]
         companion[:7] = state[:7]
         log = np.empty((_LOG_ROWS, 4))
-        piece = 0
-        largest = -math.inf
-        good = False
-        while True:
-            start = progress[0]
-            while piece + 1 < pieces and starts[s, piece + 1] <= start:
-                piece += 1
-            limit = min(starts[s, piece + 1] if piece + 1 < pieces else math.inf, t_end)
-            done = chain.run(t, t_end, limit, interval, eps_max, min_k, eps_samples,
-                             torques[s, piece], ints, floats[body[s]], values[body[s]],
-                             h_ints, h_floats[body[s]], h_values[body[s]], estimate_on,
-                             state, progress, paper[s], estimate[s], companion, log)
-            for i in range(done):
-                largest = max(largest, log[i, 2])
-            status = int(progress[2])
-            if status == chain.DONE:
-                good = True
-                break
-            if status == chain.INVALID:
-                break
+        good, largest = chain.run_schedule(
+            t, starts[s], torques[s], interval, eps_max, min_k, eps_samples, ints,
+            floats[body[s]], values[body[s]], h_ints, h_floats[body[s]], h_values[body[s]],
+            estimate_on, state, paper[s], estimate[s], companion, log)
         eps[s] = largest
         ok[s] = good

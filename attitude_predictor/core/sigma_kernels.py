@@ -47,7 +47,6 @@ def run_points(t: FloatArray, starts: FloatArray, torques: FloatArray, omega0: F
     error estimate of its own), back to the body frame (:func:`kernels.body_frame`,
     ``packed``). ``ok[s]``: run, and every segment was valid."""
     n = t.shape[0]
-    t_end = t[-1]
     pieces = starts.shape[0]
     estimate = np.empty((n, 2))
     paper = np.empty((n, 8))
@@ -70,26 +69,12 @@ def run_points(t: FloatArray, starts: FloatArray, torques: FloatArray, omega0: F
             for j in range(3):
                 torque_p[p, j] = (torques[s, p, 0] * m[0, j] + torques[s, p, 1] * m[1, j]
                                   + torques[s, p, 2] * m[2, j])
-        progress = np.zeros(5)
         inherited = np.zeros(2)
         log = np.empty((_LOG_ROWS, 4))
-        piece = 0
-        good = False
         f, v = floats[s], values[s]
-        while True:
-            start = progress[0]
-            while piece + 1 < pieces and starts[piece + 1] <= start:
-                piece += 1
-            limit = min(starts[piece + 1] if piece + 1 < pieces else math.inf, t_end)
-            chain.run(t, t_end, limit, interval, eps_max, min_k, eps_samples, torque_p[piece],
-                      ints, f, v, ints, f, v, False, state, progress, paper, estimate,
-                      inherited, log)
-            status = int(progress[2])
-            if status == chain.DONE:
-                good = True
-                break
-            if status == chain.INVALID:
-                break
+        good, _ = chain.run_schedule(t, starts, torque_p, interval, eps_max, min_k,
+                                     eps_samples, ints, f, v, ints, f, v, False, state,
+                                     paper, estimate, inherited, log)
         if good:
             ok[s] = kernels.body_frame(paper, t, first, zero, packed[s], omega[s],
                                        quaternion[s], acceleration)

@@ -47,7 +47,7 @@ from attitude_predictor.core.validity import segment_is_valid
 
 __all__ = ["BLOCK_COLUMNS", "COMPANION_SIZE", "DONE", "INPUTS_SIZE", "INVALID", "LOG_FULL",
            "NOT_NORMALISED", "OVER_BUDGET", "STOPPED_AT_LIMIT", "block_views", "forecast",
-           "numerical_segment", "run"]
+           "numerical_segment", "run", "run_schedule"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -208,6 +208,39 @@ def block_views(block: FloatArray, n: int) -> tuple[FloatArray, FloatArray, Floa
     return (block[: 8 * n].reshape(n, 8), block[8 * n: 11 * n].reshape(n, 3),
             block[11 * n: 15 * n].reshape(n, 4), block[15 * n: 18 * n].reshape(n, 3),
             block[18 * n: 20 * n].reshape(n, 2))
+
+
+@kernels._jit
+def run_schedule(t: FloatArray, starts: FloatArray, torques: FloatArray, interval: float,
+                 eps_max: float, min_k: float, eps_samples: int, ints: IntArray,
+                 floats: FloatArray, values: ComplexArray, h_ints: IntArray,
+                 h_floats: FloatArray, h_values: ComplexArray, estimate_on: bool,
+                 state: FloatArray, paper: FloatArray, estimate: FloatArray,
+                 companion: FloatArray, log: FloatArray) -> tuple[bool, float]:
+    """:func:`run` over the pieces of one torque schedule (``starts`` ``(P,)``, unused
+    pieces starting at inf; ``torques`` ``(P, 3)``, paper frame) from ``state`` to
+    ``t[-1]``: whether every segment was a valid perturbation segment, and the largest
+    eps of the segments run."""
+    t_end = t[-1]
+    pieces = starts.shape[0]
+    progress = np.zeros(5)
+    piece = 0
+    largest = -math.inf
+    while True:
+        start = progress[0]
+        while piece + 1 < pieces and starts[piece + 1] <= start:
+            piece += 1
+        limit = min(starts[piece + 1] if piece + 1 < pieces else math.inf, t_end)
+        done = run(t, t_end, limit, interval, eps_max, min_k, eps_samples, torques[piece],
+                   ints, floats, values, h_ints, h_floats, h_values, estimate_on, state,
+                   progress, paper, estimate, companion, log)
+        for i in range(done):
+            largest = max(largest, log[i, 2])
+        status = int(progress[2])
+        if status == DONE:
+            return True, largest
+        if status == INVALID:
+            return False, largest
 
 
 @kernels._jit
