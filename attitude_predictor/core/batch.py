@@ -311,10 +311,10 @@ def _perturbation_samples(
                           else np.zeros((len(members), n_times, 2)))
         group_eps, ok = np.empty(len(members)), np.empty(len(members), dtype=np.bool_)
         sample_starts = np.ascontiguousarray(starts[covered[members]])
+        body_floats = np.ascontiguousarray(floats[used])  # (both orders: the same body)
         _run_samples(t, sample_starts, torques_p[members], interval, settings.eps_max,
                      prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES, low[g_low].ints,
-                     np.ascontiguousarray(floats[used]), values_low,
-                     high[g_high].ints, np.ascontiguousarray(floats[used]),
+                     body_floats, values_low, high[g_high].ints, body_floats,
                      values_high, estimate_on,
                      np.ascontiguousarray(local.ravel(), dtype=np.int64),
                      np.ascontiguousarray(states[members]), paper, group_estimate, group_eps,
