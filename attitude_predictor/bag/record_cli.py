@@ -111,10 +111,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         with termination_as_interrupt():
             return _record(args)
-    except KeyboardInterrupt:
-        print(f"{_PROG}: interrupted; no bag was written", file=sys.stderr)
-        return 130
-    except Exception as exc:
+    except (KeyboardInterrupt, Exception) as exc:
         if was_interrupted(exc):
             print(f"{_PROG}: interrupted; no bag was written", file=sys.stderr)
             return 130

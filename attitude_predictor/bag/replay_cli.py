@@ -175,10 +175,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         with termination_as_interrupt():
             return _replay(args)
-    except KeyboardInterrupt:
-        print(f"{_PROG}: interrupted; nothing was written", file=sys.stderr)
-        return 130
-    except Exception as exc:  # never a traceback for the user; say what broke
+    except (KeyboardInterrupt, Exception) as exc:  # never a traceback; say what broke
         if was_interrupted(exc):
             print(f"{_PROG}: interrupted; nothing was written", file=sys.stderr)
             return 130
