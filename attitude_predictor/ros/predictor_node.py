@@ -94,7 +94,6 @@ rule, exit code 2.
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 import sys
 import time
@@ -121,15 +120,14 @@ from attitude_predictor.core.online import (
     IMU,
     TORQUE,
     Forecast,
-    Forecaster,
     ForecastRequest,
     OnlinePredictor,
     Outcome,
     PredictorConfig,
-    State,
 )
 from attitude_predictor.ros import codec, params, tables
 from attitude_predictor.ros import conversions as conv
+from attitude_predictor.ros.deferred import DeferredPublication
 from attitude_predictor.ros.runner import log_line, run
 
 __all__ = ["LATE_JOINER_QOS", "NODE_NAME", "TABLE", "ConfigurationError", "LatencyProbe",
@@ -259,7 +257,10 @@ class PredictorNode(Node):
             1.0 / config.publish_rate, lambda: self._guarded(self._on_publish))
         self._diagnostics_timer = self.create_timer(
             settings.diagnostics_period, lambda: self._guarded(self._on_diagnostics))
-        self._forecasts = _Deferred(self, self._predictor.forecaster(), depth)
+        self._forecasts = DeferredPublication(
+            self._predictor.forecaster(), depth, guarded=self._guarded,
+            publish_forecast=self._publish_forecast, publish_states=self._on_publish_states,
+            take_inputs=lambda: self._drain(IMU, self._on_imu_message))
         # last: the endpoints above are being discovered (in the middleware's threads)
         # while the compiled kernels load (about a second at start-up)
         started = time.perf_counter()
@@ -545,84 +546,6 @@ class PredictorNode(Node):
 
 def _one_line(text: str) -> str:
     return " ".join(str(text).split())
-
-
-class _Deferred:
-    """The node's forecasts and published states, computed after the measurements.
-
-    The executor thread rectifies a measurement and fixes what its forecast needs (a
-    :class:`~attitude_predictor.core.online.ForecastRequest`: the state at that
-    measurement); the forecast is computed (by a
-    :class:`~attitude_predictor.core.online.Forecaster`: what
-    :meth:`OnlinePredictor.forecast` gives for that state) and published by :meth:`run`
-    once the input queue is empty, and before each further job the queue is taken
-    again: a measurement never waits behind more than one job. At most ``depth``
-    forecasts wait (more: the oldest is dropped, counted); one set of published states
-    (a newer one replaces it)."""
-
-    def __init__(self, node: PredictorNode, forecaster: Forecaster, depth: int) -> None:
-        self._node = node
-        self._forecaster = forecaster
-        # (request, stamp of the measurement, or None: the states at now_ns)
-        self._pending: collections.deque[tuple[ForecastRequest, int | None, int | None]] = (
-            collections.deque())
-        self._depth = max(1, depth)
-        self._running = False
-        self.dropped = 0
-
-    def warm_up(self, config: PredictorConfig) -> None:
-        self._forecaster.warm_up(config)
-
-    def submit(self, request: ForecastRequest, stamp_ns: int | None) -> None:
-        """The forecast of ``request``, due at the measurement of stamp ``stamp_ns``."""
-        pending = self._pending
-        if sum(1 for _, _, waiting in pending if waiting is None) >= self._depth:
-            for k, (_, _, waiting) in enumerate(pending):
-                if waiting is None:  # the oldest forecast
-                    del pending[k]
-                    self.dropped += 1
-                    break
-        pending.append((request, stamp_ns, None))
-
-    def submit_states(self, request: ForecastRequest, now_ns: int) -> None:
-        """The published states at ``now_ns`` from ``request``."""
-        pending = self._pending
-        for k, (_, _, waiting) in enumerate(pending):
-            if waiting is not None:  # the states of an older now are not worth it
-                del pending[k]
-                break
-        pending.append((request, None, now_ns))
-
-    def clear(self) -> None:
-        self._pending.clear()
-
-    def states_at_ns(self, request: ForecastRequest,
-                     times_ns: list[int]) -> list[State | None]:
-        return self._forecaster.states_at_ns(request, times_ns)
-
-    def run(self, *, take_inputs: bool = True) -> None:
-        """Run what waits, one job at a time, each after the measurements queued by then
-        (``take_inputs``; not re-entered from those measurements' callbacks)."""
-        if self._running:
-            return
-        self._running = True
-        node = self._node
-        try:
-            while self._pending:
-                request, stamp_ns, now_ns = self._pending.popleft()
-                if now_ns is None:
-                    node._guarded(self._forecast, request, stamp_ns)
-                else:
-                    node._guarded(node._on_publish_states, request, now_ns)
-                if self._pending and take_inputs:
-                    node._drain(IMU, node._on_imu_message)
-        finally:
-            self._running = False
-
-    def _forecast(self, request: ForecastRequest, stamp_ns: int | None) -> None:
-        forecast = self._forecaster.compute(request)
-        if forecast is not None:
-            self._node._publish_forecast(forecast, stamp_ns)
 
 
 def make_executor(context: Any = None) -> Any:
