@@ -14,6 +14,10 @@ included), the bytes and the NUL, sequences as a uint32 count and the elements.
   the same records :func:`attitude_predictor.ros.conversions.imu_input` and
   ``torque_input`` build from message objects (tested against rclpy's own
   serialisation).
+* :class:`StateEncoder` writes ``~/odometry`` (``nav_msgs/Odometry``) and ``~/attitude``
+  (``geometry_msgs/QuaternionStamped``) of a predicted state into a template kept per
+  frame ids; :func:`odometry_covariances` is the one definition of the odometry's
+  covariance blocks (:func:`attitude_predictor.ros.conversions.odometry_msg` uses it).
 * :class:`ForecastEncoder` lays out ``~/forecast`` (``MultiDOFJointTrajectory``) and
   ``~/spin_rate_forecast`` (``JointTrajectory``) once per point count and frame ids (a
   template) and then writes a forecast's numbers into it with one numpy assignment per
@@ -24,6 +28,7 @@ Needs no ROS: only ``struct`` and numpy.
 
 from __future__ import annotations
 
+import math
 import struct
 from collections.abc import Sequence
 from typing import Any
@@ -31,9 +36,20 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from attitude_predictor.core.online import Forecast, ImuMeasurement, TorqueCommand, stamp_ns
+from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core.online import (
+    Forecast,
+    ImuMeasurement,
+    State,
+    TorqueCommand,
+    stamp_ns,
+)
 
-__all__ = ["CodecError", "ForecastEncoder", "decode_imu", "decode_wrench", "header_stamp_ns"]
+__all__ = ["UNKNOWN_VARIANCE", "CodecError", "ForecastEncoder", "StateEncoder", "decode_imu",
+           "decode_wrench", "header_stamp_ns", "odometry_covariances"]
+
+#: Variance of the unknown position (m^2) and linear velocity (m^2/s^2) in ``~/odometry``.
+UNKNOWN_VARIANCE = 1.0e12
 
 _LE = b"\x00\x01"  # CDR_LE encapsulation id
 _BE = b"\x00\x00"  # CDR_BE
@@ -253,3 +269,86 @@ class ForecastEncoder:
         values[fields["spin_rate"]] = forecast.spin_rate
         values[fields["spin_acceleration"]] = forecast.spin_acceleration
         return multi.bytes(), spin.bytes()
+
+
+# --- predicted states --------------------------------------------------------------------------
+
+
+def _finite_square(value: float) -> float:
+    """``value**2`` for the covariance diagonal; 0 (unknown) if it is not finite."""
+    square = float(value) ** 2
+    return square if math.isfinite(square) else 0.0
+
+
+def odometry_covariances(state: State) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``~/odometry``'s ``pose.covariance`` and ``twist.covariance`` (36 each, row-major
+    6x6: x, y, z, rotation about x, y, z) of a predicted state.
+
+    Position and linear velocity are unknown (:data:`UNKNOWN_VARIANCE`). The rotation
+    blocks: the forecast covariance where the state has one, the attitude about the header
+    frame's axes (``dtheta_I = C dtheta_body``), the rates in the body frame (the twist's,
+    ``child_frame_id``); else the squared truncation-error estimates on the diagonal."""
+    pose = np.zeros((6, 6))
+    twist = np.zeros((6, 6))
+    for i in range(3):
+        pose[i, i] = twist[i, i] = UNKNOWN_VARIANCE
+    if state.attitude_covariance is not None and state.rate_covariance is not None:
+        c = quat.to_matrix(state.quaternion)
+        pose[3:, 3:] = c @ state.attitude_covariance @ c.T
+        twist[3:, 3:] = state.rate_covariance
+    else:
+        attitude_var = _finite_square(state.attitude_error_estimate)
+        rate_var = _finite_square(state.rate_error_estimate)
+        for i in range(3, 6):
+            pose[i, i] = attitude_var
+            twist[i, i] = rate_var
+    return pose.reshape(36), twist.reshape(36)
+
+
+def _odometry_template(frame: str, child: str) -> _Template:
+    w = _Writer()
+    w.i32(0)
+    w.u32(0)
+    w.string(frame)
+    w.string(child)
+    first = w.doubles(3 + 4 + 36 + 3 + 3 + 36)  # position, orientation, covariance, twist
+    def span(start: int, width: int) -> NDArray[np.intp]:
+        return np.arange(first + start, first + start + width, dtype=np.intp)
+    return _Template(w, {"quaternion": span(3, 4), "pose_covariance": span(7, 36),
+                         "omega": span(46, 3), "twist_covariance": span(49, 36)})
+
+
+def _attitude_template(frame: str) -> _Template:
+    w = _Writer()
+    w.i32(0)
+    w.u32(0)
+    w.string(frame)
+    first = w.doubles(4)
+    return _Template(w, {"quaternion": np.arange(first, first + 4, dtype=np.intp)})
+
+
+class StateEncoder:
+    """``~/odometry`` and ``~/attitude`` of a predicted state as CDR bytes: the messages
+    of :func:`attitude_predictor.ros.conversions.odometry_msg` and ``attitude_msg`` (header
+    stamp = the state's, frame = ``inertial_frame_id``, child frame = ``body_frame_id``)."""
+
+    def __init__(self, *, body_frame_id: str, inertial_frame_id: str) -> None:
+        self._odometry = _odometry_template(inertial_frame_id, body_frame_id)
+        self._attitude = _attitude_template(inertial_frame_id)
+
+    def odometry(self, state: State) -> bytes:
+        template = self._odometry
+        template.stamp(state.stamp_ns)
+        fields, values = template.fields, template.doubles
+        pose, twist = odometry_covariances(state)
+        values[fields["quaternion"]] = state.quaternion
+        values[fields["omega"]] = state.omega
+        values[fields["pose_covariance"]] = pose
+        values[fields["twist_covariance"]] = twist
+        return template.bytes()
+
+    def attitude(self, state: State) -> bytes:
+        template = self._attitude
+        template.stamp(state.stamp_ns)
+        template.doubles[template.fields["quaternion"]] = state.quaternion
+        return template.bytes()

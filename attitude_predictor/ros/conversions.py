@@ -55,7 +55,6 @@ from trajectory_msgs.msg import (  # type: ignore[import-untyped, unused-ignore]
     MultiDOFJointTrajectoryPoint,
 )
 
-from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.online import (
     REASONS,
     RESET_REASONS,
@@ -95,8 +94,7 @@ __all__ = [
 PREDICTION_STATUS = "attitude_predictor: prediction"
 SPIN_STATUS = "attitude_predictor: spin rate"
 SPIN_JOINT = "spin"
-#: Variance of the unknown position (m^2) and linear velocity (m^2/s^2) in ``~/odometry``.
-UNKNOWN_VARIANCE = 1.0e12
+UNKNOWN_VARIANCE = codec.UNKNOWN_VARIANCE
 
 
 # --- stamps and small types ------------------------------------------------------------------
@@ -284,34 +282,10 @@ def odometry_msg(state: State, *, inertial_frame_id: str, body_frame_id: str) ->
     msg.child_frame_id = body_frame_id
     msg.pose.pose.orientation = quaternion_msg(state.quaternion)
     msg.twist.twist.angular = vector3(state.omega)
-    pose_cov = [0.0] * 36
-    twist_cov = [0.0] * 36
-    for i in (0, 7, 14):  # x, y, z diagonal entries
-        pose_cov[i] = UNKNOWN_VARIANCE
-        twist_cov[i] = UNKNOWN_VARIANCE
-    attitude_var = _finite_square(state.attitude_error_estimate)
-    rate_var = _finite_square(state.rate_error_estimate)
-    for i in (21, 28, 35):  # rotation about x, y, z diagonal entries
-        pose_cov[i] = attitude_var
-        twist_cov[i] = rate_var
-    if state.attitude_covariance is not None and state.rate_covariance is not None:
-        # the forecast covariance: attitude about the header frame's axes (dtheta_I =
-        # C dtheta_body), rates in the body frame (the twist's, child_frame_id)
-        c = quat.to_matrix(state.quaternion)
-        blocks = ((pose_cov, c @ state.attitude_covariance @ c.T),
-                  (twist_cov, state.rate_covariance))
-        for cov, block in blocks:
-            for r, row in enumerate(block.tolist()):
-                cov[6 * (3 + r) + 3:6 * (3 + r) + 6] = row
+    pose_cov, twist_cov = codec.odometry_covariances(state)
     msg.pose.covariance = pose_cov
     msg.twist.covariance = twist_cov
     return msg
-
-
-def _finite_square(value: float) -> float:
-    """``value**2`` for the covariance diagonal; 0 (unknown) if it is not finite."""
-    square = float(value) ** 2
-    return square if math.isfinite(square) else 0.0
 
 
 # --- diagnostics -----------------------------------------------------------------------------

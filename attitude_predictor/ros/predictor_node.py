@@ -95,6 +95,7 @@ rule, exit code 2.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -131,8 +132,8 @@ from attitude_predictor.ros.deferred import DeferredPublication
 from attitude_predictor.ros.runner import log_line, run
 
 __all__ = ["LATE_JOINER_QOS", "NODE_NAME", "TABLE", "ConfigurationError", "LatencyProbe",
-           "NodeSettings", "PredictorNode", "main", "make_executor", "preview_topic",
-           "status_prefix"]
+           "NodeSettings", "PredictorNode", "WithMessageInfo", "main", "make_executor",
+           "preview_topic", "status_prefix"]
 
 NODE_NAME = "attitude_predictor"
 TABLE = tables.predictor_table()
@@ -214,6 +215,8 @@ class PredictorNode(Node):
         self._encoder = codec.ForecastEncoder(body_frame_id=config.body_frame_id,
                                               inertial_frame_id=config.inertial_frame_id,
                                               spin_joint=conv.SPIN_JOINT)
+        self._state_encoder = codec.StateEncoder(body_frame_id=config.body_frame_id,
+                                                 inertial_frame_id=config.inertial_frame_id)
         self.latency_probe: LatencyProbe | None = None  # see LatencyProbe (benchmarks)
         self._last_forecast: Forecast | None = None
         self._last_log: dict[str, float] = {}
@@ -319,12 +322,12 @@ class PredictorNode(Node):
         Raw: the callback gets the CDR bytes, decoded by :mod:`attitude_predictor.ros.codec`
         straight into the predictor's record (no message object is built).
         """
-        def guarded(msg: Any, info: Any) -> None:  # (two parameters: with message info)
+        def guarded(msg: Any, info: Any) -> None:
             self._guarded(callback, msg, info)
             self._drain(source, callback)
             self._forecasts.run()  # forecasts and states once nothing is queued
 
-        handler: Any = guarded  # (rclpy's stubs type a callback of one parameter)
+        handler: Any = WithMessageInfo(guarded)  # (rclpy's stubs: one parameter)
 
         if self.message_lost_events:
             def on_lost(info: QoSMessageLostInfo) -> None:
@@ -482,16 +485,12 @@ class PredictorNode(Node):
                                 "to bridge: ~/attitude, ~/odometry and ~/forecast withheld "
                                 "until a measurement carries an orientation", warn=False)
             return
-        cfg = self._config
-        self._attitude_pub.publish(
-            conv.attitude_msg(state, inertial_frame_id=cfg.inertial_frame_id))
-        self._odometry_pub.publish(conv.odometry_msg(
-            state, inertial_frame_id=cfg.inertial_frame_id, body_frame_id=cfg.body_frame_id))
+        encoder = self._state_encoder  # bytes: no message objects
+        self._attitude_pub.publish(encoder.attitude(state))
+        self._odometry_pub.publish(encoder.odometry(state))
         for (_, publisher), preview in zip(publishers, states[1:], strict=True):
             if preview is not None:  # None beyond the horizon
-                publisher.publish(conv.odometry_msg(
-                    preview, inertial_frame_id=cfg.inertial_frame_id,
-                    body_frame_id=cfg.body_frame_id))
+                publisher.publish(encoder.odometry(preview))
 
     def _on_diagnostics(self) -> None:
         now = self.now_seconds()
@@ -549,21 +548,49 @@ def _one_line(text: str) -> str:
 
 
 def make_executor(context: Any = None) -> Any:
-    """An executor like the one :func:`main` spins the node in (``SingleThreadedExecutor``).
+    """The executor :func:`main` spins the node in: rclpy's ``EventsExecutor``
+    (``rclpy.experimental``) where this rclpy has it, else ``SingleThreadedExecutor``.
 
-    Not the ``EventsExecutor`` of this rclpy (``rclpy.experimental``): it fails every
-    callback that takes the message info (``SystemError: null argument to internal
-    routine``), and the node needs the info's publication sequence numbers to count
-    lost messages. The node itself runs in any executor.
+    Measured at 1 kHz (README "The node at 1 kHz"): a bare raw subscription costs about a
+    third of the CPU per message in the ``EventsExecutor``. The node itself runs in any
+    executor (:class:`WithMessageInfo` takes the message info either way).
     """
-    from rclpy.executors import SingleThreadedExecutor
+    try:
+        from rclpy.experimental.events_executor import EventsExecutor
+    except ImportError:  # an rclpy without it
+        from rclpy.executors import SingleThreadedExecutor
 
-    return SingleThreadedExecutor(context=context)
+        return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
+
+
+class WithMessageInfo:
+    """A subscription callback that takes the message and its message info, called the
+    way either executor of this rclpy calls it.
+
+    rclpy gives the info to a callback that binds two arguments (this object's
+    ``__signature__``). ``SingleThreadedExecutor`` then calls ``callback(msg, info)``;
+    this rclpy's ``EventsExecutor`` calls ``callback((msg, info))``, one tuple (a
+    two-parameter function fails there with ``SystemError``). Both reach ``function(msg,
+    info)``.
+    """
+
+    __signature__ = inspect.Signature([
+        inspect.Parameter("msg", inspect.Parameter.POSITIONAL_ONLY),
+        inspect.Parameter("info", inspect.Parameter.POSITIONAL_ONLY)])
+
+    def __init__(self, function: Callable[[Any, Any], None]) -> None:
+        self._function = function
+
+    def __call__(self, *args: Any) -> None:
+        if len(args) == 1 and type(args[0]) is tuple and len(args[0]) == 2:
+            args = args[0]
+        self._function(*args)
 
 
 def main(args: list[str] | None = None) -> int:
     """Run the node: ``ros2 run attitude_predictor predictor_node [--ros-args ...]``."""
-    return run(PredictorNode, NODE_NAME, args)
+    return run(PredictorNode, NODE_NAME, args, executor=make_executor)
 
 
 if __name__ == "__main__":

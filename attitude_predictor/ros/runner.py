@@ -71,22 +71,28 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
-def spin_surviving(node: Node, *, failures: CallbackFailures | None = None) -> None:
-    """Spin ``node`` until shutdown; an exception from a callback is logged and counted."""
+def spin_surviving(node: Node, *, failures: CallbackFailures | None = None,
+                   executor: Callable[[Any], Any] | None = None) -> None:
+    """Spin ``node`` until shutdown in ``executor(context)`` (default
+    ``SingleThreadedExecutor``); an exception from a callback is logged and counted."""
     failures = failures if failures is not None else CallbackFailures()
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
+    spinner = (executor or _single_threaded)(node.context)
+    spinner.add_node(node)
     try:
         while node.context.ok():
             try:
-                executor.spin_once(timeout_sec=0.5)
+                spinner.spin_once(timeout_sec=0.5)
             except (KeyboardInterrupt, ExternalShutdownException):
                 raise
             except Exception as exc:  # survive it: no exception may stop the node
                 failures.note(node, exc)
     finally:
-        executor.remove_node(node)
-        executor.shutdown()
+        spinner.remove_node(node)
+        spinner.shutdown()
+
+
+def _single_threaded(context: Any) -> SingleThreadedExecutor:
+    return SingleThreadedExecutor(context=context)
 
 
 @contextlib.contextmanager
@@ -117,8 +123,10 @@ def _held_stderr() -> Iterator[list[bool]]:
                 sys.stderr.flush()
 
 
-def run(factory: Callable[[], Node], program: str, args: list[str] | None = None) -> int:
-    """rclpy.init, build the node, spin (surviving callback failures), shut down cleanly.
+def run(factory: Callable[[], Node], program: str, args: list[str] | None = None, *,
+        executor: Callable[[Any], Any] | None = None) -> int:
+    """rclpy.init, build the node, spin (surviving callback failures) in ``executor``
+    (see :func:`spin_surviving`), shut down cleanly.
 
     Bad start-up input (arguments rcl cannot parse, an invalid parameter): one line on
     stderr, ``"<program>: ..."``, and exit code 2.
@@ -142,7 +150,7 @@ def run(factory: Callable[[], Node], program: str, args: list[str] | None = None
             text: Any = exc.args[0] if isinstance(exc, ParameterException) and exc.args else exc
             print(f"{program}: invalid parameter: {_one_line(str(text))}", file=sys.stderr)
             return 2
-        spin_surviving(node)
+        spin_surviving(node, executor=executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -6,6 +6,7 @@ alignment padding uninitialised and may append slack; the codec writes zeros.)""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
@@ -110,3 +111,34 @@ def test_encoder_template_follows_the_forecast_times() -> None:
         multi, _ = messages.build(forecast)  # type: ignore[arg-type]
         encoded = encoder.encode(forecast)[0]  # type: ignore[arg-type]
         assert deserialize_message(encoded, MultiDOFJointTrajectory) == multi
+
+
+def _states() -> list[object]:
+    from attitude_predictor.core.online import State
+
+    q = np.array([0.1, -0.2, 0.3, 0.9273618495495704])
+    base = {"stamp": 1765000000.25, "stamp_ns": 1_765_000_000_250_000_001, "quaternion": q,
+            "omega": np.array([0.01, -0.02, 1.15]), "angular_acceleration": np.zeros(3)}
+    a = np.array([[4e-6, 1e-7, 0.0], [1e-7, 3e-6, -2e-7], [0.0, -2e-7, 5e-6]])
+    return [State(**base, rate_error_estimate=1e-5, attitude_error_estimate=2e-4),
+            State(**base, rate_error_estimate=float("inf")),
+            State(**base, rate_covariance=a * 1e-2, attitude_covariance=a)]
+
+
+@pytest.mark.parametrize("frames", [("base_link", "inertial"), ("b", "eci_j2000")])
+@pytest.mark.parametrize("index", [0, 1, 2])
+def test_encoded_states_are_what_rclpy_serialises(index: int,
+                                                  frames: tuple[str, str]) -> None:
+    from geometry_msgs.msg import QuaternionStamped
+    from nav_msgs.msg import Odometry
+
+    state = _states()[index]
+    body, inertial = frames
+    encoder = codec.StateEncoder(body_frame_id=body, inertial_frame_id=inertial)
+    odometry = conv.odometry_msg(state, inertial_frame_id=inertial,  # type: ignore[arg-type]
+                                 body_frame_id=body)
+    attitude = conv.attitude_msg(state, inertial_frame_id=inertial)  # type: ignore[arg-type]
+    for _ in range(2):  # the template is reused
+        assert deserialize_message(encoder.odometry(state), Odometry) == odometry  # type: ignore[arg-type]
+        assert deserialize_message(encoder.attitude(state), QuaternionStamped) == attitude  # type: ignore[arg-type]
+    assert len(encoder.odometry(state)) <= len(serialize_message(odometry))

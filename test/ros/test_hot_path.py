@@ -94,3 +94,54 @@ def test_a_backlog_is_taken_in_order_with_its_counts(context: Context) -> None:
     counters = node.predictor.counters()
     assert counters.inputs["imu"].accepted == len(stamps)
     assert counters.lost_sequence == 0 and node.callback_errors == 0
+
+
+def test_the_nodes_own_executor_gives_the_message_info(context: Context) -> None:
+    # main's executor (this rclpy's EventsExecutor) hands a callback with message info
+    # one (msg, info) tuple; the node takes it either way. Its measure: the queue
+    # overwrote 40 of 50 messages published while the node did not spin (qos_depth 10),
+    # and the publication sequence numbers count exactly those.
+    executor = make_executor(context)
+    assert type(executor).__name__ == "EventsExecutor"
+    node = PredictorNode(context=context)
+    rectified: list[int | None] = []
+    node.latency_probe = lambda event, stamp: rectified.append(stamp) if (
+        event == "rectified") else None
+    tester = Node("hot_path_info", context=context)
+    imu = tester.create_publisher(Imu, "imu", 10)
+    executor.add_node(node)
+    try:
+        spin_until(executor, lambda: imu.get_subscription_count() >= 1
+                   and tester.count_subscribers("imu") >= 1, "discovery")
+        start = time.time_ns() - 1_000_000_000
+        imu.publish(_imu(start))
+        spin_until(executor, lambda: len(rectified) == 1, "the first message")
+        stamps = [start + k * 1_000_000 for k in range(1, 51)]
+        for stamp in stamps:
+            imu.publish(_imu(stamp))
+        spin_until(executor, lambda: rectified[-1] == stamps[-1], "the last message")
+    finally:
+        executor.shutdown()
+        tester.destroy_node()
+        node.destroy_node()
+    assert rectified[1:] == stamps[-10:]  # the queue kept the last ten, in order
+    counters = node.predictor.counters()
+    assert counters.lost_sequence == 40 and counters.inputs["imu"].accepted == 11
+    assert node.callback_errors == 0
+
+
+def test_a_callback_with_message_info_is_called_either_way() -> None:
+    from attitude_predictor.ros.predictor_node import WithMessageInfo
+
+    calls: list[tuple[object, object]] = []
+    callback = WithMessageInfo(lambda msg, info: calls.append((msg, info)))
+    callback(b"m", {"publication_sequence_number": 3})  # SingleThreadedExecutor
+    callback((b"n", {"publication_sequence_number": 4}))  # this rclpy's EventsExecutor
+    assert calls == [(b"m", {"publication_sequence_number": 3}),
+                     (b"n", {"publication_sequence_number": 4})]
+    # rclpy passes the info to a callback that binds two arguments, not one
+    import inspect
+
+    inspect.signature(callback).bind(object(), object())
+    with pytest.raises(TypeError):
+        inspect.signature(callback).bind(object())

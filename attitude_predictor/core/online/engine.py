@@ -84,7 +84,7 @@ class Engine:
             return None
         arrays = (result.omega, result.quaternion, result.angular_acceleration,
                   result.spin_rate, result.spin_angle, result.spin_axis)
-        if not all(np.isfinite(a).all() for a in arrays):
+        if not np.isfinite(np.concatenate([a.reshape(-1) for a in arrays])).all():
             self.fail("propagation returned non-finite numbers")
             return None
         return result

@@ -348,7 +348,34 @@ def measurement_noise(covariance: Sequence[float] | FloatArray | None,
     -1``), all zero or not 9 finite numbers: ``stddev**2`` on the diagonal. A diagonal
     entry that is not positive, or so large that it carries no information (its square
     root overflows a rotation), is ``stddev**2``; a matrix that is asymmetric or has an
-    eigenvalue below zero is replaced by its diagonal."""
+    eigenvalue below zero is replaced by its diagonal.
+
+    The arrays are read-only: a covariance given as a tuple (the codec's, an Imu
+    message's) is parsed once and its arrays shared while the same values come again
+    (a sensor sends the same covariance in every message)."""
+    key = ((covariance, stddev) if type(covariance) is tuple
+           and all(type(v) is float for v in covariance) else None)  # (1 == 1.0 == True)
+    if key is not None:
+        found = _NOISE_PARSED.get(key)
+        if found is not None:
+            return found
+    parsed = _parsed_noise(covariance, stddev)
+    for array in parsed:
+        array.setflags(write=False)
+    if key is not None:
+        if len(_NOISE_PARSED) >= _NOISE_KEPT:
+            _NOISE_PARSED.clear()
+        _NOISE_PARSED[key] = parsed
+    return parsed
+
+
+# Parsed covariances, by (values, stddev): at most this many kept (a few sensors' worth)
+_NOISE_KEPT = 16
+_NOISE_PARSED: dict[tuple[Any, float], tuple[FloatArray, FloatArray]] = {}
+
+
+def _parsed_noise(covariance: Sequence[float] | FloatArray | None,
+                  stddev: float) -> tuple[FloatArray, FloatArray]:
     variance = stddev * stddev
     values = (_floats(covariance, 9)
               if covariance is not None and len(covariance) else None)

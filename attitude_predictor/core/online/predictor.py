@@ -129,8 +129,27 @@ class OnlinePredictor:
         self._monitor.forget_spacing()
 
     def warm_up(self) -> None:
-        """Compile the solution for every principal axis now (touches no state)."""
+        """Compile the solution for every principal axis now (touches no state), and load
+        every compiled kernel a measurement, a forecast and a published state use (numba
+        loads a cached kernel at its first call, 10-20 ms each, measured): a scratch
+        predictor of the same configuration takes two measurements, forecasts and
+        predicts a state, at each principal axis until one succeeds."""
         self._engine.warm_up()
+        body = self._engine.propagator.body
+        cfg = self._config
+        rate = min(1.0, 0.5 * cfg.max_abs_rate, cfg.spin_rate_max)
+        rate = max(rate, cfg.spin_rate_min)
+        epoch = 10**18
+        for i in np.argsort(-np.asarray(body.moments)).tolist():  # major axis first
+            scratch = OnlinePredictor(cfg)
+            omega = tuple(float(v) for v in rate * body.axes[:, i])
+            outcomes = [scratch.add_imu(ImuMeasurement(stamp_ns=epoch + k * 10**7,
+                                                       frame_id=cfg.body_frame_id,
+                                                       rates=omega, orientation_known=False),
+                                        now_ns=epoch + k * 10**7) for k in range(2)]
+            if all(o.accepted for o in outcomes) and scratch.forecast() is not None:
+                scratch.state_at_ns(epoch + 2 * 10**7)
+                return
 
     def _build(self, config: PredictorConfig) -> None:
         self._config = config
