@@ -107,9 +107,10 @@ attitude_predictor:
     # Most torque commands kept (planned ones included); more are rejected (queue_full).
     # Must be an integer >= 1 and <= 1e+06; runtime.
     max_commands: 4096
-    # Depth of the imu subscription (sensor-data QoS) and of torque_cmd. Must be an integer
-    # >= 1 and <= 100000; read-only.
-    qos_depth: 10
+    # Depth of the imu subscription (sensor-data QoS) and of torque_cmd: messages held while
+    # the node is busy (100: 0.1 s of a 1 kHz IMU). Must be an integer >= 1 and <= 100000;
+    # read-only.
+    qos_depth: 100
     # Measurement update: reset (restart from the measurement, the paper's rectification),
     # weighted (per-component Kalman blend of the prediction and the measurement) or filter
     # (error-state Kalman filter with the full covariance, see

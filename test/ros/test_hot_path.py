@@ -82,7 +82,7 @@ def test_a_backlog_is_taken_in_order_with_its_counts(context: Context) -> None:
         spin_until(executor, lambda: imu.get_subscription_count() >= 1
                    and tester.count_subscribers("imu") >= 1, "discovery")
         start = time.time_ns() - 1_000_000_000
-        stamps = [start + k * 1_000_000 for k in range(8)]  # within qos_depth 10
+        stamps = [start + k * 1_000_000 for k in range(8)]  # within qos_depth
         for stamp in stamps:
             imu.publish(_imu(stamp))
         spin_until(executor, lambda: len(rectified) >= len(stamps), "the backlog")
@@ -103,7 +103,7 @@ def test_the_nodes_own_executor_gives_the_message_info(context: Context) -> None
     # and the publication sequence numbers count exactly those.
     executor = make_executor(context)
     assert type(executor).__name__ == "EventsExecutor"
-    node = PredictorNode(context=context)
+    node = PredictorNode(context=context, parameter_overrides=parameters({"qos_depth": 10}))
     rectified: list[int | None] = []
     node.latency_probe = lambda event, stamp: rectified.append(stamp) if (
         event == "rectified") else None

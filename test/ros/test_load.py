@@ -3,7 +3,7 @@
 """Load (slow, ``pytest -m slow``): a 10 kHz IMU burst for 10 s into a running predictor_node.
 
 Three processes, LOCALHOST discovery, this test's domain id: ``predictor_node`` on sim
-time with its defaults (qos_depth 10, forecast_rate 10 Hz); a publisher process sending
+time with its defaults (qos_depth 100, forecast_rate 10 Hz); a publisher process sending
 100,000 ``imu`` messages stamped 0.1 ms apart, paced to 10 kHz of wall time (it reports
 the rate it reached), with ``/clock`` following the stamps every 100 messages; and this
 test, which records the node's forecasts and diagnostics and samples its RSS.
@@ -55,7 +55,7 @@ MESSAGES = int(RATE_HZ * DURATION_S)
 T0 = 100.0  # sim time of the first stamp
 FORECAST_RATE = 10.0  # the node's default
 # The node keeps at most history_limit (1000) rectifications of ~0.3 kB, max_commands
-# (none here) and a qos_depth (10) queue; 100,000 messages kept would cost > 50 MB
+# (none here) and a qos_depth (100) queue; 100,000 messages kept would cost > 50 MB
 # (an Imu message object alone is ~0.5 kB in Python). Growth above 30 MB is a leak.
 RSS_GROWTH_BOUND_MB = 30.0
 # A forecast is throttled to 10 Hz of stamps; one that falls behind would lag by ever
@@ -228,8 +228,9 @@ def test_a_10_khz_imu_burst(context: Context, tmp_path: Path) -> None:
     assert sent == MESSAGES and received > 0
     # every message sent either arrived or is counted lost: the sequence numbers count
     # what the queue overwrote between two messages taken; only messages before the
-    # first or after the last one taken cannot show (a queue's worth, 10, at most)
-    assert 0 <= sent - received - by_sequence <= 10, (sent, received, by_sequence)
+    # first or after the last one taken cannot show (a queue's worth at most)
+    depth = pr.PredictorConfig().qos_depth
+    assert 0 <= sent - received - by_sequence <= depth, (sent, received, by_sequence)
     assert lost == max(gaps, qos, by_sequence) == by_sequence
     assert 0 < gaps <= by_sequence and int(v["dropouts"]) == 0
     assert max(rss_after, *rss) - rss_before < RSS_GROWTH_BOUND_MB

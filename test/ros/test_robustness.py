@@ -496,7 +496,7 @@ def test_messages_the_queue_overwrote_are_counted_by_sequence_number(
     # The node is behind (it does not spin while 50 messages come in): its imu queue
     # (qos_depth 10) keeps the last 10, silently. The publication sequence numbers show
     # the other 40; the stamps cannot yet (no spacing learnt before the gap).
-    h = make()
+    h = make(qos_depth=10)
     h.set_clock(T0 + 1.0)
     h.send(imu_msg(T0))
     for k in range(1, 51):

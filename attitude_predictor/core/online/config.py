@@ -218,8 +218,9 @@ class PredictorConfig:
     max_commands: int = field(default=4096, metadata=_meta(
         "int", "Most torque commands kept (planned ones included); more are rejected "
         "(queue_full).", minimum=1, maximum=1_000_000))
-    qos_depth: int = field(default=10, metadata=_meta(
-        "int", "Depth of the imu subscription (sensor-data QoS) and of torque_cmd.",
+    qos_depth: int = field(default=100, metadata=_meta(
+        "int", "Depth of the imu subscription (sensor-data QoS) and of torque_cmd: "
+        "messages held while the node is busy (100: 0.1 s of a 1 kHz IMU).",
         minimum=1, maximum=100_000, read_only=True))
     rectification: str = field(default="reset", metadata=_meta(
         "str", "Measurement update: reset (restart from the measurement, the paper's "
