@@ -2,14 +2,22 @@
 
 A measurement callback rectifies and fixes what its forecast needs (a
 :class:`~attitude_predictor.core.online.ForecastRequest`); the forecast, and the publish
-timer's states, wait here and are computed and published one job at a time once the
-measurement queue is empty, the queue taken again before each further job. The class
-knows no rclpy: the node hands it its guard, its publishers and its input drain.
+timer's states, wait here. Two ways to serve them:
+
+* **threaded** (the node's): a thread of this object's computes and publishes them, one
+  job at a time, while the executor thread goes on taking measurements. The compiled
+  kernels release the GIL, so the forecast's heavy part runs beside the measurements;
+* **inline**: :meth:`DeferredPublication.run`, from the executor thread, computes and
+  publishes them once the measurement queue is empty, taking the queue again before each
+  further job.
+
+The class knows no rclpy: the node hands it its guard, its publishers and its input drain.
 """
 
 from __future__ import annotations
 
 import collections
+import threading
 from collections.abc import Callable
 
 from attitude_predictor.core.online import (
@@ -24,27 +32,28 @@ __all__ = ["DeferredPublication"]
 
 
 class DeferredPublication:
-    """The node's forecasts and published states, computed after the measurements.
+    """The node's forecasts and published states, computed apart from the measurements.
 
     The executor thread rectifies a measurement and fixes what its forecast needs (a
     :class:`~attitude_predictor.core.online.ForecastRequest`: the state at that
     measurement); the forecast is computed (by a
     :class:`~attitude_predictor.core.online.Forecaster`: what
-    :meth:`OnlinePredictor.forecast` gives for that state) and published by :meth:`run`
-    once the input queue is empty, and before each further job the queue is taken
-    again: a measurement never waits behind more than one job. At most ``depth``
-    forecasts wait (more: the oldest is dropped, counted); one set of published states
-    (a newer one replaces it)."""
+    :meth:`OnlinePredictor.forecast` gives for that state) and published by this
+    object's thread (``threaded``) or by :meth:`run` once the input queue is empty (and
+    before each further job the queue is taken again): a measurement never waits behind
+    more than one job. At most ``depth`` forecasts wait (more: the oldest is dropped,
+    counted); one set of published states (a newer one replaces it). :meth:`close`
+    stops the thread."""
 
     def __init__(self, forecaster: Forecaster, depth: int, *,
                  guarded: Callable[..., None],
                  publish_forecast: Callable[[Forecast, int | None], None],
                  publish_states: Callable[[ForecastRequest, int], None],
-                 take_inputs: Callable[[], None]) -> None:
+                 take_inputs: Callable[[], None], threaded: bool = False) -> None:
         """``guarded(fn, *args)`` runs a job as the node runs a callback (errors counted
         and survived); ``publish_forecast(forecast, stamp_ns)`` and
         ``publish_states(request, now_ns)`` publish; ``take_inputs()`` takes what is
-        queued on the measurement input."""
+        queued on the measurement input (inline only)."""
         self._forecaster = forecaster
         self._guarded = guarded
         self._publish_forecast = publish_forecast
@@ -56,54 +65,107 @@ class DeferredPublication:
         self._depth = max(1, depth)
         self._running = False
         self.dropped = 0
+        self._changed = threading.Condition()  # guards _pending; a job waits or ends
+        self._job = threading.Lock()  # held while a job runs (clear waits for it)
+        self._stopping = False
+        self._thread: threading.Thread | None = None
+        if threaded:
+            self._thread = threading.Thread(target=self._serve, daemon=True,
+                                            name="attitude_predictor_forecasts")
+            self._thread.start()
+
+    @property
+    def threaded(self) -> bool:
+        return self._thread is not None
 
     def warm_up(self, config: PredictorConfig) -> None:
         self._forecaster.warm_up(config)
 
     def submit(self, request: ForecastRequest, stamp_ns: int | None) -> None:
         """The forecast of ``request``, due at the measurement of stamp ``stamp_ns``."""
-        pending = self._pending
-        if sum(1 for _, _, waiting in pending if waiting is None) >= self._depth:
-            for k, (_, _, waiting) in enumerate(pending):
-                if waiting is None:  # the oldest forecast
-                    del pending[k]
-                    self.dropped += 1
-                    break
-        pending.append((request, stamp_ns, None))
+        with self._changed:
+            pending = self._pending
+            if sum(1 for _, _, waiting in pending if waiting is None) >= self._depth:
+                for k, (_, _, waiting) in enumerate(pending):
+                    if waiting is None:  # the oldest forecast
+                        del pending[k]
+                        self.dropped += 1
+                        break
+            pending.append((request, stamp_ns, None))
 
     def submit_states(self, request: ForecastRequest, now_ns: int) -> None:
         """The published states at ``now_ns`` from ``request``."""
-        pending = self._pending
-        for k, (_, _, waiting) in enumerate(pending):
-            if waiting is not None:  # the states of an older now are not worth it
-                del pending[k]
-                break
-        pending.append((request, None, now_ns))
+        with self._changed:
+            pending = self._pending
+            for k, (_, _, waiting) in enumerate(pending):
+                if waiting is not None:  # the states of an older now are not worth it
+                    del pending[k]
+                    break
+            pending.append((request, None, now_ns))
 
     def clear(self) -> None:
-        self._pending.clear()
+        """Forget what waits, and wait for a job running now to end (nothing of the old
+        jobs is published after this returns)."""
+        with self._changed:
+            self._pending.clear()
+        with self._job:
+            pass
+
+    def close(self) -> None:
+        """Stop the thread (after the job it runs), forgetting what waits."""
+        with self._changed:
+            self._stopping = True
+            self._pending.clear()
+            self._changed.notify_all()
+        thread, self._thread = self._thread, None
+        if thread is not None and thread is not threading.current_thread():
+            thread.join(timeout=10.0)
 
     def states_at_ns(self, request: ForecastRequest,
                      times_ns: list[int]) -> list[State | None]:
         return self._forecaster.states_at_ns(request, times_ns)
 
     def run(self, *, take_inputs: bool = True) -> None:
-        """Run what waits, one job at a time, each after the measurements queued by then
-        (``take_inputs``; not re-entered from those measurements' callbacks)."""
-        if self._running:
+        """Serve what waits: threaded, wake the thread; inline, run it here, one job at a
+        time, each after the measurements queued by then (``take_inputs``; not
+        re-entered from those measurements' callbacks)."""
+        if self._thread is not None:
+            with self._changed:
+                if self._pending:
+                    self._changed.notify()
+            return
+        if self._running or self._stopping:  # (closed: nothing is served)
             return
         self._running = True
         try:
             while self._pending:
-                request, stamp_ns, now_ns = self._pending.popleft()
-                if now_ns is None:
-                    self._guarded(self._forecast, request, stamp_ns)
-                else:
-                    self._guarded(self._publish_states, request, now_ns)
+                self._run_job(self._pending.popleft())
                 if self._pending and take_inputs:
                     self._take_inputs()
         finally:
             self._running = False
+
+    def _serve(self) -> None:
+        """The thread: one job at a time until :meth:`close`."""
+        while True:
+            with self._changed:
+                while not self._pending and not self._stopping:
+                    self._changed.wait()
+                if self._stopping:
+                    return
+            with self._job:
+                with self._changed:
+                    if not self._pending:  # cleared meanwhile
+                        continue
+                    job = self._pending.popleft()
+                self._run_job(job)
+
+    def _run_job(self, job: tuple[ForecastRequest, int | None, int | None]) -> None:
+        request, stamp_ns, now_ns = job
+        if now_ns is None:
+            self._guarded(self._forecast, request, stamp_ns)
+        else:
+            self._guarded(self._publish_states, request, now_ns)
 
     def _forecast(self, request: ForecastRequest, stamp_ns: int | None) -> None:
         forecast = self._forecaster.compute(request)

@@ -73,14 +73,15 @@ counters and their limits: README "Losses" and :mod:`attitude_predictor.core.onl
 
 Hot path: ``imu`` and ``torque_cmd`` are raw subscriptions whose CDR bytes
 :mod:`attitude_predictor.ros.codec` reads straight into the predictor's records; the
-trajectories are written into serialised templates and published as bytes; a callback
-also takes what else is queued on its input (up to ``qos_depth``), so a backlog costs one
-executor round. Forecasts and the published states wait until nothing is queued on
-``imu``: a callback rectifies what is queued first, then computes and publishes them one
-at a time (each from the state fixed when it became due, the forecast of the measurement
-that made it due), taking the queue again before each (at most ``qos_depth`` forecasts
-wait; more: the oldest is dropped, :attr:`PredictorNode.forecasts_dropped`).
-``latency_probe`` (:data:`LatencyProbe`) is the public timing hook.
+trajectories, odometry and attitude are written into serialised templates and published
+as bytes; a callback also takes what else is queued on its input (up to ``qos_depth``),
+so a backlog costs one executor round. Forecasts and the published states are computed
+and published by the node's forecast thread (:mod:`attitude_predictor.ros.deferred`), one
+at a time, each from the state fixed when it became due (the forecast of the measurement
+that made it due), while the executor thread goes on rectifying: a measurement does not
+wait behind a forecast (at most ``qos_depth`` forecasts wait; more: the oldest is dropped,
+:attr:`PredictorNode.forecasts_dropped`). :meth:`PredictorNode.destroy_node` stops the
+thread. ``latency_probe`` (:data:`LatencyProbe`) is the public timing hook.
 
 No TF is broadcast (there is no tf2 on PyPI); the odometry carries the attitude.
 
@@ -153,8 +154,8 @@ ConfigurationError = params.ParameterError
 LatencyProbe = Callable[[str, int | None], None]
 """``probe(event, stamp_ns)``: called on the executor thread right after an IMU message of
 header stamp ``stamp_ns`` is rectified (``event`` ``"rectified"``, also for a rejected one)
-and right after its forecast was handed to the middleware (``"forecast"``). It reads its
-own clock; keep it short (it runs on the hot path)."""
+and on the forecast thread right after its forecast was handed to the middleware
+(``"forecast"``). It reads its own clock; keep it short (it runs on the hot path)."""
 
 
 @dataclass(frozen=True)
@@ -263,7 +264,7 @@ class PredictorNode(Node):
         self._forecasts = DeferredPublication(
             self._predictor.forecaster(), depth, guarded=self._guarded,
             publish_forecast=self._publish_forecast, publish_states=self._on_publish_states,
-            take_inputs=lambda: self._drain(IMU, self._on_imu_message))
+            take_inputs=lambda: self._drain(IMU, self._on_imu_message), threaded=True)
         # last: the endpoints above are being discovered (in the middleware's threads)
         # while the compiled kernels load (about a second at start-up)
         started = time.perf_counter()
@@ -276,6 +277,11 @@ class PredictorNode(Node):
                 f"compile cache stale or unwritable ({folder}): {compiled} kernels "
                 f"compiled at start ({time.perf_counter() - started:.1f} s); "
                 "python -m attitude_predictor.compile_cache rebuilds it")
+
+    def destroy_node(self) -> None:
+        """Stop the forecast thread (after the job it runs), then destroy the node."""
+        self._forecasts.close()
+        super().destroy_node()  # type: ignore[no-untyped-call, unused-ignore]
 
     @property
     def forecasts_dropped(self) -> int:

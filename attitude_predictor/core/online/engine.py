@@ -64,8 +64,7 @@ class Engine:
         self._k_max = max(1.0, *ratios)
 
     def fail(self, message: str) -> None:
-        self.monitor.propagation_failures += 1
-        self.monitor.last_failure = message
+        self.monitor.note_failure(message)
 
     def propagate(self, omega: FloatArray, q: FloatArray, schedule: Schedule,
                   times: FloatArray, *,

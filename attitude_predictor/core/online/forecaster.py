@@ -107,7 +107,7 @@ def build_forecast(request: ForecastRequest, engine: Engine,
                            request.times)
     if choice is None:
         return None
-    engine.monitor.forecasts += 1
+    engine.monitor.count_forecast()
     forecast = assemble(choice, config, epoch_ns=last.stamp_ns,
                         attitude_known=last.attitude_known)
     rate, attitude, valid = _covariances(choice.result, choice.propagator, last,

@@ -24,6 +24,7 @@ same missing messages its own way), so ``lost`` is the largest of them:
 from __future__ import annotations
 
 import statistics
+import threading
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -154,6 +155,19 @@ class Monitor:
         self._intervals: deque[int] = deque(maxlen=PERIOD_WINDOW)
         self._period_ns: float | None = None
         self._seen_ns: int | None = None
+        # the counters a forecaster in another thread (the node's) adds to as well
+        self._shared = threading.Lock()
+
+    def count_forecast(self) -> None:
+        """One forecast made (from any thread)."""
+        with self._shared:
+            self.forecasts += 1
+
+    def note_failure(self, message: str) -> None:
+        """A propagation failed (from any thread): counted, ``message`` kept as the last."""
+        with self._shared:
+            self.propagation_failures += 1
+            self.last_failure = message
 
     def reject(self, name: str, reason: str) -> None:
         counts = self.rejected[name]
