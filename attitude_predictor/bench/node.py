@@ -67,7 +67,11 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
     from rclpy.utilities import try_shutdown
 
     from attitude_predictor.core.propagation import Propagator
-    from attitude_predictor.ros.predictor_node import PredictorNode, make_executor
+    from attitude_predictor.ros.predictor_node import (
+        PredictorNode,
+        configure_process,
+        make_executor,
+    )
 
     count = round(rate_hz * duration_s)
     period = 1.0 / rate_hz
@@ -81,6 +85,9 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
         if stamp is not None:
             (rectified if event == "rectified" else forecast)[stamp] = clock()
 
+    switch = sys.getswitchinterval()
+    configure_process()  # as the node's main sets it
+    used_switch = sys.getswitchinterval()
     context = Context()
     rclpy.init(context=context)
     executor = make_executor(context)
@@ -135,6 +142,7 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
             if node is not None:
                 node.destroy_node()
             try_shutdown(context=context)
+            sys.setswitchinterval(switch)
     first = fed["first_stamp_ns"]
     kept = {s: t for s, t in rectified.items() if s - first >= warm_up_s * 1e9}
     rectify_ms = [(t - s) * 1e-6 for s, t in sorted(kept.items())]
@@ -172,6 +180,7 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
         "accepted_imu": int(counters.inputs["imu"].accepted),
         "forecasts": len(forecast),
         "qos_depth": int(node.config.qos_depth),
+        "switch_interval_s": used_switch,
         "definition": "feeder publish time (the header stamp, wall clock, written by a "
                       "feeder in a separate process) to the rectified state / to ~/forecast "
                       "handed to the middleware; the node in its own main's executor",

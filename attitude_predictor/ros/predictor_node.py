@@ -132,9 +132,22 @@ from attitude_predictor.ros import conversions as conv
 from attitude_predictor.ros.deferred import DeferredPublication
 from attitude_predictor.ros.runner import log_line, run
 
-__all__ = ["LATE_JOINER_QOS", "NODE_NAME", "TABLE", "ConfigurationError", "LatencyProbe",
-           "NodeSettings", "PredictorNode", "WithMessageInfo", "main", "make_executor",
-           "preview_topic", "status_prefix"]
+__all__ = [
+    "LATE_JOINER_QOS",
+    "NODE_NAME",
+    "SWITCH_INTERVAL_S",
+    "TABLE",
+    "ConfigurationError",
+    "LatencyProbe",
+    "NodeSettings",
+    "PredictorNode",
+    "WithMessageInfo",
+    "configure_process",
+    "main",
+    "make_executor",
+    "preview_topic",
+    "status_prefix",
+]
 
 NODE_NAME = "attitude_predictor"
 TABLE = tables.predictor_table()
@@ -594,8 +607,23 @@ class WithMessageInfo:
         self._function(*args)
 
 
+#: The interval (s) at which the interpreter hands the GIL from a running thread to a
+#: waiting one (``sys.setswitchinterval``; Python's default is 5 ms) in the node's own
+#: process: a measurement callback waits at most about this long for the forecast
+#: thread's Python (README "The node at 1 kHz").
+SWITCH_INTERVAL_S = 2e-4
+
+
+def configure_process() -> None:
+    """What :func:`main` sets for the whole process before the node starts: the GIL
+    switch interval :data:`SWITCH_INTERVAL_S`. (A node added to another program's
+    executor leaves that program's settings alone.)"""
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the node: ``ros2 run attitude_predictor predictor_node [--ros-args ...]``."""
+    configure_process()
     return run(PredictorNode, NODE_NAME, args, executor=make_executor)
 
 
