@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import statistics
 import subprocess
@@ -215,6 +216,7 @@ def node_startup(*, timeout_s: float = 120.0) -> dict[str, Any]:
     load = list(os.getloadavg())
     with tempfile.TemporaryFile() as sink:
         started = time.perf_counter()
+        started_wall = time.time()
         proc = subprocess.Popen(cmd, env=_ros_env(), stdout=sink, stderr=subprocess.STDOUT)
         try:
             next_publish = 0.0
@@ -246,7 +248,13 @@ def node_startup(*, timeout_s: float = 120.0) -> dict[str, Any]:
             executor.shutdown()
             node.destroy_node()  # type: ignore[no-untyped-call, unused-ignore]
             try_shutdown(context=context)
+        sink.seek(0)
+        log = sink.read().decode(errors="replace")
+    ready = re.search(r"\[INFO\] \[(\d+\.\d+)\] \[[^]]*\]: ready: ", log)
     return {"startup_s": received[0] - started,
+            # the node's own "ready" log line (its wall-clock stamp) after the start: the
+            # rest of startup_s is the middleware's discovery and the first forecast
+            "node_ready_s": float(ready.group(1)) - started_wall if ready else None,
             "first_imu_after_start_s": first_imu[0] - started if first_imu else None,
             "first_forecast_after_first_imu_s": received[0] - first_imu[0]
             if first_imu else None,

@@ -290,6 +290,8 @@ class PredictorNode(Node):
                 f"compile cache stale or unwritable ({folder}): {compiled} kernels "
                 f"compiled at start ({time.perf_counter() - started:.1f} s); "
                 "python -m attitude_predictor.compile_cache rebuilds it")
+        log_line(self._log(), f"ready: rectifying {self._subscriptions_by_input[IMU].topic_name}"
+                 f" (kernels loaded in {time.perf_counter() - started:.2f} s)", warn=False)
 
     def destroy_node(self) -> None:
         """Stop the forecast thread (after the job it runs), then destroy the node."""
