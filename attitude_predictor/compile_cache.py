@@ -78,6 +78,14 @@ def build() -> float:
                  (0.0, 0.0, 0.0), [0.0, 0.05, 0.1])
     ap.propagate_batch((100.0, 120.0, 150.0), [(0.02, -0.01, 1.0), (0.01, 0.02, 1.1)],
                        (0.0, 0.0, 0.0, 1.0), (0.1, -0.05, 0.02), [0.0, 1.0, 2.0])
+    # a repeat forecast of plain arrays: its inputs checked in the one compiled call
+    import numpy as np
+
+    for estimate in (True, False):
+        propagator = ap.Propagator((100.0, 120.0, 150.0), error_estimate=estimate)
+        for _ in range(2):
+            propagator.propagate(np.array([0.02, -0.01, 1.0]), np.array([0.0, 0.0, 0.0, 1.0]),
+                                 np.array([0.1, -0.05, 0.02]), np.linspace(0.0, 2.0, 3))
     # a forecast covariance at few and at dense outputs (the sigma points' node grid)
     for count in (3, 400):
         ap.propagate((100.0, 120.0, 150.0), (0.02, -0.01, 1.0), (0.0, 0.0, 0.0, 1.0),

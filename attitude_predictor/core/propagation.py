@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 import threading
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,6 +29,7 @@ from attitude_predictor.core import budget as work
 from attitude_predictor.core import dop853, reference
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.inputs import (
+    _UNIT_TOLERANCE,
     TorqueSchedule,
     _times,
     _unit_quaternion,
@@ -214,6 +215,12 @@ class Propagator:
         # the principal spin axis when spin_axis names one (as RigidBody.spin_index)
         self._fixed_spin_index = (None if self.spin_axis is None
                                   else self.body.spin_index(np.zeros(3), self.spin_axis))
+        # per frame entry (by id): chain.checked_forecast's inputs, and the arguments of
+        # the one-call path (inputs, both plans, the packed frame)
+        self._checked_inputs: dict[int, FloatArray] = {}
+        self._arguments: dict[int, tuple[Any, ...]] = {}
+        # the entry of the last one-call forecast: a call of plain arrays tries it first
+        self._recent: _Frame | None = None
 
     def frame_for(self, omega0: ArrayLike) -> PaperFrame:
         return self.body.frame_for(_vector(omega0, "omega0"), self.spin_axis)
@@ -239,12 +246,21 @@ class Propagator:
         times: ArrayLike,
     ) -> PropagationResult:
         """Propagate the state ``(omega0, q0)`` at the epoch to ``times`` s after it."""
+        recent = self._recent
+        plain = None if recent is None else _plain_arrays(omega0, q0, torque, times)
+        if plain is not None and recent is not None:
+            # one compiled call checks the inputs and the frame, then forecasts; where
+            # it declines, the checks and the paths below say or do what applies
+            result = self._forecast(recent, *plain, checked=False)
+            if result is not None:
+                return result
         w0 = _vector(omega0, "omega0")
         q_start = _unit_quaternion(q0, "q0")
         schedule = normalize_schedule(torque)
         t = _times(times)
         entry = self._frame(w0)
         if len(schedule) == 1 and entry.compiled is not None:
+            self._recent = entry
             result = self._forecast(entry, w0, q_start, schedule[0][1], t)
             if result is not None:
                 return result
@@ -269,24 +285,23 @@ class Propagator:
     # --- internals -------------------------------------------------------------------------
 
     def _forecast(self, entry: _Frame, w0: FloatArray, q0: FloatArray, torque: FloatArray,
-                  t: FloatArray) -> PropagationResult | None:
+                  t: FloatArray, *, checked: bool = True) -> PropagationResult | None:
         """A constant-torque perturbation propagation in one compiled call
-        (:func:`chain.forecast`); None where it does not apply (a segment outside validity,
-        a budget exceeded, a spin not positive): the general path then says or does it."""
-        compiled = entry.compiled
-        assert compiled is not None
-        higher = self._higher_of(entry) if self.error_estimate else compiled
-        assert higher is not None
+        (:func:`chain.forecast`; inputs not ``checked``: :func:`chain.checked_forecast`,
+        which also checks that ``entry`` is their frame); None where it does not apply
+        (inputs or frame not as checked, a segment outside validity, a budget exceeded,
+        a spin not positive): the general path then says or does it."""
+        arguments = self._arguments.get(id(entry))
+        if arguments is None:
+            arguments = self._forecast_arguments(entry)
+        kernel: Callable[..., int] = chain.forecast if checked else chain.checked_forecast
         n = len(t)
         block = np.empty(chain.BLOCK_COLUMNS * n)
         progress = np.empty(5)
-        plan, h_plan = compiled.plan, higher.plan
         rows = _LOG_ROWS
         while True:
             log = np.empty((rows, 4))
-            done = chain.forecast(t, w0, q0, torque, self._inputs, plan.ints, plan.floats,
-                                  plan.values, h_plan.ints, h_plan.floats, h_plan.values,
-                                  entry.packed, block, log, progress)
+            done = kernel(t, w0, q0, torque, *arguments, block, log, progress)
             status = int(progress[2])
             if status != chain.LOG_FULL or rows > work.MAX_SEGMENTS:
                 break
@@ -310,6 +325,19 @@ class Propagator:
             attitude_error_estimate=estimate[:, 1] if on else None, rate_covariance=None,
             attitude_covariance=None, covariance_valid=None)
         return result
+
+    def _forecast_arguments(self, entry: _Frame) -> tuple[Any, ...]:
+        """:meth:`_forecast`'s kernel arguments of a frame entry (after the state, before the
+        output block), kept per entry."""
+        compiled = entry.compiled
+        assert compiled is not None
+        higher = self._higher_of(entry) if self.error_estimate else compiled
+        assert higher is not None
+        plan, h_plan = compiled.plan, higher.plan
+        arguments = self._arguments[id(entry)] = (
+            self._checked_inputs[id(entry)], plan.ints, plan.floats, plan.values, h_plan.ints,
+            h_plan.floats, h_plan.values, entry.packed)
+        return arguments
 
     def _higher_of(self, entry: _Frame) -> CompiledSolution | None:
         """:meth:`_higher` of a frame's solution, kept per frame."""
@@ -349,6 +377,12 @@ class Propagator:
             compiled = (None if self.method == "numerical" or frame.spin_kind == "intermediate"
                         else self.compiled(frame))
             entry = self._frames[key] = _Frame.build(frame, compiled)
+            inputs = np.empty(chain.CHECKED_INPUTS_SIZE)
+            inputs[: chain.INPUTS_SIZE] = self._inputs
+            inputs[chain.INPUTS_SIZE:] = (
+                _UNIT_TOLERANCE, -1 if self._fixed_spin_index is None else self._fixed_spin_index,
+                index, 1.0 if positive else 0.0, *self.body.axes.ravel().tolist())
+            self._checked_inputs[id(entry)] = inputs
         return entry
 
     def _chain(
@@ -507,6 +541,23 @@ class Propagator:
         )
 
 _new_object = object.__new__
+_FLOAT64 = np.dtype(np.float64)
+# ndarray.flags bits: C-contiguous, aligned and writeable (as the compiled kernels take them)
+_KERNEL_LAYOUT = 0x0001 | 0x0100 | 0x0400
+
+
+def _plain_arrays(omega0: object, q0: object, torque: object, times: object
+                  ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None:
+    """The four arguments if they are arrays the one-call kernel takes as they are
+    (float64, shapes (3,), (4,), (3,) and (N,), C-contiguous, aligned and writeable)."""
+    if (type(omega0) is type(q0) is type(torque) is type(times) is np.ndarray
+            and omega0.dtype is q0.dtype is torque.dtype is times.dtype is _FLOAT64
+            and (omega0.shape, q0.shape, torque.shape) == ((3,), (4,), (3,))
+            and times.ndim == 1
+            and (omega0.flags.num & q0.flags.num & torque.flags.num & times.flags.num
+                 & _KERNEL_LAYOUT) == _KERNEL_LAYOUT):
+        return omega0, q0, torque, times
+    return None
 
 
 def _perturbation_segments(log: list[list[float]]) -> tuple[tuple[SegmentReport, ...], float]:

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
 
 import attitude_predictor as ap
 from attitude_predictor.core.propagation import PropagationResult, Propagator
+from attitude_predictor.core.series import chain
 
 _Q0 = np.array([0.1, -0.2, 0.3, 0.9]) / np.linalg.norm([0.1, -0.2, 0.3, 0.9])
 _FIELDS = ("omega", "quaternion", "angular_acceleration", "spin_rate", "spin_angle",
@@ -73,3 +75,52 @@ def test_repeat_call_lookup_keeps_the_settings_rules() -> None:
             ap.propagate(*args, rate_order=bad)
     with pytest.raises(ValueError, match="eps_max"):
         ap.propagate(*args, eps_max=float("nan"))
+
+
+@pytest.mark.parametrize("spin_axis", [None, "z"])
+def test_repeat_call_of_plain_arrays_checks_inputs_and_frame(
+        spin_axis: str | None, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A call of plain float64 arrays after a one-call forecast goes to one compiled call
+    that checks the inputs and the frame itself (chain.checked_forecast): it gives what a
+    new propagator gives (bit-equal: the same operations) and refuses what it refuses,
+    with the same error."""
+    inertia = (100.0, 120.0, 150.0)
+    w, torque, t = np.array([0.02, -0.01, 1.0]), np.array([0.1, -0.05, 0.02]), \
+        np.linspace(0.0, 20.0, 50)
+    calls = []
+    kernel = chain.checked_forecast
+
+    def counted(*args: object) -> int:
+        calls.append(1)
+        return int(kernel(*args))
+
+    monkeypatch.setattr(chain, "checked_forecast", counted)
+    p = Propagator(inertia, spin_axis=spin_axis)
+    p.propagate(w, _Q0, torque, t)
+    strided = np.array([[0.02, 0.0], [-0.01, 0.0], [1.0, 0.0]])[:, 0]
+    frozen = _Q0.copy()
+    frozen.flags.writeable = False
+    # the same frame, the spin reversed, another axis (minor), again the first, strided and
+    # read-only arrays, a quaternion within the unit tolerance
+    for w_new, q_new in ((2.0 * w, _Q0), (-w, _Q0), (np.array([1.0, 0.01, 0.02]), _Q0),
+                         (w, _Q0), (strided, frozen), (w, _Q0 * (1.0 + 5e-7))):
+        again = p.propagate(w_new, q_new, torque, t)
+        fresh = Propagator(inertia, spin_axis=spin_axis).propagate(w_new, q_new, torque, t)
+        for name in _FIELDS:
+            assert np.array_equal(getattr(again, name), getattr(fresh, name)), name
+        assert (again.segments, again.eps, again.method_used) == (fresh.segments, fresh.eps,
+                                                                   fresh.method_used)
+    nan = math.nan
+    bad = [(np.array([nan, 0.0, 1.0]), _Q0, torque, t), (np.array([0.0, math.inf, 1.0]), _Q0,
+                                                         torque, t),
+           (w, _Q0 * 1.1, torque, t), (w, np.array([nan, 0.0, 0.0, 1.0]), torque, t),
+           (w, _Q0, np.array([0.0, nan, 0.0]), t), (w, _Q0, torque, t[::-1].copy()),
+           (w, _Q0, torque, t - 1.0), (w, _Q0, torque, np.array([0.0, nan])),
+           (w, _Q0, torque, np.array([]))]
+    p.propagate(w, _Q0, torque, t)
+    for args in bad:
+        with pytest.raises(ValueError) as first:
+            Propagator(inertia, spin_axis=spin_axis).propagate(*args)
+        with pytest.raises(type(first.value), match=f"^{re.escape(str(first.value))}$"):
+            p.propagate(*args)
+    assert len(calls) >= 10  # the plain repeat calls, strided and read-only arrays not

@@ -45,9 +45,10 @@ from attitude_predictor.core.quaternion import product, rotation_angle
 from attitude_predictor.core.series import kernels
 from attitude_predictor.core.validity import segment_is_valid
 
-__all__ = ["BLOCK_COLUMNS", "COMPANION_SIZE", "DONE", "INPUTS_SIZE", "INVALID", "LOG_FULL",
-           "NOT_NORMALISED", "OVER_BUDGET", "STOPPED_AT_LIMIT", "block_views", "forecast",
-           "numerical_segment", "run", "run_schedule"]
+__all__ = ["BLOCK_COLUMNS", "CHECKED_INPUTS_SIZE", "COMPANION_SIZE", "DONE", "INPUTS_SIZE",
+           "INVALID", "LOG_FULL", "NOT_NORMALISED", "OVER_BUDGET", "STOPPED_AT_LIMIT",
+           "UNCHECKED", "block_views", "checked_forecast", "forecast", "numerical_segment",
+           "run", "run_schedule"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -55,6 +56,7 @@ IntArray = NDArray[np.int64]
 
 STOPPED_AT_LIMIT, INVALID, LOG_FULL, DONE = 0, 1, 2, 3
 OVER_BUDGET, NOT_NORMALISED = -2, -1  # of forecast
+UNCHECKED = -3  # of checked_forecast
 _K, _IZ = 0, 6
 COMPANION_SIZE = 11
 _OFFSET, _LAST = 7, 9  # in companion
@@ -305,3 +307,55 @@ def forecast(t: FloatArray, omega0: FloatArray, q0: FloatArray, torque_body: Flo
                               acceleration):
         progress[2] = NOT_NORMALISED
     return count
+
+
+# checked_forecast: its ``inputs`` are forecast's, then the unit quaternion's tolerance, the
+# fixed spin axis (-1: the largest rate component), the frame's spin axis and sign (1.0:
+# positive) and the body's principal axes (3 x 3, row-major, as RigidBody.axes)
+_IN_UNIT_TOLERANCE, _IN_FIXED_AXIS, _IN_SPIN_INDEX, _IN_POSITIVE, _IN_AXES = 5, 6, 7, 8, 9
+CHECKED_INPUTS_SIZE = 18
+
+
+@kernels._jit
+def checked_forecast(t: FloatArray, omega0: FloatArray, q0: FloatArray,
+                     torque_body: FloatArray, inputs: FloatArray, ints: IntArray,
+                     floats: FloatArray, values: ComplexArray, h_ints: IntArray,
+                     h_floats: FloatArray, h_values: ComplexArray, frame: FloatArray,
+                     block: FloatArray, log: FloatArray, progress: FloatArray) -> int:
+    """:func:`forecast` of inputs as a caller got them, checked here: ``omega0`` and
+    ``torque_body`` finite, ``q0`` finite with a norm within the tolerance of 1 (then
+    divided by it, as :func:`inputs._unit_quaternion`), ``t`` as
+    :func:`kernels.check_times` wants it, and ``frame`` the paper frame of ``omega0``
+    (the principal axis of the largest rate component ``omega0 @ axes``, first of equals,
+    or the fixed one; the sign of that component, as ``Propagator._frame``).
+    ``inputs`` ``(CHECKED_INPUTS_SIZE,)``: layout above. Where a check fails nothing is
+    done and ``progress[2]`` is :data:`UNCHECKED` (the caller checks them its own way);
+    else as :func:`forecast`."""
+    for j in range(5):
+        progress[j] = 0.0
+    progress[2] = UNCHECKED
+    finite = True
+    for j in range(3):
+        finite = finite and math.isfinite(omega0[j]) and math.isfinite(torque_body[j])
+    x, y, z, w = q0[0], q0[1], q0[2], q0[3]
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if not (finite and abs(norm - 1.0) <= inputs[_IN_UNIT_TOLERANCE]):
+        return 0
+    if t.shape[0] == 0 or kernels.check_times(t) != 0:
+        return 0
+    fixed = int(inputs[_IN_FIXED_AXIS])
+    index, chosen, largest = fixed, 0.0, -1.0
+    for j in range(3):
+        principal = 0.0
+        for r in range(3):
+            principal += omega0[r] * inputs[_IN_AXES + 3 * r + j]
+        if fixed < 0 and abs(principal) > largest:
+            index, chosen, largest = j, principal, abs(principal)
+        elif j == fixed:
+            chosen = principal
+    if index != int(inputs[_IN_SPIN_INDEX]) or (chosen >= 0.0) != (inputs[_IN_POSITIVE] != 0.0):
+        return 0
+    q = np.empty(4)
+    q[0], q[1], q[2], q[3] = x / norm, y / norm, z / norm, w / norm
+    return forecast(t, omega0, q, torque_body, inputs, ints, floats, values, h_ints, h_floats,
+                    h_values, frame, block, log, progress)
