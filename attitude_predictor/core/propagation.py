@@ -113,9 +113,10 @@ class PropagationResult:
     ``rate_error_estimate`` (rad/s) and ``attitude_error_estimate`` (rad), per point:
     the size of the neglected orders, i.e. the distance to the solution of higher order
     (rates two orders up, attitude one) chained over the same segments from its own
-    states (:mod:`attitude_predictor.core.series.chain`), so that the rates' error
-    feeding the attitude and the growth over chained segments are in it; held constant
-    over numerical segments. ``None`` when the propagator was built with
+    states (:mod:`attitude_predictor.core.series.chain`, which says at which points the
+    companion is evaluated and how the rows between are interpolated), so that the rates'
+    error feeding the attitude and the growth over chained segments are in it; held
+    constant over numerical segments. ``None`` when the propagator was built with
     ``error_estimate=False``.
     """
 

@@ -22,6 +22,7 @@ __all__ = [
     "IDENTITY",
     "QuaternionError",
     "angle_between",
+    "angle_of",
     "as_unit",
     "conjugate",
     "from_matrix",
@@ -101,7 +102,13 @@ def rotation_angle(px: float, py: float, pz: float, pw: float, qx: float, qy: fl
     """Rotation angle (rad, in [0, pi]) of ``p^-1 (x) q`` for unit ``p``, ``q`` (as
     :func:`angle_between`)."""
     dx, dy, dz, dw = product(-px, -py, -pz, pw, qx, qy, qz, qw)
-    return 2.0 * math.atan2(math.sqrt(dx * dx + dy * dy + dz * dz), abs(dw))
+    return angle_of(dx, dy, dz, dw)
+
+
+@register_jitable(inline="always")
+def angle_of(x: float, y: float, z: float, w: float) -> float:
+    """Rotation angle (rad, in [0, pi]) of the unit quaternion ``(x, y, z, w)``."""
+    return 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w))
 
 
 @register_jitable(inline="always")

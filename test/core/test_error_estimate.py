@@ -152,3 +152,23 @@ def test_rate_estimate_without_axial_torque() -> None:
     true_error = np.linalg.norm(r.omega - truth.omega, axis=1)[-1]
     assert r.rate_error_estimate is not None
     assert true_error / 3 <= r.rate_error_estimate[-1] <= 3 * true_error
+
+
+@pytest.mark.parametrize("inertia", [(100.0, 120.0, 150.0), (150.0, 170.0, 100.0),
+                                     (100.0, 100.5, 160.0), (100.0, 150.0, 249.0)])
+def test_interpolated_estimate_between_companion_points(
+        inertia: tuple[float, float, float]) -> None:
+    """On a dense grid (20 points a second at 1 rad/s) the companion chain is evaluated at
+    eight points per period of the difference's fastest motion and the rows between are
+    interpolated; on a grid of 1 s steps (longer than that spacing, at most 2 pi / (8
+    Omega) = 0.79 s) every row is such a point. At the coarse grid's times the two
+    estimates agree: measured within 0.36 % of the largest estimate (major, minor, Ix ~ Iy,
+    near the thin disc); asserted within 2 %."""
+    t = np.linspace(0.0, 60.0, 1201)
+    args = (inertia, (0.02, -0.01, 1.0), (0, 0, 0, 1), (0.1, -0.05, 0.02))
+    dense = ap.propagate(*args, t)  # type: ignore[arg-type]
+    coarse = ap.propagate(*args, t[::20])  # type: ignore[arg-type]
+    assert dense.valid and coarse.valid and len(dense.segments) > 2
+    for name in ("rate_error_estimate", "attitude_error_estimate"):
+        between, exact = getattr(dense, name)[::20], getattr(coarse, name)
+        assert np.max(np.abs(between - exact)) <= 0.02 * np.max(exact), name

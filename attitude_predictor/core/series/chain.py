@@ -22,6 +22,14 @@ vanish (eqs. 19-21), so one order up can be the same solution. Where the compani
 cannot be rectified (and after a numerical segment, :func:`numerical_segment`) it
 restarts from the propagated state, carrying the estimate it had reached.
 
+The companion is evaluated at a segment's first and last output rows, at its end, and
+between them at the rows at least ``2 pi / (COMPANION_NODES (1 + 2 w))`` apart in tau
+(``w = 1 / 2K``): eight points per period of the fastest motion of the difference, the
+nutation (1 in tau) and the body's turn (``Omega t = 2 w tau``). At the rows between,
+the differences (rates, and the attitude's ``p^-1 (x) q``) are the cubic through the four
+nearest points, and their distances are taken from them. On a grid no denser than that,
+every row is such a point.
+
 ``state`` ``(8,)``: rates (3), quaternion (4; x, y, z, w) and spin angle at ``progress[0]``
 (the start time), paper frame; ``progress`` ``(5,)``: start time, first output row not
 yet written, status (:data:`STOPPED_AT_LIMIT`, ...), and the ``eps`` and axial measure
@@ -41,7 +49,7 @@ from numpy.typing import NDArray
 
 from attitude_predictor.core.budget import MAX_SEGMENTS, piece_segments
 from attitude_predictor.core.dynamics import nutation_period
-from attitude_predictor.core.quaternion import product, rotation_angle
+from attitude_predictor.core.quaternion import angle_of, product
 from attitude_predictor.core.series import kernels
 from attitude_predictor.core.validity import segment_is_valid
 
@@ -57,7 +65,12 @@ IntArray = NDArray[np.int64]
 STOPPED_AT_LIMIT, INVALID, LOG_FULL, DONE = 0, 1, 2, 3
 OVER_BUDGET, NOT_NORMALISED = -2, -1  # of forecast
 UNCHECKED = -3  # of checked_forecast
-_K, _IZ = 0, 6
+_K, _W, _IZ = 0, 2, 6
+# The companion chain is evaluated at no more than this many points per period of the
+# fastest motion of the difference it measures: 2 pi / (1 + 2 w) in tau (nutation, 1, and
+# the body's turn, Omega t = 2 w tau; w = 1 / 2K); between them the differences are
+# interpolated (module docstring)
+COMPANION_NODES = 8
 COMPANION_SIZE = 11
 _OFFSET, _LAST = 7, 9  # in companion
 
@@ -68,6 +81,33 @@ def _restart(companion: FloatArray, state: FloatArray) -> None:
     for j in range(7):
         companion[j] = state[j]
     companion[_OFFSET], companion[_OFFSET + 1] = companion[_LAST], companion[_LAST + 1]
+
+
+@kernels._inline
+def _distances(difference: FloatArray) -> tuple[float, float]:
+    """The rates' distance (rad/s) and the rotation angle (rad, as
+    :func:`quaternion.rotation_angle`) of a difference row (rates 3, ``p^-1 (x) q`` 4)."""
+    dr = math.sqrt(difference[0] ** 2 + difference[1] ** 2 + difference[2] ** 2)
+    return dr, angle_of(difference[3], difference[4], difference[5], difference[6])
+
+
+@kernels._inline
+def _interpolate(x: float, nodes_x: FloatArray, values: FloatArray, first: int, count: int,
+                 out: FloatArray) -> None:
+    """``out``: the Lagrange polynomial through rows ``first .. first + count - 1`` of
+    ``values`` (at ``nodes_x``; of equal nodes the first), at ``x``."""
+    for j in range(values.shape[1]):
+        out[j] = 0.0
+    last = first + count
+    for a in range(first, last):
+        if a > first and nodes_x[a] == nodes_x[a - 1]:
+            continue
+        weight = 1.0
+        for b in range(first, last):
+            if b != a and not (b > first and nodes_x[b] == nodes_x[b - 1]):
+                weight *= (x - nodes_x[b]) / (nodes_x[a] - nodes_x[b])
+        for j in range(values.shape[1]):
+            out[j] += weight * values[a, j]
 
 
 @kernels._jit
@@ -105,6 +145,10 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
     # one segment's times and states, at most every output row and the segment's end
     times_space, out_space = np.empty(n + 1), np.empty(8 * (n + 1))
     high_space = np.empty(8 * (n + 1) if estimate_on else 0)
+    h_times_space = np.empty(n + 1 if estimate_on else 0)
+    difference = np.empty((n + 1 if estimate_on else 0, 7))
+    between = np.empty(7)
+    pick_space = np.empty(n + 1 if estimate_on else 0, dtype=np.int64)
     for j in range(3):
         t3[0, j] = torque[j]
     count = 0
@@ -162,24 +206,62 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
                 if finite[0] or attempt == 1:
                     break
                 _restart(companion, state)
-            high = high_space[: 8 * (count_rows + 1)].reshape(1, count_rows + 1, 8)
-            kernels.evaluate(times, start, 0.0, 1.0, h_row, h_ints, h_floats, high)
+            # the companion's points (:data:`COMPANION_NODES`): the first row, each row at
+            # least `spacing` s after the last one taken, the last row and the segment's end
+            spacing = 2.0 * math.pi / (COMPANION_NODES * (1.0 + 2.0 * floats[_W]) * big_k * spin)
+            picks = 0
             for i in range(count_rows + 1):
-                dr = math.sqrt((high[0, i, 0] - out[0, i, 0]) ** 2
-                               + (high[0, i, 1] - out[0, i, 1]) ** 2
-                               + (high[0, i, 2] - out[0, i, 2]) ** 2)
-                da = rotation_angle(high[0, i, 3], high[0, i, 4], high[0, i, 5],
-                                    high[0, i, 6], out[0, i, 3], out[0, i, 4], out[0, i, 5],
-                                    out[0, i, 6])
+                if (i == 0 or i >= count_rows - 1
+                        or times[0, i] - times[0, pick_space[picks - 1]] >= spacing):
+                    pick_space[picks] = i
+                    picks += 1
+            h_times = h_times_space[:picks].reshape(1, picks)
+            for k in range(picks):
+                h_times[0, k] = times[0, pick_space[k]]
+            high = high_space[: 8 * picks].reshape(1, picks, 8)
+            kernels.evaluate(h_times, start, 0.0, 1.0, h_row, h_ints, h_floats, high)
+            # at each point the rates' difference (3) and the attitude's, p^-1 (x) q (4, the
+            # sign of the first point's scalar part >= 0 and each next one's nearer its
+            # predecessor: continuous through a half turn): the distances at the points,
+            # interpolated between them
+            for k in range(picks):
+                i = pick_space[k]
+                for j in range(3):
+                    difference[k, j] = high[0, k, j] - out[0, i, j]
+                dx, dy, dz, dw = product(-out[0, i, 3], -out[0, i, 4], -out[0, i, 5],
+                                         out[0, i, 6], high[0, k, 3], high[0, k, 4],
+                                         high[0, k, 5], high[0, k, 6])
+                if k == 0:
+                    flip = -1.0 if dw < 0.0 else 1.0
+                else:
+                    flip = -1.0 if (dx * difference[k - 1, 3] + dy * difference[k - 1, 4]
+                                    + dz * difference[k - 1, 5]
+                                    + dw * difference[k - 1, 6]) < 0.0 else 1.0
+                difference[k, 3], difference[k, 4] = flip * dx, flip * dy
+                difference[k, 5], difference[k, 6] = flip * dz, flip * dw
+            for k in range(picks):
+                dr, da = _distances(difference[k])
                 dr += companion[_OFFSET]
                 da += companion[_OFFSET + 1]
+                i = pick_space[k]
                 if i < count_rows:
                     estimate[lower + i, 0] = dr
                     estimate[lower + i, 1] = da
                 else:
                     companion[_LAST], companion[_LAST + 1] = dr, da
+            for k in range(1, picks):  # rows between two points: cubic interpolation
+                a, b = pick_space[k - 1], pick_space[k]
+                if b - a < 2:
+                    continue
+                nodes = min(picks, 4)
+                first = min(max(k - 2, 0), picks - nodes)
+                for i in range(a + 1, b):
+                    _interpolate(times[0, i], h_times[0], difference, first, nodes, between)
+                    dr, da = _distances(between)
+                    estimate[lower + i, 0] = dr + companion[_OFFSET]
+                    estimate[lower + i, 1] = da + companion[_OFFSET + 1]
             for j in range(7):
-                companion[j] = high[0, count_rows, j]
+                companion[j] = high[0, picks - 1, j]
         log[count, 0], log[count, 1], log[count, 2], log[count, 3] = start, stop, eps, axial
         count += 1
         if not final:
