@@ -92,22 +92,54 @@ def _distances(difference: FloatArray) -> tuple[float, float]:
 
 
 @kernels._inline
-def _interpolate(x: float, nodes_x: FloatArray, values: FloatArray, first: int, count: int,
+def _stencil(nodes_x: FloatArray, k: int, count: int, stencil: IntArray,
+             inverse: FloatArray) -> int:
+    """The nodes of the cubic between points ``k - 1`` and ``k`` of ``count`` (ascending
+    ``nodes_x``): the four nearest, of equal ones the first, into ``stencil``, and the
+    reciprocals of their Lagrange denominators into ``inverse``; returns their number."""
+    size = min(count, 4)
+    first = min(max(k - 2, 0), count - size)
+    nodes = 0
+    for c in range(first, first + size):
+        if nodes == 0 or nodes_x[c] != nodes_x[stencil[nodes - 1]]:
+            stencil[nodes] = c
+            nodes += 1
+    for p in range(nodes):
+        denominator = 1.0
+        for q in range(nodes):
+            if q != p:
+                denominator *= nodes_x[stencil[p]] - nodes_x[stencil[q]]
+        inverse[p] = 1.0 / denominator
+    return nodes
+
+
+@kernels._inline
+def _interpolate(x: float, nodes_x: FloatArray, values: FloatArray, stencil: IntArray,
+                 inverse: FloatArray, nodes: int, offsets: FloatArray,
                  out: FloatArray) -> None:
-    """``out``: the Lagrange polynomial through rows ``first .. first + count - 1`` of
-    ``values`` (at ``nodes_x``; of equal nodes the first), at ``x``."""
-    for j in range(values.shape[1]):
+    """``out``: the Lagrange polynomial through the rows ``stencil[:nodes]`` of ``values``
+    (at ``nodes_x``; ``inverse``: :func:`_stencil`'s), at ``x``."""
+    if nodes == 4:  # (the usual stencil, written out)
+        s0, s1, s2, s3 = stencil[0], stencil[1], stencil[2], stencil[3]
+        d0, d1 = x - nodes_x[s0], x - nodes_x[s1]
+        d2, d3 = x - nodes_x[s2], x - nodes_x[s3]
+        w0, w1 = inverse[0] * (d1 * d2 * d3), inverse[1] * (d0 * d2 * d3)
+        w2, w3 = inverse[2] * (d0 * d1 * d3), inverse[3] * (d0 * d1 * d2)
+        for j in range(7):
+            out[j] = (w0 * values[s0, j] + w1 * values[s1, j] + w2 * values[s2, j]
+                      + w3 * values[s3, j])
+        return
+    for p in range(nodes):
+        offsets[p] = x - nodes_x[stencil[p]]
+    for j in range(7):
         out[j] = 0.0
-    last = first + count
-    for a in range(first, last):
-        if a > first and nodes_x[a] == nodes_x[a - 1]:
-            continue
-        weight = 1.0
-        for b in range(first, last):
-            if b != a and not (b > first and nodes_x[b] == nodes_x[b - 1]):
-                weight *= (x - nodes_x[b]) / (nodes_x[a] - nodes_x[b])
-        for j in range(values.shape[1]):
-            out[j] += weight * values[a, j]
+    for p in range(nodes):
+        weight = inverse[p]
+        for q in range(nodes):
+            if q != p:
+                weight *= offsets[q]
+        for j in range(7):
+            out[j] += weight * values[stencil[p], j]
 
 
 @kernels._jit
@@ -147,7 +179,8 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
     high_space = np.empty(8 * (n + 1) if estimate_on else 0)
     h_times_space = np.empty(n + 1 if estimate_on else 0)
     difference = np.empty((n + 1 if estimate_on else 0, 7))
-    between = np.empty(7)
+    between, offsets, inverse = np.empty(7), np.empty(4), np.empty(4)
+    stencil = np.empty(4, dtype=np.int64)
     pick_space = np.empty(n + 1 if estimate_on else 0, dtype=np.int64)
     for j in range(3):
         t3[0, j] = torque[j]
@@ -251,15 +284,14 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
                     companion[_LAST], companion[_LAST + 1] = dr, da
             for k in range(1, picks):  # rows between two points: cubic interpolation
                 a, b = pick_space[k - 1], pick_space[k]
-                if b - a < 2:
-                    continue
-                nodes = min(picks, 4)
-                first = min(max(k - 2, 0), picks - nodes)
-                for i in range(a + 1, b):
-                    _interpolate(times[0, i], h_times[0], difference, first, nodes, between)
-                    dr, da = _distances(between)
-                    estimate[lower + i, 0] = dr + companion[_OFFSET]
-                    estimate[lower + i, 1] = da + companion[_OFFSET + 1]
+                if b - a >= 2:
+                    nodes = _stencil(h_times[0], k, picks, stencil, inverse)
+                    for i in range(a + 1, b):
+                        _interpolate(times[0, i], h_times[0], difference, stencil, inverse,
+                                     nodes, offsets, between)
+                        dr, da = _distances(between)
+                        estimate[lower + i, 0] = dr + companion[_OFFSET]
+                        estimate[lower + i, 1] = da + companion[_OFFSET + 1]
             for j in range(7):
                 companion[j] = high[0, picks - 1, j]
         log[count, 0], log[count, 1], log[count, 2], log[count, 3] = start, stop, eps, axial
