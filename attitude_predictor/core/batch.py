@@ -393,8 +393,9 @@ def _run_samples(t: FloatArray, starts: FloatArray, torques: FloatArray, interva
     """The chain of every sample (:func:`chain.run` per torque piece of its schedule
     ``starts[s]``, ``torques[s]``), in parallel; ``floats``, ``values`` (and the higher
     order's) hold one row per body, ``body[s]`` that of sample ``s``; ``ok[s]``: every
-    segment of sample ``s`` was a valid perturbation segment; ``estimate_on`` False: no
-    error estimate (``estimate`` unused)."""
+    segment of sample ``s`` was a valid perturbation segment; ``estimate[s]``: the error
+    estimate as :func:`chain.run` makes it (the companion chain at its points, the rows
+    between interpolated); ``estimate_on`` False: none (``estimate`` unused)."""
     # one companion chain per sample, allocated before the parallel loop: allocated inside
     # it, numba 0.68's parallel lowering wrote out of bounds (seen with NUMBA_BOUNDSCHECK=1)
     companions = np.zeros((states.shape[0], chain.COMPANION_SIZE))

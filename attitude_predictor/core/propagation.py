@@ -628,23 +628,30 @@ def propagate(
     # a repeat call: the propagator of these very arguments (their types in the key, so
     # that an argument the settings would refuse never meets one they accepted)
     arguments = (method, rate_order, attitude_order, rectify_interval, spin_axis, eps_max)
+    types = tuple(map(type, arguments))
     propagator: Propagator | None = None
-    try:
-        tensor = np.asarray(inertia, dtype=np.float64)
-        found = (tensor.shape, tensor.tobytes(), arguments, tuple(map(type, arguments)))
-        propagator = _REPEATS.get(found)
-        key: tuple[object, ...] | None = found
-    except (TypeError, ValueError):
-        key = None
-    if propagator is None:
-        propagator = _propagator(inertia, PropagationSettings(
-            method=method, rate_order=rate_order, attitude_order=attitude_order,
-            rectify_interval=rectify_interval, spin_axis=spin_axis, eps_max=eps_max))
-        if key is not None:
-            with _PROPAGATORS_LOCK:
-                _REPEATS[key] = propagator
-                while len(_REPEATS) > _PROPAGATORS_KEPT:
-                    del _REPEATS[next(iter(_REPEATS))]
+    last = _LAST_CALL[0]
+    if last is not None and inertia is last[0] and arguments == last[1] and types == last[2]:
+        propagator = last[3]  # the very tuple of numbers of the last call: the same inertia
+    else:
+        try:
+            tensor = np.asarray(inertia, dtype=np.float64)
+            found = (tensor.shape, tensor.tobytes(), arguments, types)
+            propagator = _REPEATS.get(found)
+            key: tuple[object, ...] | None = found
+        except (TypeError, ValueError):
+            key = None
+        if propagator is None:
+            propagator = _propagator(inertia, PropagationSettings(
+                method=method, rate_order=rate_order, attitude_order=attitude_order,
+                rectify_interval=rectify_interval, spin_axis=spin_axis, eps_max=eps_max))
+            if key is not None:
+                with _PROPAGATORS_LOCK:
+                    _REPEATS[key] = propagator
+                    while len(_REPEATS) > _PROPAGATORS_KEPT:
+                        del _REPEATS[next(iter(_REPEATS))]
+        if isinstance(inertia, tuple) and all(type(v) in (float, int) for v in inertia):
+            _LAST_CALL[0] = (inertia, arguments, types, propagator)
     result = propagator.propagate(omega0, q0, torque, times)
     if (omega0_covariance is None and q0_covariance is None and inertia_stddev is None
             and torque_stddev is None):
@@ -660,6 +667,10 @@ def propagate(
 
 # propagate()'s repeat calls: the raw arguments -> the propagator (first in, first out)
 _REPEATS: dict[tuple[object, ...], Propagator] = {}
+# the last call's inertia when it was a tuple of numbers (immutable), its settings
+# arguments and their types, and its propagator
+_LAST_CALL: list[tuple[tuple[float, ...], tuple[object, ...], tuple[type, ...],
+                       Propagator] | None] = [None]
 _PROPAGATORS: OrderedDict[tuple[object, ...], Propagator] = OrderedDict()
 _PROPAGATORS_KEPT = 32
 _PROPAGATORS_LOCK = threading.Lock()

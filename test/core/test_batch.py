@@ -177,3 +177,13 @@ def _sample(batch: ap.BatchResult, i: int) -> ap.BatchResult:
 
     return ap.BatchResult(batch.times, *(getattr(batch, f.name)[i: i + 1]
                                          for f in dataclasses.fields(batch) if f.name != "times"))
+
+
+def test_dense_grid_where_the_estimate_is_interpolated() -> None:
+    """201 points over 40 s (0.2 s apart, closer than the companion chain's points): the
+    estimate between those points is interpolated, in the batch as in propagate()."""
+    w, q = _states(12)
+    torque = np.array([0.1, -0.05, 0.02])
+    t = np.linspace(0.0, 40.0, 201)
+    batch = ap.propagate_batch((100.0, 120.0, 150.0), w, q, torque, t)
+    _assert_samples_equal(batch, np.array([100.0, 120.0, 150.0]), w, q, torque)

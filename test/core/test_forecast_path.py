@@ -124,3 +124,24 @@ def test_repeat_call_of_plain_arrays_checks_inputs_and_frame(
         with pytest.raises(type(first.value), match=f"^{re.escape(str(first.value))}$"):
             p.propagate(*args)
     assert len(calls) >= 10  # the plain repeat calls, strided and read-only arrays not
+
+
+def test_repeat_call_of_the_same_inertia_object() -> None:
+    """propagate() keeps the propagator of its last call for the very same tuple of numbers
+    (immutable); a tuple of lists can change between calls and is looked up by value."""
+    t = np.linspace(0.0, 10.0, 11)
+    w, torque = np.array([0.02, -0.01, 1.0]), np.array([0.1, -0.05, 0.02])
+    moments = (100.0, 120.0, 150.0)
+    first = ap.propagate(moments, w, _Q0, torque, t)
+    assert np.array_equal(ap.propagate(moments, w, _Q0, torque, t).omega, first.omega)
+    other = ap.propagate(moments, w, _Q0, torque, t, rate_order=1)
+    assert not np.array_equal(other.omega, first.omega)
+    with pytest.raises(ValueError, match="rate_order"):
+        ap.propagate(moments, w, _Q0, torque, t, rate_order=True)
+    rows = ([100.0, 0.0, 0.0], [0.0, 120.0, 0.0], [0.0, 0.0, 150.0])
+    assert np.array_equal(ap.propagate(rows, w, _Q0, torque, t).omega, first.omega)
+    rows[2][2] = 160.0
+    changed = ap.propagate(rows, w, _Q0, torque, t)
+    assert np.array_equal(changed.omega,
+                          ap.propagate((100.0, 120.0, 160.0), w, _Q0, torque, t).omega)
+    assert not np.array_equal(changed.omega, first.omega)
