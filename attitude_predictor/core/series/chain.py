@@ -22,6 +22,14 @@ vanish (eqs. 19-21), so one order up can be the same solution. Where the compani
 cannot be rectified (and after a numerical segment, :func:`numerical_segment`) it
 restarts from the propagated state, carrying the estimate it had reached.
 
+The companion is evaluated at a segment's first and last output rows, at its end, and
+between them at the rows at least ``2 pi / (COMPANION_NODES (1 + 2 w))`` apart in tau
+(``w = 1 / 2K``): eight points per period of the fastest motion of the difference, the
+nutation (1 in tau) and the body's turn (``Omega t = 2 w tau``). At the rows between,
+the differences (rates, and the attitude's ``p^-1 (x) q``) are the cubic through the four
+nearest points, and their distances are taken from them. On a grid no denser than that,
+every row is such a point.
+
 ``state`` ``(8,)``: rates (3), quaternion (4; x, y, z, w) and spin angle at ``progress[0]``
 (the start time), paper frame; ``progress`` ``(5,)``: start time, first output row not
 yet written, status (:data:`STOPPED_AT_LIMIT`, ...), and the ``eps`` and axial measure
@@ -41,13 +49,14 @@ from numpy.typing import NDArray
 
 from attitude_predictor.core.budget import MAX_SEGMENTS, piece_segments
 from attitude_predictor.core.dynamics import nutation_period
-from attitude_predictor.core.quaternion import product, rotation_angle
+from attitude_predictor.core.quaternion import angle_of, product
 from attitude_predictor.core.series import kernels
 from attitude_predictor.core.validity import segment_is_valid
 
-__all__ = ["BLOCK_COLUMNS", "COMPANION_SIZE", "DONE", "INPUTS_SIZE", "INVALID", "LOG_FULL",
-           "NOT_NORMALISED", "OVER_BUDGET", "STOPPED_AT_LIMIT", "block_views", "forecast",
-           "numerical_segment", "run", "run_schedule"]
+__all__ = ["BLOCK_COLUMNS", "CHECKED_INPUTS_SIZE", "COMPANION_SIZE", "DONE", "INPUTS_SIZE",
+           "INVALID", "LOG_FULL", "NOT_NORMALISED", "OVER_BUDGET", "STOPPED_AT_LIMIT",
+           "UNCHECKED", "block_views", "checked_forecast", "forecast", "numerical_segment",
+           "run", "run_schedule"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -55,7 +64,13 @@ IntArray = NDArray[np.int64]
 
 STOPPED_AT_LIMIT, INVALID, LOG_FULL, DONE = 0, 1, 2, 3
 OVER_BUDGET, NOT_NORMALISED = -2, -1  # of forecast
-_K, _IZ = 0, 6
+UNCHECKED = -3  # of checked_forecast
+_K, _W, _IZ = 0, 2, 6
+# The companion chain is evaluated at no more than this many points per period of the
+# fastest motion of the difference it measures: 2 pi / (1 + 2 w) in tau (nutation, 1, and
+# the body's turn, Omega t = 2 w tau; w = 1 / 2K); between them the differences are
+# interpolated (module docstring)
+COMPANION_NODES = 8
 COMPANION_SIZE = 11
 _OFFSET, _LAST = 7, 9  # in companion
 
@@ -66,6 +81,65 @@ def _restart(companion: FloatArray, state: FloatArray) -> None:
     for j in range(7):
         companion[j] = state[j]
     companion[_OFFSET], companion[_OFFSET + 1] = companion[_LAST], companion[_LAST + 1]
+
+
+@kernels._inline
+def _distances(difference: FloatArray) -> tuple[float, float]:
+    """The rates' distance (rad/s) and the rotation angle (rad, as
+    :func:`quaternion.rotation_angle`) of a difference row (rates 3, ``p^-1 (x) q`` 4)."""
+    dr = math.sqrt(difference[0] ** 2 + difference[1] ** 2 + difference[2] ** 2)
+    return dr, angle_of(difference[3], difference[4], difference[5], difference[6])
+
+
+@kernels._inline
+def _stencil(nodes_x: FloatArray, k: int, count: int, stencil: IntArray,
+             inverse: FloatArray) -> int:
+    """The nodes of the cubic between points ``k - 1`` and ``k`` of ``count`` (ascending
+    ``nodes_x``): the four nearest, of equal ones the first, into ``stencil``, and the
+    reciprocals of their Lagrange denominators into ``inverse``; returns their number."""
+    size = min(count, 4)
+    first = min(max(k - 2, 0), count - size)
+    nodes = 0
+    for c in range(first, first + size):
+        if nodes == 0 or nodes_x[c] != nodes_x[stencil[nodes - 1]]:
+            stencil[nodes] = c
+            nodes += 1
+    for p in range(nodes):
+        denominator = 1.0
+        for q in range(nodes):
+            if q != p:
+                denominator *= nodes_x[stencil[p]] - nodes_x[stencil[q]]
+        inverse[p] = 1.0 / denominator
+    return nodes
+
+
+@kernels._inline
+def _interpolate(x: float, nodes_x: FloatArray, values: FloatArray, stencil: IntArray,
+                 inverse: FloatArray, nodes: int, offsets: FloatArray,
+                 out: FloatArray) -> None:
+    """``out``: the Lagrange polynomial through the rows ``stencil[:nodes]`` of ``values``
+    (at ``nodes_x``; ``inverse``: :func:`_stencil`'s), at ``x``."""
+    if nodes == 4:  # (the usual stencil, written out)
+        s0, s1, s2, s3 = stencil[0], stencil[1], stencil[2], stencil[3]
+        d0, d1 = x - nodes_x[s0], x - nodes_x[s1]
+        d2, d3 = x - nodes_x[s2], x - nodes_x[s3]
+        w0, w1 = inverse[0] * (d1 * d2 * d3), inverse[1] * (d0 * d2 * d3)
+        w2, w3 = inverse[2] * (d0 * d1 * d3), inverse[3] * (d0 * d1 * d2)
+        for j in range(7):
+            out[j] = (w0 * values[s0, j] + w1 * values[s1, j] + w2 * values[s2, j]
+                      + w3 * values[s3, j])
+        return
+    for p in range(nodes):
+        offsets[p] = x - nodes_x[stencil[p]]
+    for j in range(7):
+        out[j] = 0.0
+    for p in range(nodes):
+        weight = inverse[p]
+        for q in range(nodes):
+            if q != p:
+                weight *= offsets[q]
+        for j in range(7):
+            out[j] += weight * values[stencil[p], j]
 
 
 @kernels._jit
@@ -103,6 +177,11 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
     # one segment's times and states, at most every output row and the segment's end
     times_space, out_space = np.empty(n + 1), np.empty(8 * (n + 1))
     high_space = np.empty(8 * (n + 1) if estimate_on else 0)
+    h_times_space = np.empty(n + 1 if estimate_on else 0)
+    difference = np.empty((n + 1 if estimate_on else 0, 7))
+    between, offsets, inverse = np.empty(7), np.empty(4), np.empty(4)
+    stencil = np.empty(4, dtype=np.int64)
+    pick_space = np.empty(n + 1 if estimate_on else 0, dtype=np.int64)
     for j in range(3):
         t3[0, j] = torque[j]
     count = 0
@@ -160,24 +239,61 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
                 if finite[0] or attempt == 1:
                     break
                 _restart(companion, state)
-            high = high_space[: 8 * (count_rows + 1)].reshape(1, count_rows + 1, 8)
-            kernels.evaluate(times, start, 0.0, 1.0, h_row, h_ints, h_floats, high)
+            # the companion's points (:data:`COMPANION_NODES`): the first row, each row at
+            # least `spacing` s after the last one taken, the last row and the segment's end
+            spacing = 2.0 * math.pi / (COMPANION_NODES * (1.0 + 2.0 * floats[_W]) * big_k * spin)
+            picks = 0
             for i in range(count_rows + 1):
-                dr = math.sqrt((high[0, i, 0] - out[0, i, 0]) ** 2
-                               + (high[0, i, 1] - out[0, i, 1]) ** 2
-                               + (high[0, i, 2] - out[0, i, 2]) ** 2)
-                da = rotation_angle(high[0, i, 3], high[0, i, 4], high[0, i, 5],
-                                    high[0, i, 6], out[0, i, 3], out[0, i, 4], out[0, i, 5],
-                                    out[0, i, 6])
+                if (i == 0 or i >= count_rows - 1
+                        or times[0, i] - times[0, pick_space[picks - 1]] >= spacing):
+                    pick_space[picks] = i
+                    picks += 1
+            h_times = h_times_space[:picks].reshape(1, picks)
+            for k in range(picks):
+                h_times[0, k] = times[0, pick_space[k]]
+            high = high_space[: 8 * picks].reshape(1, picks, 8)
+            kernels.evaluate(h_times, start, 0.0, 1.0, h_row, h_ints, h_floats, high)
+            # at each point the rates' difference (3) and the attitude's, p^-1 (x) q (4, the
+            # sign of the first point's scalar part >= 0 and each next one's nearer its
+            # predecessor: continuous through a half turn): the distances at the points,
+            # interpolated between them
+            for k in range(picks):
+                i = pick_space[k]
+                for j in range(3):
+                    difference[k, j] = high[0, k, j] - out[0, i, j]
+                dx, dy, dz, dw = product(-out[0, i, 3], -out[0, i, 4], -out[0, i, 5],
+                                         out[0, i, 6], high[0, k, 3], high[0, k, 4],
+                                         high[0, k, 5], high[0, k, 6])
+                if k == 0:
+                    flip = -1.0 if dw < 0.0 else 1.0
+                else:
+                    flip = -1.0 if (dx * difference[k - 1, 3] + dy * difference[k - 1, 4]
+                                    + dz * difference[k - 1, 5]
+                                    + dw * difference[k - 1, 6]) < 0.0 else 1.0
+                difference[k, 3], difference[k, 4] = flip * dx, flip * dy
+                difference[k, 5], difference[k, 6] = flip * dz, flip * dw
+            for k in range(picks):
+                dr, da = _distances(difference[k])
                 dr += companion[_OFFSET]
                 da += companion[_OFFSET + 1]
+                i = pick_space[k]
                 if i < count_rows:
                     estimate[lower + i, 0] = dr
                     estimate[lower + i, 1] = da
                 else:
                     companion[_LAST], companion[_LAST + 1] = dr, da
+            for k in range(1, picks):  # rows between two points: cubic interpolation
+                a, b = pick_space[k - 1], pick_space[k]
+                if b - a >= 2:
+                    nodes = _stencil(h_times[0], k, picks, stencil, inverse)
+                    for i in range(a + 1, b):
+                        _interpolate(times[0, i], h_times[0], difference, stencil, inverse,
+                                     nodes, offsets, between)
+                        dr, da = _distances(between)
+                        estimate[lower + i, 0] = dr + companion[_OFFSET]
+                        estimate[lower + i, 1] = da + companion[_OFFSET + 1]
             for j in range(7):
-                companion[j] = high[0, count_rows, j]
+                companion[j] = high[0, picks - 1, j]
         log[count, 0], log[count, 1], log[count, 2], log[count, 3] = start, stop, eps, axial
         count += 1
         if not final:
@@ -305,3 +421,55 @@ def forecast(t: FloatArray, omega0: FloatArray, q0: FloatArray, torque_body: Flo
                               acceleration):
         progress[2] = NOT_NORMALISED
     return count
+
+
+# checked_forecast: its ``inputs`` are forecast's, then the unit quaternion's tolerance, the
+# fixed spin axis (-1: the largest rate component), the frame's spin axis and sign (1.0:
+# positive) and the body's principal axes (3 x 3, row-major, as RigidBody.axes)
+_IN_UNIT_TOLERANCE, _IN_FIXED_AXIS, _IN_SPIN_INDEX, _IN_POSITIVE, _IN_AXES = 5, 6, 7, 8, 9
+CHECKED_INPUTS_SIZE = 18
+
+
+@kernels._jit
+def checked_forecast(t: FloatArray, omega0: FloatArray, q0: FloatArray,
+                     torque_body: FloatArray, inputs: FloatArray, ints: IntArray,
+                     floats: FloatArray, values: ComplexArray, h_ints: IntArray,
+                     h_floats: FloatArray, h_values: ComplexArray, frame: FloatArray,
+                     block: FloatArray, log: FloatArray, progress: FloatArray) -> int:
+    """:func:`forecast` of inputs as a caller got them, checked here: ``omega0`` and
+    ``torque_body`` finite, ``q0`` finite with a norm within the tolerance of 1 (then
+    divided by it, as :func:`inputs._unit_quaternion`), ``t`` as
+    :func:`kernels.check_times` wants it, and ``frame`` the paper frame of ``omega0``
+    (the principal axis of the largest rate component ``omega0 @ axes``, first of equals,
+    or the fixed one; the sign of that component, as ``Propagator._frame``).
+    ``inputs`` ``(CHECKED_INPUTS_SIZE,)``: layout above. Where a check fails nothing is
+    done and ``progress[2]`` is :data:`UNCHECKED` (the caller checks them its own way);
+    else as :func:`forecast`."""
+    for j in range(5):
+        progress[j] = 0.0
+    progress[2] = UNCHECKED
+    finite = True
+    for j in range(3):
+        finite = finite and math.isfinite(omega0[j]) and math.isfinite(torque_body[j])
+    x, y, z, w = q0[0], q0[1], q0[2], q0[3]
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if not (finite and abs(norm - 1.0) <= inputs[_IN_UNIT_TOLERANCE]):
+        return 0
+    if t.shape[0] == 0 or kernels.check_times(t) != 0:
+        return 0
+    fixed = int(inputs[_IN_FIXED_AXIS])
+    index, chosen, largest = fixed, 0.0, -1.0
+    for j in range(3):
+        principal = 0.0
+        for r in range(3):
+            principal += omega0[r] * inputs[_IN_AXES + 3 * r + j]
+        if fixed < 0 and abs(principal) > largest:
+            index, chosen, largest = j, principal, abs(principal)
+        elif j == fixed:
+            chosen = principal
+    if index != int(inputs[_IN_SPIN_INDEX]) or (chosen >= 0.0) != (inputs[_IN_POSITIVE] != 0.0):
+        return 0
+    q = np.empty(4)
+    q[0], q[1], q[2], q[3] = x / norm, y / norm, z / norm, w / norm
+    return forecast(t, omega0, q, torque_body, inputs, ints, floats, values, h_ints, h_floats,
+                    h_values, frame, block, log, progress)
