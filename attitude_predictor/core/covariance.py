@@ -62,7 +62,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from attitude_predictor.core import dynamics, sigma_kernels
+from attitude_predictor.core import dynamics, inputs, sigma_kernels, variational
+from attitude_predictor.core import propagation as prop
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core import uncertainty as unc
 from attitude_predictor.core.settings import DEFAULT_SETTINGS, PropagationSettings
@@ -197,10 +198,13 @@ def forecast_covariance(
     rate_error_estimate: FloatArray | None,
     attitude_error_estimate: FloatArray | None,
     settings: PropagationSettings | dict[str, Any],
+    spin_axis: FloatArray | None = None,
 ) -> ForecastCovariance:
     """The covariances of a forecast whose nominal states are ``nominal_omega``
     ``(N, 3)`` and ``nominal_quaternion`` ``(N, 4)`` at ``times`` (module docstring).
-    ``schedule``: the normalised torque schedule; ``settings``: :func:`propagate`'s."""
+    ``schedule``: the normalised torque schedule; ``settings``: :func:`propagate`'s;
+    ``spin_axis``: the nominal's principal spin axis (body frame; ``None``: from the
+    body and ``omega0``)."""
     n = len(times)
     w0 = np.asarray(omega0, dtype=np.float64)
     start_q = np.asarray(q0, dtype=np.float64)
@@ -208,14 +212,26 @@ def forecast_covariance(
     starts = np.array([s for s, _ in schedule], dtype=np.float64)
     fixed = _sigma_set(model, np.asarray(inertia, dtype=np.float64), values,
                        _settings(settings))
-    offsets = _rate_offsets(model)
     covariances = np.zeros((2, n, 3, 3))
-    linear = np.zeros((2, n))
-    quadratic = np.zeros((2, n))
-    count = len(offsets) + len(fixed.body)
-    if count:
-        bodies, rate_offsets, torques = _stacked(fixed, offsets, values)
-        nodes = node_times(times, starts, nominal_omega, fixed.frequency_factor)
+    scratch = np.zeros((6, n))
+    # the sigma pairs' largest linear and quadratic parts (rates, attitude), and the
+    # linearised part's spin-angle variance and rate-covariance trace
+    linear, quadratic, extra = scratch[:2], scratch[2:4], scratch[4:]
+    rate = sigma_kernels.largest_norm(nominal_omega)
+    columns = _columns(fixed, _rate_columns(model), model.torque_stddev)
+    big_k = 0.0
+    if columns is not None:
+        axis = (fixed.bodies[0].frame_for(w0).spin_axis_body if spin_axis is None
+                else np.asarray(spin_axis, dtype=np.float64))
+        big_k = float(fixed.ratios[int(np.argmax(np.abs(axis @ fixed.axes[0])))])
+        initial, forcing, pieces = columns
+        variational.linear_response(
+            times, starts, values, fixed.tensors[0], fixed.inverses[0], axis, w0, initial,
+            forcing, pieces, variational.step_size(rate * (1.0 + big_k), float(times[-1])),
+            covariances, extra)
+    if len(fixed.body):
+        bodies, rate_offsets, torques = _stacked(fixed, values)
+        nodes = _node_times(times, starts, rate, fixed.frequency_factor)
         if nodes is None:
             omega, quaternion, phase = _run_set(
                 fixed, bodies=bodies[:-1], omega0=w0 + rate_offsets[:-1],
@@ -243,33 +259,66 @@ def forecast_covariance(
             covariances)
     rate_cov, att_cov = covariances[0], covariances[1]
     valid = np.empty(n, dtype=np.bool_)
-    # nutation phase 1-sigma: the pairs' linear part, (phi+ - phi-) / 2 = sqrt(3) J v;
-    # relative 1/8 puts K^2 4 sigma from 0 (the spin-axis type); on the node grid both
-    # grow smoothly (secular) and are linear between the nodes
-    sigma_kernels.validity(phase, phase_times, times, linear, quadratic, covariances,
-                           NONLINEARITY_LIMIT, MAX_PHASE_SIGMA, MAX_RELATIVE_PHASE_SIGMA,
-                           MAX_ATTITUDE_SIGMA, valid)
+    # nutation phase 1-sigma: the inertia pairs' linear part, (phi+ - phi-) / 2 =
+    # sqrt(3) J v, and K times the linearised spin angle's 1-sigma; relative (the
+    # inertia's alone: K is the inertia's) 1/8 puts K^2 4 sigma from 0 (the spin-axis
+    # type); on the node grid the pairs' phases grow smoothly (secular) and are linear
+    # between the nodes
+    sigma_kernels.combined_validity(
+        phase, phase_times, times, linear, quadratic, covariances, extra, big_k,
+        nominal_omega, NONLINEARITY_LIMIT, MAX_PHASE_SIGMA, MAX_RELATIVE_PHASE_SIGMA, MAX_ATTITUDE_SIGMA,
+        valid)
     return ForecastCovariance(rate_covariance=rate_cov, attitude_covariance=att_cov,
                               covariance_valid=valid)
 
 
-def _stacked(sigma: _SigmaSet, offsets: FloatArray, values: FloatArray
+def _columns(sigma: _SigmaSet, rate_columns: FloatArray, torque: unc.TorqueStddev | None
+             ) -> tuple[FloatArray, FloatArray, NDArray[np.int64]] | None:
+    """The inputs of the linearised part (:func:`variational.linear_response`): per
+    column its initial state ``(c, 7)``, forcing ``(c, 3)`` and schedule piece ``(c,)``;
+    first the initial-rate columns ``rate_columns`` ``(r, 3)`` (``L`` of
+    ``omega0_covariance = L L^T``), then per non-zero schedule entry the torque's
+    (:func:`uncertainty.torque_columns` through ``I^-1``, kept on the set); ``None``
+    without any."""
+    key = None if torque is None else (torque.magnitude, torque.direction)
+    found = sigma._torque_columns.get(key)
+    if found is None:
+        forcing_t, pieces_t = [], []
+        if torque is not None:
+            for entry, value in enumerate(sigma.values):
+                for column in unc.torque_columns(value, torque):
+                    forcing_t.append(sigma.inverses[0] @ column)
+                    pieces_t.append(entry)
+        found = (np.array(forcing_t, dtype=np.float64).reshape(-1, 3),
+                 np.array(pieces_t, dtype=np.int64))
+        with _SETS_LOCK:
+            sigma._torque_columns[key] = found
+    forcing_t, pieces_t = found
+    r, count = len(rate_columns), len(rate_columns) + len(pieces_t)
+    if count == 0:
+        return None
+    initial = np.zeros((count, 7))
+    initial[:r, :3] = rate_columns
+    forcing = np.zeros((count, 3))
+    forcing[r:] = forcing_t
+    pieces = np.full(count, -1, dtype=np.int64)
+    pieces[r:] = pieces_t
+    return initial, forcing, pieces
+
+
+def _stacked(sigma: _SigmaSet, values: FloatArray
              ) -> tuple[NDArray[np.int64], FloatArray, FloatArray]:
-    """Every sigma point of a forecast, the initial-rate ones first, then the set's, and
-    last the nominal: body indices ``(S+1,)``, initial-rate offsets ``(S+1, 3)`` and
-    torques ``(S+1, P, 3)``, kept on the set per offsets."""
-    key = offsets.tobytes()
-    found = sigma._stacked.get(key)
+    """Every inertia sigma point of a forecast, and last the nominal: body indices
+    ``(S+1,)``, initial-rate offsets ``(S+1, 3)`` (zero) and torques ``(S+1, P, 3)``,
+    kept on the set."""
+    found = sigma._stacked.get(b"")
     if found is not None:
         return found
-    made = (np.concatenate([np.zeros(len(offsets), dtype=np.int64), sigma.body, [0]]),
-            np.concatenate([offsets, np.zeros((len(sigma.body) + 1, 3))]),
-            np.concatenate([np.broadcast_to(values, (len(offsets), *values.shape)),
-                            sigma.torques, values[None]]))
+    made = (np.concatenate([sigma.body, [0]]).astype(np.int64),
+            np.zeros((len(sigma.body) + 1, 3)),
+            np.concatenate([sigma.torques, values[None]]))
     with _SETS_LOCK:
-        if len(sigma._stacked) >= _SETS_KEPT:
-            sigma._stacked.clear()
-        sigma._stacked[key] = made
+        sigma._stacked[b""] = made
     return made
 
 
@@ -287,15 +336,23 @@ def node_times(times: FloatArray, starts: FloatArray, nominal_omega: FloatArray,
     (``_GRADING``): a deviation that starts from zero (``~ t^2``) has a Hermite error
     ``~ f^(4) t^2 h^2 / 24`` against its own size ``f'' t^2 / 2``, ``h^2`` rather than
     ``h^4`` relative, so that interval is split at 1/8, 1/4 and 1/2."""
+    rate = math.sqrt(float(np.einsum("ij,ij->i", nominal_omega, nominal_omega).max()))
+    return _node_times(times, starts, rate, frequency_factor)
+
+
+def _node_times(times: FloatArray, starts: FloatArray, rate: float,
+                frequency_factor: float) -> FloatArray | None:
+    """:func:`node_times` for the nominal's largest rate ``rate`` rad/s."""
     n = len(times)
     if n < 3:
         return None
     first, last = float(times[0]), float(times[-1])
-    rate = math.sqrt(float(np.einsum("ij,ij->i", nominal_omega, nominal_omega).max()))
     fastest = rate * frequency_factor
     if not (last > first and math.isfinite(fastest) and fastest > 0.0):
         return None
     intervals = math.ceil((last - first) * fastest * NODES_PER_PERIOD / (2.0 * math.pi))
+    if _GRID_GAIN * (intervals + 1 + len(_GRADING)) > n:
+        return None  # (before the switches inside are counted)
     inside = starts[(starts > first) & (starts < last)]
     if _GRID_GAIN * (intervals + 1 + len(_GRADING) + len(inside)) > n:
         return None
@@ -320,7 +377,7 @@ def _model(*given: Any) -> unc.UncertaintyModel:
 
 def _built(omega0_covariance: Any, q0_covariance: Any, inertia_stddev: Any,
            torque_stddev: Any) -> tuple[unc.UncertaintyModel, FloatArray]:
-    """The model and its initial-rate sigma offsets (:func:`_rate_offsets`), cached."""
+    """The model and its initial-rate columns (:func:`_rate_columns`), cached."""
     key: tuple[object, ...] | None
     try:
         arrays = [None if v is None else (np.shape(v), np.asarray(v, dtype=np.float64)
@@ -337,7 +394,7 @@ def _built(omega0_covariance: Any, q0_covariance: Any, inertia_stddev: Any,
     model = unc.UncertaintyModel.build(
         omega0_covariance=omega0_covariance, q0_covariance=q0_covariance,
         inertia_stddev=inertia_stddev, torque_stddev=torque_stddev)
-    made = (model, _offsets(model))
+    made = (model, _columns_of(model))
     if key is not None:
         with _SETS_LOCK:
             _MODELS[key] = made
@@ -346,25 +403,25 @@ def _built(omega0_covariance: Any, q0_covariance: Any, inertia_stddev: Any,
     return made
 
 
-def _rate_offsets(model: unc.UncertaintyModel) -> FloatArray:
-    """The initial-rate sigma offsets ``(2r, 3)`` (pairs ``+``, ``-``), r the rank of
-    ``omega0_covariance`` (cached for the models :func:`_model` built)."""
+def _rate_columns(model: unc.UncertaintyModel) -> FloatArray:
+    """The initial-rate columns ``(r, 3)``: ``L`` with ``omega0_covariance = L L^T``
+    (its principal directions times their 1-sigma), r its rank (cached for the models
+    :func:`_model` built)."""
     if model.omega0_covariance is None:
         return np.zeros((0, 3))
     with _SETS_LOCK:
-        for built, offsets in _MODELS.values():
+        for built, columns in _MODELS.values():
             if built is model:
-                return offsets
-    return _offsets(model)
+                return columns
+    return _columns_of(model)
 
 
-def _offsets(model: unc.UncertaintyModel) -> FloatArray:
+def _columns_of(model: unc.UncertaintyModel) -> FloatArray:
     if model.omega0_covariance is None:
         return np.zeros((0, 3))
     eigen, vectors = np.linalg.eigh(model.omega0_covariance)
     keep = eigen > 0.0
-    steps = (SIGMA_SCALE * np.sqrt(eigen[keep]) * vectors[:, keep]).T
-    return np.asarray(np.stack([steps, -steps], axis=1).reshape(-1, 3), dtype=np.float64)
+    return np.asarray((np.sqrt(eigen[keep]) * vectors[:, keep]).T, dtype=np.float64)
 
 
 def with_covariance(
@@ -382,20 +439,22 @@ def with_covariance(
 ) -> PropagationResult:
     """``result`` (the nominal forecast of these inputs) with its covariances filled in
     (:func:`forecast_covariance`); the inputs' uncertainty as :func:`propagate` takes it."""
-    from attitude_predictor.core import inputs
-    from attitude_predictor.core import propagation as prop
-
     model = _model(omega0_covariance, q0_covariance, inertia_stddev, torque_stddev)
     cov = forecast_covariance(
         model=model, inertia=np.asarray(inertia, dtype=np.float64),
         omega0=np.asarray(omega0, dtype=np.float64), q0=inputs._unit_quaternion(q0, "q0"),
-        schedule=prop.normalize_schedule(torque), times=result.times,
+        schedule=inputs.normalize_schedule(torque), times=result.times,
         nominal_omega=result.omega, nominal_quaternion=result.quaternion,
         rate_error_estimate=result.rate_error_estimate,
-        attitude_error_estimate=result.attitude_error_estimate, settings=settings)
-    return replace(result, rate_covariance=cov.rate_covariance,
-                   attitude_covariance=cov.attitude_covariance,
-                   covariance_valid=cov.covariance_valid & (result.eps <= MAX_EPS))
+        attitude_error_estimate=result.attitude_error_estimate, settings=settings,
+        spin_axis=result.spin_axis)
+    # a copy with the covariances (dataclasses.replace's checks and constructor cost
+    # more than the copy: the fields are set directly, as propagation does)
+    out: PropagationResult = object.__new__(type(result))
+    out.__dict__.update(result.__dict__, rate_covariance=cov.rate_covariance,
+                        attitude_covariance=cov.attitude_covariance,
+                        covariance_valid=cov.covariance_valid & (result.eps <= MAX_EPS))
+    return out
 
 
 def _settings(settings: PropagationSettings | dict[str, Any]) -> PropagationSettings:
@@ -432,10 +491,11 @@ def _bare(inertia: ArrayLike, settings: PropagationSettings) -> Any:
 
 @dataclass(frozen=True)
 class _SigmaSet:
-    """The inertia and torque sigma points of one body, model and torque values: each
-    point's body (index into ``bodies``, 0 the nominal) and torques ``(S, P, 3)``; the
-    bodies' propagators (no error estimate of their own), and per frame key the
-    points' paper-frame data (:meth:`frames`)."""
+    """The inertia sigma points of one body, model and torque values: each point's body
+    (index into ``bodies``, 0 the nominal) and torques ``(S, P, 3)``; the bodies'
+    propagators (no error estimate of their own), per frame key the points'
+    paper-frame data, and per torque 1-sigma the linearised part's torque columns
+    (:func:`_columns`)."""
 
     bodies: list[Any]
     body: NDArray[np.int64]
@@ -445,8 +505,11 @@ class _SigmaSet:
     tensors: FloatArray  # (B, 3, 3): each body's inertia tensor, user body frame
     inverses: FloatArray  # (B, 3, 3): their inverses
     frequency_factor: float  # 1 + the largest nutation ratio K of the bodies' axes
+    values: FloatArray  # (P, 3): the schedule's torques
+    ratios: FloatArray  # (3,): the nominal body's K (eq. 3) for a spin about each axis
     _frames: dict[bytes, Any]
     _stacked: dict[bytes, tuple[NDArray[np.int64], FloatArray, FloatArray]]
+    _torque_columns: dict[Any, tuple[FloatArray, NDArray[np.int64]]]
 
 
 _SETS: OrderedDict[tuple[object, ...], _SigmaSet] = OrderedDict()
@@ -456,18 +519,19 @@ _SETS_LOCK = threading.Lock()
 
 def _sigma_set(model: unc.UncertaintyModel, inertia: FloatArray, values: FloatArray,
                settings: PropagationSettings) -> _SigmaSet:
-    """The inertia and torque points of :func:`sigma_points` as a :class:`_SigmaSet`,
-    cached (a forecast of the same body, model and torque reuses it)."""
+    """The inertia points of :func:`sigma_points` as a :class:`_SigmaSet`, cached (a
+    forecast of the same body, inertia model and torque values reuses it)."""
 
     key = (inertia.tobytes(), inertia.shape, values.tobytes(), values.shape, settings,
-           model.inertia_relative, model.torque_stddev,
+           model.inertia_relative,
            None if model.inertia_stddev is None else model.inertia_stddev.tobytes())
     with _SETS_LOCK:
         found = _SETS.get(key)
         if found is not None:
             _SETS.move_to_end(key)
             return found
-    points = sigma_points(replace(model, omega0_covariance=None), inertia, np.zeros(3), values)
+    points = sigma_points(replace(model, omega0_covariance=None, torque_stddev=None),
+                          inertia, np.zeros(3), values)
     bodies = [_bare(inertia, settings)]
     index = []
     for point in points:
@@ -477,6 +541,7 @@ def _sigma_set(model: unc.UncertaintyModel, inertia: FloatArray, values: FloatAr
             index.append(len(bodies))
             bodies.append(_bare(point.inertia, settings))  # (kept across torques)
     tensors = np.array([b.body.tensor for b in bodies], dtype=np.float64)
+    moments = np.asarray(bodies[0].body.moments, dtype=np.float64)
     made = _SigmaSet(bodies=bodies, body=np.array(index, dtype=np.int64),
                      torques=np.array([p.torques for p in points]).reshape(
                          len(points), *values.shape),
@@ -486,7 +551,10 @@ def _sigma_set(model: unc.UncertaintyModel, inertia: FloatArray, values: FloatAr
                      frequency_factor=1.0 + max(
                          float(np.max(dynamics.nutation_ratio(*np.roll(b.body.moments, k))))
                          for b in bodies for k in range(3)),
-                     _frames={}, _stacked={})
+                     values=values.copy(), ratios=np.array([
+                         float(dynamics.nutation_ratio(*np.delete(moments, k), moments[k]))
+                         for k in range(3)]),
+                     _frames={}, _stacked={}, _torque_columns={})
     with _SETS_LOCK:
         _SETS[key] = made
         while len(_SETS) > _SETS_KEPT:
@@ -518,19 +586,21 @@ def _run_set(sigma: _SigmaSet, *, bodies: NDArray[np.int64], omega0: FloatArray,
     (:func:`attitude_predictor.core.sigma_kernels.run_points`); a point outside
     validity, or of a frame the solution does not cover, runs alone with the numerical
     fallback."""
-    from attitude_predictor.core import propagation as prop
-
     count, n = len(bodies), len(times)
+    if omega0.shape != (count, 3) or torques.shape[0] != count:
+        raise ValueError(f"{count} sigma points need {count} initial rates and torques, got "
+                         f"shapes {omega0.shape} and {torques.shape}")
     omega, quaternion = np.empty((count, n, 3)), np.empty((count, n, 4))
     phase = np.empty((count, n))
     if sigma.bodies[0].method != "perturbation":
         alone = list(range(count))
     else:
         # each point's frame key, as Propagator._frame_keys with its own body's axes
-        principal = np.einsum("si,sij->sj", omega0, sigma.axes[bodies])
-        index = (np.full(count, sigma.fixed_index, dtype=np.int64)
-                 if sigma.fixed_index is not None else np.argmax(np.abs(principal), axis=1))
-        positive = principal[np.arange(count), index] >= 0.0
+        index = np.empty(count, dtype=np.int64)
+        positive = np.empty(count, dtype=np.bool_)
+        sigma_kernels.frame_keys(omega0, sigma.axes, bodies,
+                                 -1 if sigma.fixed_index is None else sigma.fixed_index,
+                                 index, positive)
         cache_key = bodies.tobytes() + index.tobytes() + positive.tobytes()
         data = sigma._frames.get(cache_key)
         if data is None:
@@ -555,7 +625,7 @@ def _run_set(sigma: _SigmaSet, *, bodies: NDArray[np.int64], omega0: FloatArray,
                         math.nan if interval is None else interval, sigma.bodies[0].eps_max,
                         prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES, ints, floats, values,
                         matrices, to_paper, packed, together, omega, quaternion, phase, ok)
-            alone = np.flatnonzero(~ok).tolist()
+            alone = [] if ok.all() else np.flatnonzero(~ok).tolist()
     for i in alone:
         torque: Any = (torques[i][0] if len(starts) == 1 else
                        [(float(s), v) for s, v in zip(starts, torques[i], strict=True)])

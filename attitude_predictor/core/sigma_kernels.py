@@ -1,6 +1,6 @@
 """The compiled half of the forecast covariance (:mod:`attitude_predictor.core.covariance`).
 
-* :func:`run_points` runs the sigma points of one body set through the compiled chain
+* :func:`run_points` runs the (inertia) sigma points of one body set through the compiled chain
   (one call per set, every point and output time), with each point's nutation phase;
 * :func:`interpolated_moments` the same from the points' states at a node grid (cubic
   Hermite of their deviations from the nominal run);
@@ -9,7 +9,8 @@
   ``q_pred^-1 (x) q_point``) and the per-pair biases;
 * :func:`finish` adds the exact initial-attitude term ``C(dq)^T P_q0 C(dq)`` and the
   truncation floor;
-* :func:`validity` evaluates the ``covariance_valid`` flags.
+* :func:`combined_validity` evaluates the ``covariance_valid`` flags (:func:`validity`:
+  the same for sigma points alone).
 
 The weights, the bias terms and the validity flags are defined in the covariance
 module's documentation; these kernels only evaluate them.
@@ -28,7 +29,8 @@ from attitude_predictor.core import dynamics
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.series import chain, kernels
 
-__all__ = ["finish", "interpolated_moments", "moments", "run_points", "validity"]
+__all__ = ["combined_validity", "finish", "frame_keys", "interpolated_moments",
+           "largest_norm", "moments", "run_points", "validity"]
 
 FloatArray = NDArray[np.float64]
 _LOG_ROWS = 64  # segments per compiled call (the chain's log)
@@ -291,17 +293,63 @@ def interpolated_moments(nodes: FloatArray, node_omega: FloatArray,
 
 
 @numba.njit(cache=True, nogil=True)
+def frame_keys(omega0: FloatArray, axes: FloatArray, bodies: Any, fixed_index: int,
+               index: Any, positive: Any) -> None:  # pragma: no cover (compiled)
+    """Each point's paper-frame key, as ``Propagator._frame_keys`` with its own body's
+    principal axes ``axes[bodies[s]]`` (columns): the spin axis (``fixed_index``, or with
+    -1 the axis of the largest rate component) into ``index`` and whether the rate
+    along it is >= 0 into ``positive``."""
+    for s in range(omega0.shape[0]):
+        a = axes[bodies[s]]
+        best, value = 0, -1.0
+        along = 0.0
+        for j in range(3):
+            p = omega0[s, 0] * a[0, j] + omega0[s, 1] * a[1, j] + omega0[s, 2] * a[2, j]
+            if (fixed_index < 0 and abs(p) > value) or j == fixed_index:
+                best, value, along = j, abs(p), p
+        index[s] = best
+        positive[s] = along >= 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def largest_norm(vectors: FloatArray) -> float:  # pragma: no cover (compiled)
+    """The largest Euclidean norm of the rows of ``vectors`` ``(N, 3)``."""
+    largest = 0.0
+    for i in range(vectors.shape[0]):
+        largest = max(largest, vectors[i, 0] ** 2 + vectors[i, 1] ** 2 + vectors[i, 2] ** 2)
+    return math.sqrt(largest)
+
+
+@numba.njit(cache=True, nogil=True)
 def validity(phase: FloatArray, phase_times: FloatArray, times: FloatArray,
              linear: FloatArray, quadratic: FloatArray, covariances: FloatArray,
              nonlinearity: float, max_phase: float, max_relative: float,
              max_attitude: float, valid: Any) -> None:  # pragma: no cover (compiled)
-    """``covariance_valid`` ``(N,)`` (covariance module docstring): the pairs' quadratic
-    part at most ``nonlinearity`` times the linear part (``linear``, ``quadratic``
-    ``(2, N)``; a quadratic part under 1e-12 of the state is rounding); the nutation-phase
-    1-sigma, the linear part of each pair of ``phase`` ``(S, M)`` (at ``phase_times``,
-    linear in time between them), at most ``max_phase`` (False for NaN) and relative to
-    the pairs' mean phase at most ``max_relative``; the attitude covariance's trace (a
-    bound on its largest eigenvalue) at most ``max_attitude^2``."""
+    """:func:`combined_validity` of sigma points alone (no linearised part)."""
+    n = times.shape[0]
+    combined_validity(phase, phase_times, times, linear, quadratic, covariances,
+                      np.zeros((2, n)), 0.0, np.zeros((n, 3)), nonlinearity, max_phase,
+                      max_relative, max_attitude, valid)
+
+
+@numba.njit(cache=True, nogil=True)
+def combined_validity(phase: FloatArray, phase_times: FloatArray, times: FloatArray,
+                      linear: FloatArray, quadratic: FloatArray, covariances: FloatArray,
+                      linearised: FloatArray, big_k: float, nominal_omega: FloatArray,
+                      nonlinearity: float, max_phase: float, max_relative: float,
+                      max_attitude: float, valid: Any) -> None:  # pragma: no cover
+    """``covariance_valid`` ``(N,)`` (covariance module docstring): the sigma pairs'
+    quadratic part at most ``nonlinearity`` times the linear part (``linear``,
+    ``quadratic`` ``(2, N)``; a quadratic part under 1e-12 of the state is rounding); the
+    nutation-phase 1-sigma, from the linear part of each pair of ``phase`` ``(S, M)`` (at
+    ``phase_times``, linear in time between them) and the linearised part's, ``big_k``
+    (the nominal's ``K``, eq. 3) times the spin angle's 1-sigma (``linearised[0]``
+    ``(N,)`` its variance), at most ``max_phase`` (False for NaN); the pairs'
+    phase 1-sigma relative to their mean phase at most ``max_relative``; the linearised
+    rates' second-order estimate, ``sqrt(3 linearised[1]) / |w|`` (``linearised[1]`` the
+    trace of their rate covariance, ``nominal_omega`` ``(N, 3)``), at most
+    ``nonlinearity``; the attitude covariance's trace (a bound on its largest eigenvalue)
+    at most ``max_attitude^2``."""
     pairs = phase.shape[0] // 2
     m = phase_times.shape[0]
     spread = np.empty(m)
@@ -318,6 +366,7 @@ def validity(phase: FloatArray, phase_times: FloatArray, times: FloatArray,
         ok = True
         for kind in range(2):
             ok = ok and quadratic[kind, i] <= nonlinearity * linear[kind, i] + 1e-12
+        sp = 0.0
         if pairs:
             t = times[i]
             while k + 2 < m and phase_times[k + 1] < t:
@@ -329,7 +378,11 @@ def validity(phase: FloatArray, phase_times: FloatArray, times: FloatArray,
                 u = min(max(u, 0.0), 1.0)
                 sp = spread[k] + u * (spread[k + 1] - spread[k])
                 ce = centre[k] + u * (centre[k + 1] - centre[k])
-            ok = ok and sp <= max_phase
             ok = ok and (sp / ce if ce > 0.0 else 0.0) <= max_relative
+        ok = ok and math.sqrt(sp * sp + big_k * big_k * linearised[0, i]) <= max_phase
+        if linearised[1, i] > 0.0:
+            w = math.sqrt(nominal_omega[i, 0] ** 2 + nominal_omega[i, 1] ** 2
+                          + nominal_omega[i, 2] ** 2)
+            ok = ok and math.sqrt(3.0 * linearised[1, i]) <= nonlinearity * w
         trace = covariances[1, i, 0, 0] + covariances[1, i, 1, 1] + covariances[1, i, 2, 2]
         valid[i] = ok and trace <= max_attitude**2

@@ -51,6 +51,7 @@ __all__ = [
     "draw_torque",
     "perpendicular_basis",
     "principal_decomposition",
+    "torque_columns",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -203,6 +204,22 @@ def apply_torque(torque: ArrayLike, *, magnitude: ArrayLike | None = None,
     if magnitude is not None:
         out = out * (1.0 + np.asarray(magnitude, dtype=np.float64))[:, None]
     return np.asarray(out, dtype=np.float64)
+
+
+def torque_columns(torque: ArrayLike, stddev: TorqueStddev) -> FloatArray:
+    """The first-order torque errors ``(k, 3)`` per 1-sigma of one nominal torque
+    ``(3,)``: :func:`apply_torque` linearised, ``dT = e T + a u1 x T + b u2 x T`` (the
+    rotation ``Exp(a u1 + b u2)`` to first order), so that ``sum dT dT^T`` is the
+    torque's covariance; only the columns of non-zero 1-sigma, none for a zero
+    torque."""
+    t = np.asarray(torque, dtype=np.float64)
+    if not np.any(t != 0.0):
+        return np.zeros((0, 3))
+    u1, u2 = perpendicular_basis(t)
+    columns = [stddev.magnitude * t] if stddev.magnitude > 0.0 else []
+    if stddev.direction > 0.0:
+        columns += [stddev.direction * np.cross(u1, t), stddev.direction * np.cross(u2, t)]
+    return np.asarray(np.array(columns).reshape(-1, 3), dtype=np.float64)
 
 
 def apply_attitude(q0: ArrayLike, dtheta: ArrayLike) -> FloatArray:

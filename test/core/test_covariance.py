@@ -4,6 +4,7 @@ against the public one. Statistical consistency: test_uncertainty_consistency.py
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ import pytest
 import attitude_predictor as ap
 from attitude_predictor.core import covariance as cov
 from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core import reference
 from attitude_predictor.core import uncertainty as unc
 from attitude_predictor.core.settings import DEFAULT_SETTINGS
 
@@ -70,53 +72,90 @@ def test_initial_attitude_block_is_exact() -> None:
     assert np.allclose(r.rate_covariance, rate_floor, rtol=1e-12, atol=0)
 
 
-def test_small_rate_noise_gives_the_linear_map() -> None:
-    """For a tiny 1-sigma the sigma points give J P J^T: J by central differences at
-    another step agrees to 1e-4 relative (differences of 1e-7 rad/s steps in states of
-    1 rad/s: about 1e-9 rounding against 1e-5 deviations)."""
-    sigma = 1e-5
-    p = np.eye(3) * sigma**2
-    r = ap.propagate(INERTIA, W0, Q0, TORQUE, TIMES, omega0_covariance=p)
-    h = 3e-6
+def _jacobians(states: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+               h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Central differences ``(N, 3, 3)`` of rates and attitude (``dtheta``) in the
+    initial rates at step ``h``."""
     jac_rate = np.empty((len(TIMES), 3, 3))
     jac_att = np.empty((len(TIMES), 3, 3))
     for k in range(3):
         step = np.zeros(3)
         step[k] = h
-        plus = ap.propagate(INERTIA, W0 + step, Q0, TORQUE, TIMES)
-        minus = ap.propagate(INERTIA, W0 - step, Q0, TORQUE, TIMES)
-        jac_rate[:, :, k] = (plus.omega - minus.omega) / (2 * h)
-        jac_att[:, :, k] = (cov.error_rotation_vector(minus.quaternion, plus.quaternion)
-                            / (2 * h))
+        (w_plus, q_plus), (w_minus, q_minus) = states(W0 + step), states(W0 - step)
+        jac_rate[:, :, k] = (w_plus - w_minus) / (2 * h)
+        jac_att[:, :, k] = cov.error_rotation_vector(q_minus, q_plus) / (2 * h)
+    return jac_rate, jac_att
+
+
+def _linear_part_error(r: ap.PropagationResult, jacobians: tuple[np.ndarray, np.ndarray],
+                       p: np.ndarray) -> list[float]:
+    """The largest ``|C - floor - J P J^T|`` (less 1e-24 of rounding) relative to
+    ``trace(J P J^T)``, rates and attitude."""
     assert r.rate_covariance is not None and r.attitude_covariance is not None
     floor_r = (np.asarray(r.rate_error_estimate) ** 2)[:, None, None] * np.eye(3)
     floor_a = (np.asarray(r.attitude_error_estimate) ** 2)[:, None, None] * np.eye(3)
-    for got, jac, floor in ((r.rate_covariance, jac_rate, floor_r),
-                            (r.attitude_covariance, jac_att, floor_a)):
+    errors = []
+    for got, jac, floor in ((r.rate_covariance, jacobians[0], floor_r),
+                            (r.attitude_covariance, jacobians[1], floor_a)):
         want = np.einsum("nik,kl,njl->nij", jac, p, jac)
         scale = np.trace(want, axis1=1, axis2=2)[:, None, None]
-        assert np.all(np.abs(got - floor - want) <= 1e-4 * scale + 1e-24)
+        error = np.abs(got - floor - want) - 1e-24
+        some = scale[:, 0, 0] > 0.0
+        assert np.all(error[~some] <= 0.0)
+        errors.append(float(max(0.0, np.max(error[some] / scale[some]))))
+    return errors
+
+
+def test_small_rate_noise_gives_the_linear_map() -> None:
+    """The initial rates' part is J P J^T, J the Jacobian of the model (Euler's equations
+    and the kinematics): central differences of the numerical reference (DOP853, rtol
+    1e-12) at 3e-6 rad/s agree to 1e-4 relative (the linearised integration's bound is
+    2e-5, the differences' rounding 1e-12 / 3e-6 ~ 3e-7, their truncation h^2 ~ 1e-11).
+    The perturbation series' own central differences agree to its accuracy: rates
+    1e-4 (measured 2e-5), attitude 2e-3 (measured 5e-4; its attitude is one order less
+    accurate than its rates, attitude_error_estimate 4e-4 rad here)."""
+    sigma = 1e-5
+    p = np.eye(3) * sigma**2
+    r = ap.propagate(INERTIA, W0, Q0, TORQUE, TIMES, omega0_covariance=p)
+
+    def model(w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        out = reference.integrate(np.diag(INERTIA), w0, Q0, [(0.0, TORQUE)], TIMES,
+                                  rtol=1e-12, atol=1e-15)
+        return out.omega, out.quaternion
+
+    def series(w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        out = ap.propagate(INERTIA, w0, Q0, TORQUE, TIMES)
+        return out.omega, out.quaternion
+
+    rate_error, attitude_error = _linear_part_error(r, _jacobians(model, 3e-6), p)
+    assert rate_error <= 1e-4 and attitude_error <= 1e-4
+    rate_error, attitude_error = _linear_part_error(r, _jacobians(series, 3e-6), p)
+    assert rate_error <= 1e-4 and attitude_error <= 2e-3
 
 
 def test_compiled_sigma_points_equal_propagate() -> None:
-    """Each sigma point through the compiled run equals propagate() for its inputs."""
+    """Each inertia sigma point (the forecast's sigma points) through the compiled run
+    equals propagate() for its inputs, under a schedule with a switch."""
     schedule = [(0.0, TORQUE), (10.0, np.zeros(3)), (25.0, -TORQUE)]
     model = unc.UncertaintyModel.build(**ALL)
     values = np.array([v for _, v in ap.core.propagation.normalize_schedule(schedule)])
     settings = DEFAULT_SETTINGS
-    points = cov.sigma_points(model, np.asarray(INERTIA), W0, values)
-    # 6 rates, 6 inertia, 2 non-zero entries x (2 magnitude + 4 direction)
-    assert len(points) == 24
+    # all inputs: 6 rates, 6 inertia, 2 non-zero entries x (2 magnitude + 4 direction)
+    assert len(cov.sigma_points(model, np.asarray(INERTIA), W0, values)) == 24
+    points = cov.sigma_points(unc.UncertaintyModel.build(inertia_stddev=ALL["inertia_stddev"]),
+                              np.asarray(INERTIA), W0, values)
     fixed = cov._sigma_set(model, np.asarray(INERTIA), values, settings)
-    bodies = np.concatenate([np.zeros(6, dtype=np.int64), fixed.body])
+    assert len(points) == len(fixed.body) == 6
     w0 = np.array([p.omega0 for p in points])
     torques = np.array([p.torques for p in points])
+    assert np.array_equal(torques, fixed.torques)
     starts = np.array([s for s, _ in ap.core.propagation.normalize_schedule(schedule)])
-    omega, quaternion, _ = cov._run_set(fixed, bodies=bodies, omega0=w0, torques=torques,
+    omega, quaternion, _ = cov._run_set(fixed, bodies=fixed.body, omega0=w0, torques=torques,
                                      q0=Q0, starts=starts, times=TIMES)
     for i, point in enumerate(points):
-        body = INERTIA if point.inertia is None else point.inertia
-        ref = ap.propagate(body, point.omega0, Q0,
+        assert point.inertia is not None
+        assert np.array_equal(point.inertia, fixed.tensors[fixed.body[i]].diagonal())
+        ref = ap.propagate(point.inertia, point.omega0, Q0,
                            [(s, v) for s, v in zip(starts, point.torques, strict=True)], TIMES)
         assert np.max(np.abs(omega[i] - ref.omega)) <= 1e-12 * np.max(np.abs(ref.omega))
         assert np.max(quat.angle_between(quaternion[i], ref.quaternion)) <= 1e-12
