@@ -10,7 +10,8 @@ covariance) and ``b_true = b + d_b``; its covariance ``P`` (6x6 or 9x9) is kept 
 **Prediction.** The nominal state is the torque-driven analytic solution (the predictor's
 own propagation from the previous rectification). The error state is carried by the
 linearisation of Euler's equations (eq. 2) and of the attitude kinematics about the
-nominal::
+nominal (:mod:`attitude_predictor.core.variational`, shared with the forecast
+covariance)::
 
     d_omega' = A(omega) d_omega,  A = I^-1 ([I omega]x - [omega]x I)
     d_theta' = -[omega]x d_theta + d_omega,   d_b' = 0
@@ -54,6 +55,12 @@ from attitude_predictor.core.online.intake import INNOVATION_OUTLIER
 from attitude_predictor.core.online.update import MeasurementRefused, Predict, Rectification
 from attitude_predictor.core.rigid_body import RigidBody
 from attitude_predictor.core.uncertainty import perpendicular_basis
+from attitude_predictor.core.variational import (
+    acceleration,
+    error_matrix,
+    parameter_sensitivities,
+    skew_matrix,
+)
 
 __all__ = ["FilterUpdate", "InnovationOutlier", "gate_threshold", "skew"]
 
@@ -242,58 +249,6 @@ class FilterUpdate:
 
 
 @numba.njit(cache=True, nogil=True)
-def _acc(w: FloatArray, torque: FloatArray, tensor: FloatArray,
-         inverse: FloatArray) -> FloatArray:  # pragma: no cover (compiled)
-    """Eq. (2): ``I^-1 (T - w x I w)``."""
-    h = tensor @ w
-    g = torque - np.cross(w, h)
-    return np.asarray(inverse @ g)
-
-
-@numba.njit(cache=True, nogil=True)
-def _skew(v: FloatArray) -> FloatArray:  # pragma: no cover (compiled)
-    m = np.zeros((3, 3))
-    m[0, 1], m[0, 2], m[1, 2] = -v[2], v[1], -v[0]
-    m[1, 0], m[2, 0], m[2, 1] = v[2], -v[1], v[0]
-    return m
-
-
-@numba.njit(cache=True, nogil=True)
-def _error_f(w: FloatArray, n: int, tensor: FloatArray,
-             inverse: FloatArray) -> FloatArray:  # pragma: no cover (compiled)
-    """``F`` of the error state at rates ``w`` (module doc)."""
-    f = np.zeros((n, n))
-    f[:3, :3] = inverse @ (_skew(tensor @ w) - _skew(w) @ tensor)
-    for i in range(3):
-        f[3 + i, i] = 1.0
-    f[3:6, 3:6] = -_skew(w)
-    return f
-
-
-@numba.njit(cache=True, nogil=True)
-def _sensitivities(w: FloatArray, torque: FloatArray, tensor: FloatArray, inverse: FloatArray,
-                   axes: FloatArray, inertia_sigma: FloatArray, magnitude_sigma: float,
-                   direction_size: float,
-                   direction: FloatArray) -> FloatArray:  # pragma: no cover (compiled)
-    """``d omega' / d p`` ``(3, 6)`` per 1-sigma of the three principal moments (kg m^2,
-    along ``axes``), the torque magnitude (relative) and its two direction components
-    (zero columns where the 1-sigma is 0)."""
-    g = np.zeros((3, 6))
-    if np.any(inertia_sigma > 0.0):
-        acc = _acc(w, torque, tensor, inverse)
-        for k in range(3):
-            a = axes[:, k].copy()
-            d = inertia_sigma[k] * np.outer(a, a)
-            g[:, k] = -(inverse @ (d @ acc + np.cross(w, d @ w)))
-    if magnitude_sigma > 0.0:
-        g[:, 3] = inverse @ (magnitude_sigma * torque)
-    if direction_size > 0.0:
-        for k in range(2):
-            g[:, 4 + k] = inverse @ (direction_size * direction[k])
-    return g
-
-
-@numba.njit(cache=True, nogil=True)
 def _carry(p: FloatArray, w0: FloatArray, w1: FloatArray, torque: FloatArray, dt: float,
            tensor: FloatArray, inverse: FloatArray, axes: FloatArray,
            inertia_sigma: FloatArray, magnitude_sigma: float, direction_size: float,
@@ -302,7 +257,7 @@ def _carry(p: FloatArray, w0: FloatArray, w1: FloatArray, torque: FloatArray, dt
     """The prediction of ``P`` in place (module doc): substeps of the 4th-order series of
     ``exp(F h)`` along an RK4 of eq. (2) from ``w0`` pinned to the nominal ``w1``."""
     n = p.shape[0]
-    f0 = _error_f(w0, n, tensor, inverse)
+    f0 = error_matrix(w0, n, tensor, inverse)
     scale = math.sqrt(float(np.sum(f0 * f0))) + 1e-300  # Frobenius >= spectral norm
     steps = max(1, min(_MAX_SUBSTEPS, math.ceil(scale * dt / _STEP)))
     h = dt / steps
@@ -310,10 +265,10 @@ def _carry(p: FloatArray, w0: FloatArray, w1: FloatArray, torque: FloatArray, dt
     rates[0] = w0
     w = w0.copy()
     for k in range(steps):
-        a1 = _acc(w, torque, tensor, inverse)
-        a2 = _acc(w + 0.5 * h * a1, torque, tensor, inverse)
-        a3 = _acc(w + 0.5 * h * a2, torque, tensor, inverse)
-        a4 = _acc(w + h * a3, torque, tensor, inverse)
+        a1 = acceleration(w, torque, tensor, inverse)
+        a2 = acceleration(w + 0.5 * h * a1, torque, tensor, inverse)
+        a3 = acceleration(w + 0.5 * h * a2, torque, tensor, inverse)
+        a4 = acceleration(w + h * a3, torque, tensor, inverse)
         w = w + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
         rates[k + 1] = w
     drift = w1 - rates[steps]
@@ -324,7 +279,7 @@ def _carry(p: FloatArray, w0: FloatArray, w1: FloatArray, torque: FloatArray, dt
     eye = np.eye(n)
     for k in range(steps):
         mid = 0.5 * (rates[k] + rates[k + 1])
-        fh = _error_f(mid, n, tensor, inverse) * h
+        fh = error_matrix(mid, n, tensor, inverse) * h
         f2 = fh @ fh
         phi = eye + fh + f2 / 2.0 + f2 @ fh / 6.0 + f2 @ f2 / 24.0
         p[:, :] = phi @ p @ phi.T
@@ -332,8 +287,8 @@ def _carry(p: FloatArray, w0: FloatArray, w1: FloatArray, torque: FloatArray, dt
             p[i, i] += rate_q * h
             p[3 + i, 3 + i] += attitude_q * h
         if model:
-            g = _sensitivities(mid, torque, tensor, inverse, axes, inertia_sigma,
-                               magnitude_sigma, direction_size, direction)
+            g = parameter_sensitivities(mid, torque, tensor, inverse, axes, inertia_sigma,
+                                        magnitude_sigma, direction_size, direction)
             sens = phi @ sens
             sens[:3] += g * h
             sens[3:6] += 0.5 * g * h * h
@@ -393,7 +348,7 @@ def _correct(p: FloatArray, state: FloatArray, omega: FloatArray, measured_q: Fl
     keep = np.eye(n) - gain @ h
     new = keep @ p @ keep.T + gain @ noise @ gain.T  # Joseph form
     reset = np.eye(n)  # the error state about the corrected attitude
-    reset[3:6, 3:6] -= 0.5 * _skew(dx[3:6])
+    reset[3:6, 3:6] -= 0.5 * skew_matrix(dx[3:6])
     new = reset @ new @ reset.T
     p[:, :] = 0.5 * (new + new.T)
     for i in range(3):
