@@ -223,12 +223,10 @@ def forecast_covariance(
     if columns is not None:
         axis = (fixed.bodies[0].frame_for(w0).spin_axis_body if spin_axis is None
                 else np.asarray(spin_axis, dtype=np.float64))
-        big_k = float(fixed.ratios[int(np.argmax(np.abs(axis @ fixed.axes[0])))])
         initial, forcing, pieces = columns
-        variational.linear_response(
-            times, starts, values, fixed.tensors[0], fixed.inverses[0], axis, w0, initial,
-            forcing, pieces, variational.step_size(rate * (1.0 + big_k), float(times[-1])),
-            covariances, extra)
+        big_k = variational.linear_response(
+            times, starts, values, fixed.tensors[0], fixed.inverses[0], fixed.axes[0],
+            fixed.ratios, axis, rate, w0, initial, forcing, pieces, covariances, extra)
     if len(fixed.body):
         bodies, rate_offsets, torques = _stacked(fixed, values)
         nodes = _node_times(times, starts, rate, fixed.frequency_factor)
@@ -281,6 +279,9 @@ def _columns(sigma: _SigmaSet, rate_columns: FloatArray, torque: unc.TorqueStdde
     (:func:`uncertainty.torque_columns` through ``I^-1``, kept on the set); ``None``
     without any."""
     key = None if torque is None else (torque.magnitude, torque.direction)
+    last = sigma._last_columns[0] if sigma._last_columns else None  # (one read: threads)
+    if last is not None and last[0] is rate_columns and last[1] == key:
+        return last[2]  # type: ignore[no-any-return]  # (the last call's model)
     found = sigma._torque_columns.get(key)
     if found is None:
         forcing_t, pieces_t = [], []
@@ -303,7 +304,9 @@ def _columns(sigma: _SigmaSet, rate_columns: FloatArray, torque: unc.TorqueStdde
     forcing[r:] = forcing_t
     pieces = np.full(count, -1, dtype=np.int64)
     pieces[r:] = pieces_t
-    return initial, forcing, pieces
+    made = (initial, forcing, pieces)
+    sigma._last_columns[:] = [(rate_columns, key, made)]
+    return made
 
 
 def _stacked(sigma: _SigmaSet, values: FloatArray
@@ -398,8 +401,10 @@ def _built(omega0_covariance: Any, q0_covariance: Any, inertia_stddev: Any,
     if key is not None:
         with _SETS_LOCK:
             _MODELS[key] = made
+            _COLUMNS[id(model)] = made
             while len(_MODELS) > _MODELS_KEPT:
-                _MODELS.popitem(last=False)
+                old, _ = _MODELS.popitem(last=False)[1]
+                _COLUMNS.pop(id(old), None)
     return made
 
 
@@ -408,17 +413,21 @@ def _rate_columns(model: unc.UncertaintyModel) -> FloatArray:
     (its principal directions times their 1-sigma), r its rank (cached for the models
     :func:`_model` built)."""
     if model.omega0_covariance is None:
-        return np.zeros((0, 3))
-    with _SETS_LOCK:
-        for built, columns in _MODELS.values():
-            if built is model:
-                return columns
+        return _NO_COLUMNS
+    found = _COLUMNS.get(id(model))
+    if found is not None and found[0] is model:
+        return found[1]
     return _columns_of(model)
+
+
+_NO_COLUMNS = np.zeros((0, 3))
+# the rate columns of the models _built keeps, by the model's id (the model in the entry)
+_COLUMNS: dict[int, tuple[unc.UncertaintyModel, FloatArray]] = {}
 
 
 def _columns_of(model: unc.UncertaintyModel) -> FloatArray:
     if model.omega0_covariance is None:
-        return np.zeros((0, 3))
+        return _NO_COLUMNS
     eigen, vectors = np.linalg.eigh(model.omega0_covariance)
     keep = eigen > 0.0
     return np.asarray((np.sqrt(eigen[keep]) * vectors[:, keep]).T, dtype=np.float64)
@@ -510,6 +519,7 @@ class _SigmaSet:
     _frames: dict[bytes, Any]
     _stacked: dict[bytes, tuple[NDArray[np.int64], FloatArray, FloatArray]]
     _torque_columns: dict[Any, tuple[FloatArray, NDArray[np.int64]]]
+    _last_columns: list[Any]  # the last call's (rate columns, torque key, columns)
 
 
 _SETS: OrderedDict[tuple[object, ...], _SigmaSet] = OrderedDict()
@@ -554,7 +564,8 @@ def _sigma_set(model: unc.UncertaintyModel, inertia: FloatArray, values: FloatAr
                      values=values.copy(), ratios=np.array([
                          float(dynamics.nutation_ratio(*np.delete(moments, k), moments[k]))
                          for k in range(3)]),
-                     _frames={}, _stacked={}, _torque_columns={})
+                     _frames={}, _stacked={}, _torque_columns={},
+                     _last_columns=[])
     with _SETS_LOCK:
         _SETS[key] = made
         while len(_SETS) > _SETS_KEPT:

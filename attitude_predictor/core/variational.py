@@ -78,6 +78,7 @@ _POWER = coef.INTERPOLATOR_POWER
 _ROWS = 7  # per column: dw (3), dtheta (3), spin angle (1)
 
 
+@register_jitable
 def step_size(fastest: float, horizon: float) -> float:
     """The fixed step (s) of :func:`linear_response` for the fastest body-frame
     frequency ``fastest`` rad/s over ``horizon`` s (module docstring)."""
@@ -217,10 +218,11 @@ def _output(y: Any, i: int, columns: int, covariances: Any,
 
 @numba.njit(cache=True, nogil=True)
 def linear_response(times: FloatArray, starts: FloatArray, torques: FloatArray,
-                    tensor: FloatArray, inverse: FloatArray, spin_axis: FloatArray,
+                    tensor: FloatArray, inverse: FloatArray, axes: FloatArray,
+                    ratios: FloatArray, spin_axis: FloatArray, largest_rate: float,
                     omega0: FloatArray, initial: FloatArray, forcing: FloatArray,
-                    pieces: Any, step: float, covariances: FloatArray,
-                    extra: FloatArray) -> None:  # pragma: no cover (compiled)
+                    pieces: Any, covariances: FloatArray,
+                    extra: FloatArray) -> float:  # pragma: no cover (compiled)
     """The linearised responses of ``c`` input columns along the nominal from rates
     ``omega0`` at t = 0 under the schedule (``starts`` ``(P,)``, from 0, ascending;
     ``torques`` ``(P, 3)`` body frame), at the output ``times`` (ascending, >= 0).
@@ -229,8 +231,20 @@ def linear_response(times: FloatArray, starts: FloatArray, torques: FloatArray,
     is forced by ``forcing[j]`` ``(3,)`` (``I^-1 dT``, rad/s^2) while the schedule piece
     ``pieces[j]`` is in effect (-1: never). Adds to ``covariances`` ``(2, N, 3, 3)`` the
     sums of the columns' outer products (rates, attitude) and to ``extra`` ``(2, N)``
-    the spin angle's variance and the rate covariance's trace of this part. ``step``:
-    the largest step (s, :func:`step_size`; module docstring)."""
+    the spin angle's variance and the rate covariance's trace of this part.
+
+    The body: ``tensor``, ``inverse``, its principal ``axes`` (columns) and ``ratios``
+    ``(3,)`` the nutation ratio ``K`` (eq. 3) of a spin about each; ``spin_axis`` the
+    nominal's (body frame). The step is :func:`step_size` of ``largest_rate`` (the
+    nominal's largest ``|w|``) times ``1 + K`` of the spin axis (module docstring).
+    Returns that ``K``."""
+    best, big_k = -1.0, 0.0
+    for j in range(3):
+        along = abs(spin_axis[0] * axes[0, j] + spin_axis[1] * axes[1, j]
+                    + spin_axis[2] * axes[2, j])
+        if along > best:
+            best, big_k = along, ratios[j]
+    step = step_size(largest_rate * (1.0 + big_k), times[times.shape[0] - 1])
     c = forcing.shape[0]
     n = 3 + _ROWS * c
     y = np.empty(n)
@@ -244,7 +258,7 @@ def linear_response(times: FloatArray, starts: FloatArray, torques: FloatArray,
         _output(y, i, c, covariances, extra)
         i += 1
     if i == count:
-        return
+        return big_k
     k = np.empty((_EXTENDED, n))
     work = np.empty(n)
     y_new = np.empty(n)
@@ -331,3 +345,4 @@ def linear_response(times: FloatArray, starts: FloatArray, torques: FloatArray,
     while i < count:  # (rounding at the end)
         _output(y, i, c, covariances, extra)
         i += 1
+    return big_k
