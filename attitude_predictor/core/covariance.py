@@ -383,10 +383,8 @@ def _built(omega0_covariance: Any, q0_covariance: Any, inertia_stddev: Any,
     """The model and its initial-rate columns (:func:`_rate_columns`), cached."""
     key: tuple[object, ...] | None
     try:
-        arrays = [None if v is None else (np.shape(v), np.asarray(v, dtype=np.float64)
-                                          .tobytes())
-                  for v in (omega0_covariance, q0_covariance, inertia_stddev)]
-        key = (*arrays, None if torque_stddev is None
+        key = (_key_of(omega0_covariance), _key_of(q0_covariance), _key_of(inertia_stddev),
+               None if torque_stddev is None
                else (type(torque_stddev), repr(torque_stddev)))
     except (TypeError, ValueError):
         key = None  # build says what is wrong
@@ -406,6 +404,18 @@ def _built(omega0_covariance: Any, q0_covariance: Any, inertia_stddev: Any,
                 old, _ = _MODELS.popitem(last=False)[1]
                 _COLUMNS.pop(id(old), None)
     return made
+
+
+def _key_of(value: Any) -> object:
+    """An uncertainty input by value: its shape and float64 bytes (``None`` as is; a float
+    array and a plain number directly)."""
+    if value is None:
+        return None
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        return value.shape, value.tobytes()
+    if type(value) is float:
+        return (), value
+    return np.shape(value), np.asarray(value, dtype=np.float64).tobytes()
 
 
 def _rate_columns(model: unc.UncertaintyModel) -> FloatArray:
@@ -636,7 +646,7 @@ def _run_set(sigma: _SigmaSet, *, bodies: NDArray[np.int64], omega0: FloatArray,
                         math.nan if interval is None else interval, sigma.bodies[0].eps_max,
                         prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES, ints, floats, values,
                         matrices, to_paper, packed, together, omega, quaternion, phase, ok)
-            alone = [] if ok.all() else np.flatnonzero(~ok).tolist()
+            alone = [i for i, good in enumerate(ok.tolist()) if not good]
     for i in alone:
         torque: Any = (torques[i][0] if len(starts) == 1 else
                        [(float(s), v) for s, v in zip(starts, torques[i], strict=True)])

@@ -151,23 +151,30 @@ def finish(q0: FloatArray, nominal_quaternion: FloatArray, q0_covariance: FloatA
     ``C(dq)^T P_q0 C(dq)``, ``dq = q0^-1 (x) q(t)`` (module docstring), and the
     truncation floors ``e^2 I``; symmetrises."""
     c = np.empty((3, 3))
+    pc = np.empty((3, 3))
+    attitude = False
+    for a in range(3):
+        for b in range(3):
+            attitude = attitude or q0_covariance[a, b] != 0.0
     for i in range(nominal_quaternion.shape[0]):
-        x, y, z, w = quat.product(-q0[0], -q0[1], -q0[2], q0[3], nominal_quaternion[i, 0],
-                                  nominal_quaternion[i, 1], nominal_quaternion[i, 2],
-                                  nominal_quaternion[i, 3])
-        c[0, 0] = 1 - 2 * (y * y + z * z)
-        c[0, 1], c[0, 2] = 2 * (x * y - z * w), 2 * (x * z + y * w)
-        c[1, 1] = 1 - 2 * (x * x + z * z)
-        c[1, 0], c[1, 2] = 2 * (x * y + z * w), 2 * (y * z - x * w)
-        c[2, 2] = 1 - 2 * (x * x + y * y)
-        c[2, 0], c[2, 1] = 2 * (x * z - y * w), 2 * (y * z + x * w)
-        for j in range(3):
-            for k in range(3):
-                total = 0.0
-                for a in range(3):
-                    for b in range(3):
-                        total += c[a, j] * q0_covariance[a, b] * c[b, k]
-                covariances[1, i, j, k] += total
+        if attitude:
+            x, y, z, w = quat.product(-q0[0], -q0[1], -q0[2], q0[3], nominal_quaternion[i, 0],
+                                      nominal_quaternion[i, 1], nominal_quaternion[i, 2],
+                                      nominal_quaternion[i, 3])
+            c[0, 0] = 1 - 2 * (y * y + z * z)
+            c[0, 1], c[0, 2] = 2 * (x * y - z * w), 2 * (x * z + y * w)
+            c[1, 1] = 1 - 2 * (x * x + z * z)
+            c[1, 0], c[1, 2] = 2 * (x * y + z * w), 2 * (y * z - x * w)
+            c[2, 2] = 1 - 2 * (x * x + y * y)
+            c[2, 0], c[2, 1] = 2 * (x * z - y * w), 2 * (y * z + x * w)
+            for a in range(3):  # P C, then C^T (P C)
+                for k in range(3):
+                    pc[a, k] = (q0_covariance[a, 0] * c[0, k] + q0_covariance[a, 1] * c[1, k]
+                                + q0_covariance[a, 2] * c[2, k])
+            for j in range(3):
+                for k in range(3):
+                    covariances[1, i, j, k] += (c[0, j] * pc[0, k] + c[1, j] * pc[1, k]
+                                                + c[2, j] * pc[2, k])
         for j in range(3):
             covariances[0, i, j, j] += rate_estimate[i] ** 2
             covariances[1, i, j, j] += attitude_estimate[i] ** 2
