@@ -27,7 +27,7 @@ dense output at the output times; steps end at every torque switch (the forcing 
 piecewise constant). Step size from the error of the formula on an oscillation
 ``y' = i omega y``: per step ``|R(i z) - e^(i z)| = C z^9`` with ``z = omega h`` and
 ``C = STEP_ERROR_CONSTANT`` (8.5e-8, a bound measured on the tableau for ``z`` up to
-3.5, test_variational.py), i.e. a phase error of ``C z^8`` per radian. Over a horizon ``T``
+``MAX_STEP_PHASE`` = 3, test_variational.py), i.e. a phase error of ``C z^8`` per radian. Over a horizon ``T``
 the relative error of a column is then ``C z^8 omega T``; with ``omega`` the fastest
 body-frame frequency of the deviations (``|w| (1 + K)``: the spin, at which the body
 frame turns an attitude error, plus the nutation, eq. 3) the step is
@@ -64,10 +64,10 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 # C of |R(iz) - e^(iz)| <= C z^9 for the DOP853 tableau: measured 6.7e-8 at z <= 1, rising
-# to 8.5e-8 at z = 3.5 (test_variational.py)
+# to 8.2e-8 at z = 3 (test_variational.py)
 STEP_ERROR_CONSTANT = 8.5e-8
 COLUMN_TOLERANCE = 1e-5  # relative error of a response column over the horizon
-MAX_STEP_PHASE = 3.0  # largest omega h (the bound C z^9 measured to z = 3.5)
+MAX_STEP_PHASE = 3.0  # largest omega h (where the bound C z^9 holds)
 
 _A = np.ascontiguousarray(coef.A)
 _B = np.ascontiguousarray(coef.B)

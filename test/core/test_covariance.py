@@ -12,7 +12,7 @@ import pytest
 import attitude_predictor as ap
 from attitude_predictor.core import covariance as cov
 from attitude_predictor.core import quaternion as quat
-from attitude_predictor.core import reference
+from attitude_predictor.core import reference, sigma_kernels
 from attitude_predictor.core import uncertainty as unc
 from attitude_predictor.core.settings import DEFAULT_SETTINGS
 
@@ -131,6 +131,90 @@ def test_small_rate_noise_gives_the_linear_map() -> None:
     assert rate_error <= 1e-4 and attitude_error <= 1e-4
     rate_error, attitude_error = _linear_part_error(r, _jacobians(series, 3e-6), p)
     assert rate_error <= 1e-4 and attitude_error <= 2e-3
+
+
+def test_small_torque_uncertainty_gives_the_linear_map() -> None:
+    """The torque's part is sum_k S_k Sigma S_k^T over the schedule's non-zero entries,
+    S_k the model's sensitivity to the entry's magnitude and two direction components
+    (apply_torque's definition): central differences of the numerical reference (rtol
+    1e-12) at 1e-4 (relative, rad) agree to 1e-4 relative, as for the initial rates."""
+    schedule = [(0.0, TORQUE), (10.0, np.zeros(3)), (25.0, -2.0 * TORQUE)]
+    sigma = (1e-4, 2e-4)
+    r = ap.propagate(INERTIA, W0, Q0, schedule, TIMES, torque_stddev=sigma)
+    h = 1e-4
+    want = np.zeros((2, len(TIMES), 3, 3))
+    for entry in (0, 2):
+        for magnitude, direction, s in (([h], None, sigma[0]), (None, [[h, 0.0]], sigma[1]),
+                                        (None, [[0.0, h]], sigma[1])):
+            runs = []
+            for sign in (1.0, -1.0):
+                value = unc.apply_torque(
+                    schedule[entry][1],
+                    magnitude=None if magnitude is None else sign * np.asarray(magnitude),
+                    direction=None if direction is None else sign * np.asarray(direction))[0]
+                shifted = [(t, value if k == entry else v)
+                           for k, (t, v) in enumerate(schedule)]
+                runs.append(reference.integrate(np.diag(INERTIA), W0, Q0, shifted, TIMES,
+                                                rtol=1e-12, atol=1e-15))
+            d_rate = (runs[0].omega - runs[1].omega) / (2 * h) * s
+            d_att = cov.error_rotation_vector(runs[1].quaternion, runs[0].quaternion) / (2 * h) * s
+            want[0] += np.einsum("ni,nj->nij", d_rate, d_rate)
+            want[1] += np.einsum("ni,nj->nij", d_att, d_att)
+    assert r.rate_covariance is not None and r.attitude_covariance is not None
+    for got, estimate, expected in ((r.rate_covariance, r.rate_error_estimate, want[0]),
+                                    (r.attitude_covariance, r.attitude_error_estimate,
+                                     want[1])):
+        floor = (np.asarray(estimate) ** 2)[:, None, None] * np.eye(3)
+        scale = np.trace(expected, axis1=1, axis2=2)[:, None, None]
+        assert np.all(np.abs(got - floor - expected) <= 1e-4 * scale + 1e-24)
+
+
+def test_linearised_spin_angle_spread_flags_the_forecast() -> None:
+    """A spin-rate 1-sigma s spreads the spin angle by s t: flagged by the attitude
+    limit once that is well over MAX_ATTITUDE_SIGMA, valid while well under it (the
+    nutation phase, K s t with K = 0.354 here, stays under MAX_PHASE_SIGMA until then:
+    for K < MAX_PHASE_SIGMA / MAX_ATTITUDE_SIGMA the attitude limit comes first)."""
+    s = 0.01
+    times = np.linspace(0.0, 200.0, 201)
+    r = ap.propagate(INERTIA, W0, Q0, np.zeros(3), times,
+                     omega0_covariance=np.diag([1e-10, 1e-10, s**2]))
+    assert r.covariance_valid is not None
+    spread = s * times
+    assert np.all(r.covariance_valid[spread < 0.8 * cov.MAX_ATTITUDE_SIGMA])
+    assert not np.any(r.covariance_valid[spread > 1.25 * cov.MAX_ATTITUDE_SIGMA])
+
+
+def test_flags_of_the_linearised_part() -> None:
+    """combined_validity without sigma pairs: the nutation phase 1-sigma K sigma_psi
+    against MAX_PHASE_SIGMA, the rates' second-order estimate sqrt(3 trace) / |w|
+    against NONLINEARITY_LIMIT, each on its own."""
+    n = 4
+    covariances = np.zeros((2, n, 3, 3))
+    omega = np.tile([0.0, 0.0, 1.0], (n, 1))
+    big_k = 0.8
+    linearised = np.zeros((2, n))
+    linearised[0] = (np.array([0.9, 1.1, 0.5, 0.5]) * cov.MAX_PHASE_SIGMA / big_k) ** 2
+    linearised[1] = np.array([0.0, 0.0, 0.9, 1.1]) ** 2 * cov.NONLINEARITY_LIMIT**2 / 3.0
+    valid = np.empty(n, dtype=np.bool_)
+    sigma_kernels.combined_validity(np.zeros((0, n)), np.arange(n, dtype=float),
+                                    np.arange(n, dtype=float), np.zeros((2, n)),
+                                    np.zeros((2, n)), covariances, linearised, big_k, omega,
+                                    cov.NONLINEARITY_LIMIT, cov.MAX_PHASE_SIGMA,
+                                    cov.MAX_RELATIVE_PHASE_SIGMA, cov.MAX_ATTITUDE_SIGMA,
+                                    valid)
+    assert valid.tolist() == [True, False, True, False]
+
+
+def test_large_rate_uncertainty_is_flagged() -> None:
+    """A rate 1-sigma comparable to the rates themselves: Euler's second-order term is
+    as large as the first (sqrt(3) sigma > NONLINEARITY_LIMIT |w|), flagged from the
+    start."""
+    r = ap.propagate(INERTIA, W0, Q0, TORQUE, TIMES[:5],
+                     omega0_covariance=np.eye(3) * 0.4**2)
+    assert r.covariance_valid is not None and not np.any(r.covariance_valid)
+    small = ap.propagate(INERTIA, W0, Q0, TORQUE, TIMES[:5],
+                         omega0_covariance=np.eye(3) * 0.04**2)
+    assert small.covariance_valid is not None and small.covariance_valid[0]
 
 
 def test_compiled_sigma_points_equal_propagate() -> None:

@@ -111,3 +111,23 @@ def test_bad_inputs_name_the_argument(kwargs: dict[str, object], words: str) -> 
 def test_build_single_number_is_relative() -> None:
     model = unc.UncertaintyModel.build(inertia_stddev=0.02, torque_stddev=(0.03, 0.0175))
     assert model.inertia_relative and model.torque_stddev == unc.TorqueStddev(0.03, 0.0175)
+
+
+def test_torque_columns_are_apply_torque_linearised() -> None:
+    """torque_columns: the first-order change of apply_torque per 1-sigma (central
+    differences at 1e-6: truncation ~1e-12 relative), none for a zero torque."""
+    torque = np.array([0.02, -0.05, 0.01])
+    stddev = unc.TorqueStddev(0.03, 0.02)
+    columns = unc.torque_columns(torque, stddev)
+    h = 1e-6
+    for column, (magnitude, direction, sigma) in zip(columns, (
+            ([h], None, 0.03), (None, [[h, 0.0]], 0.02), (None, [[0.0, h]], 0.02)),
+            strict=True):
+        plus = unc.apply_torque(torque, magnitude=None if magnitude is None else magnitude,
+                                direction=None if direction is None else direction)[0]
+        minus = unc.apply_torque(
+            torque, magnitude=None if magnitude is None else -np.asarray(magnitude),
+            direction=None if direction is None else -np.asarray(direction))[0]
+        assert np.allclose(column, sigma * (plus - minus) / (2 * h), rtol=1e-8, atol=0)
+    assert unc.torque_columns(np.zeros(3), stddev).shape == (0, 3)
+    assert unc.torque_columns(torque, unc.TorqueStddev(0.03, 0.0)).shape == (1, 3)
