@@ -264,8 +264,8 @@ def forecast_covariance(
     # between the nodes
     sigma_kernels.combined_validity(
         phase, phase_times, times, linear, quadratic, covariances, extra, big_k,
-        nominal_omega, NONLINEARITY_LIMIT, MAX_PHASE_SIGMA, MAX_RELATIVE_PHASE_SIGMA, MAX_ATTITUDE_SIGMA,
-        valid)
+        nominal_omega, NONLINEARITY_LIMIT, MAX_PHASE_SIGMA, MAX_RELATIVE_PHASE_SIGMA,
+        MAX_ATTITUDE_SIGMA, valid)
     return ForecastCovariance(rate_covariance=rate_cov, attitude_covariance=att_cov,
                               covariance_valid=valid)
 
@@ -284,14 +284,15 @@ def _columns(sigma: _SigmaSet, rate_columns: FloatArray, torque: unc.TorqueStdde
         return last[2]  # type: ignore[no-any-return]  # (the last call's model)
     found = sigma._torque_columns.get(key)
     if found is None:
-        forcing_t, pieces_t = [], []
+        forcings: list[FloatArray] = []
+        entries: list[int] = []
         if torque is not None:
             for entry, value in enumerate(sigma.values):
                 for column in unc.torque_columns(value, torque):
-                    forcing_t.append(sigma.inverses[0] @ column)
-                    pieces_t.append(entry)
-        found = (np.array(forcing_t, dtype=np.float64).reshape(-1, 3),
-                 np.array(pieces_t, dtype=np.int64))
+                    forcings.append(sigma.inverses[0] @ column)
+                    entries.append(entry)
+        found = (np.array(forcings, dtype=np.float64).reshape(-1, 3),
+                 np.array(entries, dtype=np.int64))
         with _SETS_LOCK:
             sigma._torque_columns[key] = found
     forcing_t, pieces_t = found
@@ -385,6 +386,8 @@ def _built(omega0_covariance: Any, q0_covariance: Any, inertia_stddev: Any,
     try:
         key = (_key_of(omega0_covariance), _key_of(q0_covariance), _key_of(inertia_stddev),
                None if torque_stddev is None
+               else torque_stddev if type(torque_stddev) is tuple
+               and all(type(v) is float for v in torque_stddev)
                else (type(torque_stddev), repr(torque_stddev)))
     except (TypeError, ValueError):
         key = None  # build says what is wrong
@@ -458,6 +461,20 @@ def with_covariance(
 ) -> PropagationResult:
     """``result`` (the nominal forecast of these inputs) with its covariances filled in
     (:func:`forecast_covariance`); the inputs' uncertainty as :func:`propagate` takes it."""
+    out: PropagationResult = object.__new__(type(result))
+    out.__dict__.update(result.__dict__)
+    _fill(out, inertia=inertia, omega0=omega0, q0=q0, torque=torque, settings=settings,
+          omega0_covariance=omega0_covariance, q0_covariance=q0_covariance,
+          inertia_stddev=inertia_stddev, torque_stddev=torque_stddev)
+    return out
+
+
+def _fill(result: PropagationResult, *, inertia: ArrayLike, omega0: ArrayLike, q0: ArrayLike,
+          torque: ArrayLike | Sequence[tuple[float, ArrayLike]],
+          settings: PropagationSettings | dict[str, Any], omega0_covariance: Any,
+          q0_covariance: Any, inertia_stddev: Any, torque_stddev: Any) -> None:
+    """:func:`with_covariance` into ``result`` itself (:func:`propagate`'s own, new
+    result: its fields set directly, as propagation sets them)."""
     model = _model(omega0_covariance, q0_covariance, inertia_stddev, torque_stddev)
     cov = forecast_covariance(
         model=model, inertia=np.asarray(inertia, dtype=np.float64),
@@ -467,13 +484,9 @@ def with_covariance(
         rate_error_estimate=result.rate_error_estimate,
         attitude_error_estimate=result.attitude_error_estimate, settings=settings,
         spin_axis=result.spin_axis)
-    # a copy with the covariances (dataclasses.replace's checks and constructor cost
-    # more than the copy: the fields are set directly, as propagation does)
-    out: PropagationResult = object.__new__(type(result))
-    out.__dict__.update(result.__dict__, rate_covariance=cov.rate_covariance,
-                        attitude_covariance=cov.attitude_covariance,
-                        covariance_valid=cov.covariance_valid & (result.eps <= MAX_EPS))
-    return out
+    result.__dict__.update(rate_covariance=cov.rate_covariance,
+                           attitude_covariance=cov.attitude_covariance,
+                           covariance_valid=cov.covariance_valid & (result.eps <= MAX_EPS))
 
 
 def _settings(settings: PropagationSettings | dict[str, Any]) -> PropagationSettings:
@@ -572,7 +585,8 @@ def _sigma_set(model: unc.UncertaintyModel, inertia: FloatArray, values: FloatAr
                          float(np.max(dynamics.nutation_ratio(*np.roll(b.body.moments, k))))
                          for b in bodies for k in range(3)),
                      values=values.copy(), ratios=np.array([
-                         float(dynamics.nutation_ratio(*np.delete(moments, k), moments[k]))
+                         float(dynamics.nutation_ratio(moments[(k + 1) % 3],
+                                                       moments[(k + 2) % 3], moments[k]))
                          for k in range(3)]),
                      _frames={}, _stacked={}, _torque_columns={},
                      _last_columns=[])

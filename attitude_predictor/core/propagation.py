@@ -599,11 +599,12 @@ def propagate(
         return result
     from attitude_predictor.core import covariance
 
-    return covariance.with_covariance(
-        result, inertia=inertia, omega0=omega0, q0=q0, torque=torque,
-        settings=propagator.settings,
-        omega0_covariance=omega0_covariance, q0_covariance=q0_covariance,
-        inertia_stddev=inertia_stddev, torque_stddev=torque_stddev)
+    # (the result is this call's own: its covariances are filled in, not copied)
+    covariance._fill(result, inertia=inertia, omega0=omega0, q0=q0, torque=torque,
+                     settings=propagator.settings, omega0_covariance=omega0_covariance,
+                     q0_covariance=q0_covariance, inertia_stddev=inertia_stddev,
+                     torque_stddev=torque_stddev)
+    return result
 
 
 # propagate()'s repeat calls: the raw arguments -> the propagator (first in, first out)

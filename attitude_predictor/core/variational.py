@@ -24,15 +24,16 @@ differences of the full equations). ``dT`` is a torque error (body frame).
 8th-order Dormand-Prince formula (the coefficients of
 :mod:`attitude_predictor.core.dop853_coefficients`) at a fixed step, with its 7th-order
 dense output at the output times; steps end at every torque switch (the forcing is
-piecewise constant). Step size from the error of the formula on an oscillation
-``y' = i omega y``: per step ``|R(i z) - e^(i z)| = C z^9`` with ``z = omega h`` and
-``C = STEP_ERROR_CONSTANT`` (8.5e-8, a bound measured on the tableau for ``z`` up to
-``MAX_STEP_PHASE`` = 3, test_variational.py), i.e. a phase error of ``C z^8`` per radian. Over a horizon ``T``
-the relative error of a column is then ``C z^8 omega T``; with ``omega`` the fastest
-body-frame frequency of the deviations (``|w| (1 + K)``: the spin, at which the body
-frame turns an attitude error, plus the nutation, eq. 3) the step is
-``z = min(MAX_STEP_PHASE, (COLUMN_TOLERANCE / (C omega T))^(1/8))``: a column error under
-``COLUMN_TOLERANCE`` = 1e-5, a covariance error under 2e-5 relative.
+piecewise constant). The step comes from the formula's error on an oscillation
+``y' = i omega y``: per step ``|R(i z) - e^(i z)| <= C z^9`` with ``z = omega h`` and
+``C = STEP_ERROR_CONSTANT`` (8.5e-8, measured on the tableau for ``z`` up to
+``MAX_STEP_PHASE`` = 3, test_variational.py), a phase error of ``C z^8`` per radian.
+Over a horizon ``T`` a column's relative error is then at most ``C z^8 omega T``. With
+``omega`` the fastest body-frame frequency of the deviations, ``|w| (1 + K)`` (the spin,
+at which the body frame turns an attitude error, plus the nutation, eq. 3), the step is
+``z = min(MAX_STEP_PHASE, (COLUMN_TOLERANCE / (C omega T))^(1/8))``: a column's error
+under ``COLUMN_TOLERANCE`` = 1e-5, the covariance's under 2e-5 relative (measured: 3e-8
+against the numerical reference, test_covariance.py).
 """
 
 from __future__ import annotations
@@ -84,8 +85,8 @@ def step_size(fastest: float, horizon: float) -> float:
     frequency ``fastest`` rad/s over ``horizon`` s (module docstring)."""
     if not (fastest > 0.0 and horizon > 0.0 and math.isfinite(fastest * horizon)):
         return math.inf
-    z = min(MAX_STEP_PHASE,
-            (COLUMN_TOLERANCE / (STEP_ERROR_CONSTANT * fastest * horizon)) ** 0.125)
+    z: float = min(MAX_STEP_PHASE,
+                   (COLUMN_TOLERANCE / (STEP_ERROR_CONSTANT * fastest * horizon)) ** 0.125)
     return z / fastest
 
 
@@ -276,7 +277,7 @@ def linear_response(times: FloatArray, starts: FloatArray, torques: FloatArray,
         for j in range(c):
             active[j] = pieces[j] == p
         torque = torques[p]
-        steps = max(1, int(math.ceil((right - left) / step)))
+        steps = max(1, math.ceil((right - left) / step))
         h = (right - left) / steps
         _rhs(y, k[0], torque, tensor, inverse, spin_axis, forcing, active, a)
         for m in range(steps):
