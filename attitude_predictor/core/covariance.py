@@ -226,7 +226,7 @@ def forecast_covariance(
         initial, forcing, pieces = columns
         big_k = variational.linear_response(
             times, starts, values, fixed.tensors[0], fixed.inverses[0], fixed.axes[0],
-            fixed.ratios, axis, rate, w0, initial, forcing, pieces, covariances, extra)
+            fixed.ratios, axis, w0, initial, forcing, pieces, covariances, extra)
     if len(fixed.body):
         bodies, rate_offsets, torques = _stacked(fixed, values)
         nodes = _node_times(times, starts, rate, fixed.frequency_factor)

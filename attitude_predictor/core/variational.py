@@ -22,18 +22,21 @@ differences of the full equations). ``dT`` is a torque error (body frame).
 
 **Integration.** The nominal rates and the columns are one state, integrated by the
 8th-order Dormand-Prince formula (the coefficients of
-:mod:`attitude_predictor.core.dop853_coefficients`) at a fixed step, with its 7th-order
-dense output at the output times; steps end at every torque switch (the forcing is
-piecewise constant). The step comes from the formula's error on an oscillation
-``y' = i omega y``: per step ``|R(i z) - e^(i z)| <= C z^9`` with ``z = omega h`` and
-``C = STEP_ERROR_CONSTANT`` (8.5e-8, measured on the tableau for ``z`` up to
-``MAX_STEP_PHASE`` = 3, test_variational.py), a phase error of ``C z^8`` per radian.
-Over a horizon ``T`` a column's relative error is then at most ``C z^8 omega T``. With
-``omega`` the fastest body-frame frequency of the deviations, ``|w| (1 + K)`` (the spin,
-at which the body frame turns an attitude error, plus the nutation, eq. 3), the step is
-``z = min(MAX_STEP_PHASE, (COLUMN_TOLERANCE / (C omega T))^(1/8))``: a column's error
-under ``COLUMN_TOLERANCE`` = 1e-5, the covariance's under 2e-5 relative (measured: 3e-8
-against the numerical reference, test_covariance.py).
+:mod:`attitude_predictor.core.dop853_coefficients`) with its 7th-order dense output at
+the output times; steps end at every torque switch (the forcing is piecewise constant).
+The step comes from the formula's error on an oscillation ``y' = i omega y``: per step
+``|R(i z) - e^(i z)| <= C z^9`` with ``z = omega h`` and ``C = STEP_ERROR_CONSTANT``
+(8.5e-8, measured on the tableau for ``z`` up to ``MAX_STEP_PHASE`` = 3,
+test_variational.py), a phase error of ``C z^8`` per radian. Each step is
+``h = STEP_PHASE / omega`` with ``omega`` the fastest body-frame frequency of the
+deviations at the step's start, ``|w| (1 + K)`` (the spin, at which the body frame turns
+an attitude error, plus the nutation, eq. 3), and ``STEP_PHASE`` set for
+``PHASE_TOLERANCE`` = 2e-7 per radian (1.11): a column's relative error is at most
+``2e-7`` times the phase ``omega T`` of the horizon (2e-5 at 100 rad, e.g. 50 s at
+1.5 rad/s; 1e-3 at 5000 rad), the covariance's twice that; measured 3e-8 over 54 rad
+against the numerical reference (test_covariance.py). The step sequence depends only on
+the nominal and the schedule, not on the output times: a forecast and a state at one of
+its times get the same covariance there, to rounding.
 """
 
 from __future__ import annotations
@@ -50,16 +53,16 @@ from attitude_predictor.core import dop853_coefficients as coef
 from attitude_predictor.core.dynamics import angular_acceleration
 
 __all__ = [
-    "COLUMN_TOLERANCE",
     "MAX_STEP_PHASE",
+    "PHASE_TOLERANCE",
     "STEP_ERROR_CONSTANT",
+    "STEP_PHASE",
     "acceleration",
     "error_matrix",
     "linear_response",
     "parameter_sensitivities",
     "rate_jacobian",
     "skew_matrix",
-    "step_size",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -67,8 +70,10 @@ FloatArray = NDArray[np.float64]
 # C of |R(iz) - e^(iz)| <= C z^9 for the DOP853 tableau: measured 6.7e-8 at z <= 1, rising
 # to 8.2e-8 at z = 3 (test_variational.py)
 STEP_ERROR_CONSTANT = 8.5e-8
-COLUMN_TOLERANCE = 1e-5  # relative error of a response column over the horizon
+PHASE_TOLERANCE = 2e-7  # a column's relative error per radian of the fastest frequency
 MAX_STEP_PHASE = 3.0  # largest omega h (where the bound C z^9 holds)
+STEP_PHASE = min(MAX_STEP_PHASE, (PHASE_TOLERANCE / STEP_ERROR_CONSTANT) ** 0.125)
+_SLOWEST = 1e-3  # rad/s: the frequency a step is sized for when the body barely turns
 
 _A = np.ascontiguousarray(coef.A)
 _B = np.ascontiguousarray(coef.B)
@@ -77,17 +82,6 @@ _STAGES = coef.N_STAGES
 _EXTENDED = coef.N_STAGES_EXTENDED
 _POWER = coef.INTERPOLATOR_POWER
 _ROWS = 7  # per column: dw (3), dtheta (3), spin angle (1)
-
-
-@register_jitable
-def step_size(fastest: float, horizon: float) -> float:
-    """The fixed step (s) of :func:`linear_response` for the fastest body-frame
-    frequency ``fastest`` rad/s over ``horizon`` s (module docstring)."""
-    if not (fastest > 0.0 and horizon > 0.0 and math.isfinite(fastest * horizon)):
-        return math.inf
-    z: float = min(MAX_STEP_PHASE,
-                   (COLUMN_TOLERANCE / (STEP_ERROR_CONSTANT * fastest * horizon)) ** 0.125)
-    return z / fastest
 
 
 @register_jitable(inline="always")
@@ -220,7 +214,7 @@ def _output(y: Any, i: int, columns: int, covariances: Any,
 @numba.njit(cache=True, nogil=True)
 def linear_response(times: FloatArray, starts: FloatArray, torques: FloatArray,
                     tensor: FloatArray, inverse: FloatArray, axes: FloatArray,
-                    ratios: FloatArray, spin_axis: FloatArray, largest_rate: float,
+                    ratios: FloatArray, spin_axis: FloatArray,
                     omega0: FloatArray, initial: FloatArray, forcing: FloatArray,
                     pieces: Any, covariances: FloatArray,
                     extra: FloatArray) -> float:  # pragma: no cover (compiled)
@@ -236,16 +230,14 @@ def linear_response(times: FloatArray, starts: FloatArray, torques: FloatArray,
 
     The body: ``tensor``, ``inverse``, its principal ``axes`` (columns) and ``ratios``
     ``(3,)`` the nutation ratio ``K`` (eq. 3) of a spin about each; ``spin_axis`` the
-    nominal's (body frame). The step is :func:`step_size` of ``largest_rate`` (the
-    nominal's largest ``|w|``) times ``1 + K`` of the spin axis (module docstring).
-    Returns that ``K``."""
+    nominal's (body frame). Each step is ``STEP_PHASE / (|w| (1 + K))``, ``K`` that of the
+    spin axis, ``|w|`` at the step's start (module docstring). Returns that ``K``."""
     best, big_k = -1.0, 0.0
     for j in range(3):
         along = abs(spin_axis[0] * axes[0, j] + spin_axis[1] * axes[1, j]
                     + spin_axis[2] * axes[2, j])
         if along > best:
             best, big_k = along, ratios[j]
-    step = step_size(largest_rate * (1.0 + big_k), times[times.shape[0] - 1])
     c = forcing.shape[0]
     n = 3 + _ROWS * c
     y = np.empty(n)
@@ -270,19 +262,24 @@ def linear_response(times: FloatArray, starts: FloatArray, torques: FloatArray,
     piece_count = starts.shape[0]
     for p in range(piece_count):
         left = starts[p]
-        right = starts[p + 1] if p + 1 < piece_count else end
-        right = min(right, end)
-        if not right > left:
-            continue
+        if i == count or left >= end:
+            break
+        # steps from the piece's start, the last one cut at the next switch, until the
+        # outputs are done: the step sequence does not depend on the outputs
+        right = math.inf if p + 1 == piece_count else starts[p + 1]
         for j in range(c):
             active[j] = pieces[j] == p
         torque = torques[p]
-        steps = max(1, math.ceil((right - left) / step))
-        h = (right - left) / steps
         _rhs(y, k[0], torque, tensor, inverse, spin_axis, forcing, active, a)
-        for m in range(steps):
-            t = left + m * h
-            t_new = right if m == steps - 1 else t + h
+        t = left
+        while i < count and t < right:
+            rate = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2])
+            h = STEP_PHASE / (max(rate, _SLOWEST) * (1.0 + big_k))
+            if t + h >= right:
+                h = right - t
+                t_new = right
+            else:
+                t_new = t + h
             for s in range(1, _STAGES):
                 for q in range(n):
                     work[q] = 0.0
@@ -343,6 +340,7 @@ def linear_response(times: FloatArray, starts: FloatArray, torques: FloatArray,
             for q in range(n):
                 y[q] = y_new[q]
                 k[0, q] = k[_STAGES, q]
+            t = t_new
     while i < count:  # (rounding at the end)
         _output(y, i, c, covariances, extra)
         i += 1

@@ -64,7 +64,7 @@ def _column(initial: np.ndarray, forcing: np.ndarray, piece: int
     spin_axis = axes[:, 2]  # the major axis: the spin here
     variational.linear_response(
         TIMES, np.array([s for s, _ in SCHEDULE]), np.array([v for _, v in SCHEDULE]),
-        TENSOR, INVERSE, axes, np.array([0.5, 0.4, 0.3]), spin_axis, 0.95, W0,
+        TENSOR, INVERSE, axes, np.array([0.5, 0.4, 0.3]), spin_axis, W0,
         initial[None], forcing[None], np.array([piece]), covariances, extra)
     return covariances[0], covariances[1], extra[0]
 
@@ -139,9 +139,29 @@ def test_step_bound_of_the_tableau() -> None:
     for z in np.linspace(0.25, variational.MAX_STEP_PHASE, 14):
         assert error(z) <= variational.STEP_ERROR_CONSTANT * z**9
     assert error(1.0) >= variational.STEP_ERROR_CONSTANT / 1.3
-    # the step: the bound C z^8 (omega T) on a column's error over the horizon
-    step = variational.step_size(2.0, 60.0)
-    z = 2.0 * step
-    assert variational.STEP_ERROR_CONSTANT * z**8 * 120.0 == pytest.approx(
-        variational.COLUMN_TOLERANCE)
-    assert variational.step_size(2.0, 1e-3) == variational.MAX_STEP_PHASE / 2.0
+    # the step: a phase error of C z^8 per radian, PHASE_TOLERANCE at STEP_PHASE
+    z = variational.STEP_PHASE
+    assert z <= variational.MAX_STEP_PHASE
+    assert variational.STEP_ERROR_CONSTANT * z**8 == pytest.approx(
+        variational.PHASE_TOLERANCE)
+
+
+def test_responses_do_not_depend_on_the_output_times() -> None:
+    """The step sequence depends on the nominal and the schedule only: the responses at
+    a time are the same, to rounding, whatever other output times are asked for."""
+    initial = np.zeros(7)
+    initial[:3] = (1.0, -2.0, 0.5)
+    forcing = INVERSE @ np.array([0.004, -0.002, 0.003])
+    full = _column(initial, forcing, 0)
+    for k in (2, 4):
+        n = len(TIMES)
+        covariances, extra = np.zeros((2, 1, 3, 3)), np.zeros((2, 1))
+        axes = np.linalg.eigh(TENSOR)[1]
+        variational.linear_response(
+            TIMES[k:k + 1], np.array([s for s, _ in SCHEDULE]),
+            np.array([v for _, v in SCHEDULE]), TENSOR, INVERSE, axes,
+            np.array([0.5, 0.4, 0.3]), axes[:, 2], W0, initial[None], forcing[None],
+            np.array([0]), covariances, extra)
+        assert n == len(full[0])
+        assert np.allclose(covariances[0, 0], full[0][k], rtol=1e-13, atol=0)
+        assert np.allclose(covariances[1, 0], full[1][k], rtol=1e-13, atol=0)
