@@ -78,7 +78,8 @@ def build() -> float:
                  (0.0, 0.0, 0.0), [0.0, 0.05, 0.1])
     ap.propagate_batch((100.0, 120.0, 150.0), [(0.02, -0.01, 1.0), (0.01, 0.02, 1.1)],
                        (0.0, 0.0, 0.0, 1.0), (0.1, -0.05, 0.02), [0.0, 1.0, 2.0])
-    # a forecast covariance at few and at dense outputs (the sigma points' node grid)
+    # a forecast covariance at few and at dense outputs (the inertia sigma points' node
+    # grid); the linearised part's kernel with it
     for count in (3, 400):
         ap.propagate((100.0, 120.0, 150.0), (0.02, -0.01, 1.0), (0.0, 0.0, 0.0, 1.0),
                      (0.1, -0.05, 0.02), [0.02 * k for k in range(count)],

@@ -2,11 +2,12 @@
 
 A single default forecast (``propagate()``, 100 points over one nutation period,
 truncation-error estimate on) with every uncertainty input given (initial rates and
-attitude, relative inertia, torque magnitude and direction: 18 sigma points and the
-exact attitude block) against the same forecast without; the key is the larger
-(worse) of the major- and minor-axis ratios of the median times. The details hold the
-measurement-only case (rates and attitude: 6 sigma points), the CPU-time ratios
-(insensitive to other processes on a loaded machine) and the load.
+attitude, relative inertia, torque magnitude and direction: 6 inertia sigma points, 6
+linearised columns and the exact attitude block) against the same forecast without;
+the key is the larger (worse) of the major- and minor-axis ratios of the median times.
+The details hold the measurement-only case (rates and attitude: 3 linearised columns
+and the attitude block), the CPU-time ratios (insensitive to other processes on a
+loaded machine) and the load.
 """
 
 from __future__ import annotations

@@ -15,23 +15,29 @@ Method (README "Forecast uncertainty"):
   increment ``dq(t) = q0^-1 (x) q(t)`` do not depend on ``q0``. An initial error
   ``q0 (x) Exp(a)`` is therefore ``Exp(C(dq)^T a)`` at time ``t``: its covariance
   ``C(dq)^T P_q0 C(dq)`` is exact, for any size, at no propagation cost.
-* **Rates, inertia and torque by sigma points.** For each independent input direction
-  ``v`` (a principal direction of ``omega0_covariance`` scaled by its 1-sigma, one
-  principal moment, and per non-zero schedule entry the torque magnitude and the two
-  perpendicular direction components) the solution is run from ``+sqrt(3) v`` and
-  ``-sqrt(3) v``; the second moment of the deviations from the nominal run, weight 1/6
-  each, is ``J P J^T`` for a linear map and adds the squared bias ``(3/4) (v'Hv)^2``
-  of a quadratic one exactly as a Gaussian input gives it (the fourth moment of a
-  normal variable is 3 sigma^4).
+* **Initial rates and torque by linearisation.** Their columns (``L`` of
+  ``omega0_covariance = L L^T``, and per non-zero schedule entry the torque's magnitude
+  and two direction columns, :func:`uncertainty.torque_columns`) are carried along the
+  nominal by the variational equations of Euler's equations and of the attitude error
+  (:func:`attitude_predictor.core.variational.linear_response`, one compiled call):
+  the part is ``Phi P0 Phi^T + S Q S^T`` (rates, attitude), exact to first order.
+* **Inertia by sigma points.** For each principal moment with a non-zero 1-sigma ``v``
+  the solution is run from ``+sqrt(3) v`` and ``-sqrt(3) v``; the second moment of the
+  deviations from the nominal run, weight 1/6 each, is ``J P J^T`` for a linear map and
+  adds the squared bias ``(3/4) (v'Hv)^2`` of a quadratic one exactly as a Gaussian
+  input gives it (the fourth moment of a normal variable is 3 sigma^4): the inertia's
+  effect is strongly nonlinear through the nutation frequency.
 * **Truncation floor.** The forecast's truncation-error estimate ``e`` (rates, attitude)
   bounds a deterministic error of unknown direction: it enters as ``e^2 I``, which
   covers ``b b^T`` for any such error ``b`` with ``|b| <= e``.
 * **Bias across inputs.** The second moment about the nominal of a Gaussian input
   through a map with a diagonal Hessian is ``sum_k M_k + b b^T - sum_k b_k b_k^T``
   (``M_k`` the pair's moment, ``b_k = (d+ + d-) / 6`` its bias, ``b`` their sum): the
-  cross products of the biases of different inputs are added.
+  cross products of the inertia pairs' biases are added (the linearised part has none).
+  Cross terms between the inertia and the linearised inputs are second order and left
+  out.
 
-* **Node grid.** With many output times the sigma points run only at a node grid
+* **Node grid.** With many output times the inertia points run only at a node grid
   (:func:`node_times`) and their deviations from a nominal run at the same nodes are
   carried to the outputs by cubic Hermite interpolation with the exact derivatives
   (:func:`attitude_predictor.core.sigma_kernels.interpolated_moments`); measured against
@@ -39,11 +45,14 @@ Method (README "Forecast uncertainty"):
   where ``covariance_valid``, test_covariance.py.
 
 ``covariance_valid`` flags the points where the second-order picture breaks (the
-covariance is still reported there): the quadratic part of a sigma pair,
+covariance is still reported there): the quadratic part of an inertia sigma pair,
 ``(d+ + d-) / 2``, larger than :data:`NONLINEARITY_LIMIT` times its linear part
-``(d+ - d-) / 2``; a nutation-phase 1-sigma (``K`` times the spin angle, from the pairs)
-above :data:`MAX_PHASE_SIGMA` (the periodic response is no longer near-linear, mixed
-terms the pairs do not see grow) or, relative to the phase, above
+``(d+ - d-) / 2``; for the linearised rates the same ratio estimated from Euler's
+quadratic term, ``sqrt(3) sigma_w / |w|`` (``sigma_w^2`` the trace of their rate
+covariance); a nutation-phase 1-sigma (``K`` times the spin angle: the inertia pairs'
+spread and ``K`` times the linearised spin angle's 1-sigma) above
+:data:`MAX_PHASE_SIGMA` (the periodic response is no longer near-linear, mixed terms
+neither part sees grow) or, the inertia pairs' relative to their phase, above
 :data:`MAX_RELATIVE_PHASE_SIGMA` (``K`` so uncertain that the spin-axis type may
 change); an attitude 1-sigma above :data:`MAX_ATTITUDE_SIGMA` (the rotation vector is
 no longer a small-angle description); a forecast with ``eps`` above :data:`MAX_EPS`.
@@ -142,7 +151,9 @@ def error_rotation_vector(q_pred: ArrayLike, q_true: ArrayLike) -> FloatArray:
 def sigma_points(model: unc.UncertaintyModel, inertia: ArrayLike, omega0: ArrayLike,
                  torques: ArrayLike) -> list[SigmaPoint]:
     """The sigma points of rates, inertia and torque (pairs: ``+``, then ``-``), only
-    along directions of non-zero 1-sigma. ``torques`` ``(P, 3)``: the schedule's values."""
+    along directions of non-zero 1-sigma. ``torques`` ``(P, 3)``: the schedule's values.
+    (:func:`forecast_covariance` runs the inertia's; the rates and torque it
+    linearises.)"""
     w0 = np.asarray(omega0, dtype=np.float64)
     values = np.asarray(torques, dtype=np.float64)
     points: list[SigmaPoint] = []
