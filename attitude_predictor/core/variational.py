@@ -31,9 +31,9 @@ test_variational.py), a phase error of ``C z^8`` per radian. Each step is
 ``h = STEP_PHASE / omega`` with ``omega`` the fastest body-frame frequency of the
 deviations at the step's start, ``|w| (1 + K)`` (the spin, at which the body frame turns
 an attitude error, plus the nutation, eq. 3), and ``STEP_PHASE`` set for
-``PHASE_TOLERANCE`` = 2e-7 per radian (1.11): a column's relative error is at most
-``2e-7`` times the phase ``omega T`` of the horizon (2e-5 at 100 rad, e.g. 50 s at
-1.5 rad/s; 1e-3 at 5000 rad), the covariance's twice that; measured 3e-8 over 54 rad
+``PHASE_TOLERANCE`` = 5e-7 per radian (1.25): a column's relative error is at most
+``5e-7`` times the phase ``omega T`` of the horizon (5e-5 at 100 rad, e.g. 50 s at
+1.5 rad/s; 1e-3 at 2000 rad), the covariance's twice that; measured 3e-8 over 54 rad
 against the numerical reference (test_covariance.py). The step sequence depends only on
 the nominal and the schedule, not on the output times: a forecast and a state at one of
 its times get the same covariance there, to rounding.
@@ -70,7 +70,7 @@ FloatArray = NDArray[np.float64]
 # C of |R(iz) - e^(iz)| <= C z^9 for the DOP853 tableau: measured 6.7e-8 at z <= 1, rising
 # to 8.2e-8 at z = 3 (test_variational.py)
 STEP_ERROR_CONSTANT = 8.5e-8
-PHASE_TOLERANCE = 2e-7  # a column's relative error per radian of the fastest frequency
+PHASE_TOLERANCE = 5e-7  # a column's relative error per radian of the fastest frequency
 MAX_STEP_PHASE = 3.0  # largest omega h (where the bound C z^9 holds)
 STEP_PHASE = min(MAX_STEP_PHASE, (PHASE_TOLERANCE / STEP_ERROR_CONSTANT) ** 0.125)
 _SLOWEST = 1e-3  # rad/s: the frequency a step is sized for when the body barely turns
