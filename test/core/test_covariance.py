@@ -4,6 +4,7 @@ against the public one. Statistical consistency: test_uncertainty_consistency.py
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ import pytest
 import attitude_predictor as ap
 from attitude_predictor.core import covariance as cov
 from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core import reference, sigma_kernels
 from attitude_predictor.core import uncertainty as unc
 from attitude_predictor.core.settings import DEFAULT_SETTINGS
 
@@ -70,53 +72,174 @@ def test_initial_attitude_block_is_exact() -> None:
     assert np.allclose(r.rate_covariance, rate_floor, rtol=1e-12, atol=0)
 
 
-def test_small_rate_noise_gives_the_linear_map() -> None:
-    """For a tiny 1-sigma the sigma points give J P J^T: J by central differences at
-    another step agrees to 1e-4 relative (differences of 1e-7 rad/s steps in states of
-    1 rad/s: about 1e-9 rounding against 1e-5 deviations)."""
-    sigma = 1e-5
-    p = np.eye(3) * sigma**2
-    r = ap.propagate(INERTIA, W0, Q0, TORQUE, TIMES, omega0_covariance=p)
-    h = 3e-6
+def _jacobians(states: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+               h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Central differences ``(N, 3, 3)`` of rates and attitude (``dtheta``) in the
+    initial rates at step ``h``."""
     jac_rate = np.empty((len(TIMES), 3, 3))
     jac_att = np.empty((len(TIMES), 3, 3))
     for k in range(3):
         step = np.zeros(3)
         step[k] = h
-        plus = ap.propagate(INERTIA, W0 + step, Q0, TORQUE, TIMES)
-        minus = ap.propagate(INERTIA, W0 - step, Q0, TORQUE, TIMES)
-        jac_rate[:, :, k] = (plus.omega - minus.omega) / (2 * h)
-        jac_att[:, :, k] = (cov.error_rotation_vector(minus.quaternion, plus.quaternion)
-                            / (2 * h))
+        (w_plus, q_plus), (w_minus, q_minus) = states(W0 + step), states(W0 - step)
+        jac_rate[:, :, k] = (w_plus - w_minus) / (2 * h)
+        jac_att[:, :, k] = cov.error_rotation_vector(q_minus, q_plus) / (2 * h)
+    return jac_rate, jac_att
+
+
+def _linear_part_error(r: ap.PropagationResult, jacobians: tuple[np.ndarray, np.ndarray],
+                       p: np.ndarray) -> list[float]:
+    """The largest ``|C - floor - J P J^T|`` (less 1e-24 of rounding) relative to
+    ``trace(J P J^T)``, rates and attitude."""
     assert r.rate_covariance is not None and r.attitude_covariance is not None
     floor_r = (np.asarray(r.rate_error_estimate) ** 2)[:, None, None] * np.eye(3)
     floor_a = (np.asarray(r.attitude_error_estimate) ** 2)[:, None, None] * np.eye(3)
-    for got, jac, floor in ((r.rate_covariance, jac_rate, floor_r),
-                            (r.attitude_covariance, jac_att, floor_a)):
+    errors = []
+    for got, jac, floor in ((r.rate_covariance, jacobians[0], floor_r),
+                            (r.attitude_covariance, jacobians[1], floor_a)):
         want = np.einsum("nik,kl,njl->nij", jac, p, jac)
         scale = np.trace(want, axis1=1, axis2=2)[:, None, None]
-        assert np.all(np.abs(got - floor - want) <= 1e-4 * scale + 1e-24)
+        error = np.abs(got - floor - want) - 1e-24
+        some = scale[:, 0, 0] > 0.0
+        assert np.all(error[~some] <= 0.0)
+        errors.append(float(max(0.0, np.max(error[some] / scale[some]))))
+    return errors
+
+
+def test_small_rate_noise_gives_the_linear_map() -> None:
+    """The initial rates' part is J P J^T, J the Jacobian of the model (Euler's equations
+    and the kinematics): central differences of the numerical reference (DOP853, rtol
+    1e-12) at 3e-6 rad/s agree to 1e-4 relative (the linearised integration's bound is
+    2e-5, the differences' rounding 1e-12 / 3e-6 ~ 3e-7, their truncation h^2 ~ 1e-11).
+    The perturbation series' own central differences agree to its accuracy: rates
+    1e-4 (measured 2e-5), attitude 2e-3 (measured 5e-4; its attitude is one order less
+    accurate than its rates, attitude_error_estimate 4e-4 rad here)."""
+    sigma = 1e-5
+    p = np.eye(3) * sigma**2
+    r = ap.propagate(INERTIA, W0, Q0, TORQUE, TIMES, omega0_covariance=p)
+
+    def model(w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        out = reference.integrate(np.diag(INERTIA), w0, Q0, [(0.0, TORQUE)], TIMES,
+                                  rtol=1e-12, atol=1e-15)
+        return out.omega, out.quaternion
+
+    def series(w0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        out = ap.propagate(INERTIA, w0, Q0, TORQUE, TIMES)
+        return out.omega, out.quaternion
+
+    rate_error, attitude_error = _linear_part_error(r, _jacobians(model, 3e-6), p)
+    assert rate_error <= 1e-4 and attitude_error <= 1e-4
+    rate_error, attitude_error = _linear_part_error(r, _jacobians(series, 3e-6), p)
+    assert rate_error <= 1e-4 and attitude_error <= 2e-3
+
+
+def test_small_torque_uncertainty_gives_the_linear_map() -> None:
+    """The torque's part is sum_k S_k Sigma S_k^T over the schedule's non-zero entries,
+    S_k the model's sensitivity to the entry's magnitude and two direction components
+    (apply_torque's definition): central differences of the numerical reference (rtol
+    1e-12) at 1e-4 (relative, rad) agree to 1e-4 relative, as for the initial rates."""
+    schedule = [(0.0, TORQUE), (10.0, np.zeros(3)), (25.0, -2.0 * TORQUE)]
+    sigma = (1e-4, 2e-4)
+    r = ap.propagate(INERTIA, W0, Q0, schedule, TIMES, torque_stddev=sigma)
+    h = 1e-4
+    want = np.zeros((2, len(TIMES), 3, 3))
+    for entry in (0, 2):
+        for magnitude, direction, s in (([h], None, sigma[0]), (None, [[h, 0.0]], sigma[1]),
+                                        (None, [[0.0, h]], sigma[1])):
+            runs = []
+            for sign in (1.0, -1.0):
+                value = unc.apply_torque(
+                    schedule[entry][1],
+                    magnitude=None if magnitude is None else sign * np.asarray(magnitude),
+                    direction=None if direction is None else sign * np.asarray(direction))[0]
+                shifted = [(t, value if k == entry else v)
+                           for k, (t, v) in enumerate(schedule)]
+                runs.append(reference.integrate(np.diag(INERTIA), W0, Q0, shifted, TIMES,
+                                                rtol=1e-12, atol=1e-15))
+            d_rate = (runs[0].omega - runs[1].omega) / (2 * h) * s
+            d_att = cov.error_rotation_vector(runs[1].quaternion, runs[0].quaternion) / (2 * h) * s
+            want[0] += np.einsum("ni,nj->nij", d_rate, d_rate)
+            want[1] += np.einsum("ni,nj->nij", d_att, d_att)
+    assert r.rate_covariance is not None and r.attitude_covariance is not None
+    for got, estimate, expected in ((r.rate_covariance, r.rate_error_estimate, want[0]),
+                                    (r.attitude_covariance, r.attitude_error_estimate,
+                                     want[1])):
+        floor = (np.asarray(estimate) ** 2)[:, None, None] * np.eye(3)
+        scale = np.trace(expected, axis1=1, axis2=2)[:, None, None]
+        assert np.all(np.abs(got - floor - expected) <= 1e-4 * scale + 1e-24)
+
+
+def test_linearised_spin_angle_spread_flags_the_forecast() -> None:
+    """A spin-rate 1-sigma s spreads the spin angle by s t: flagged by the attitude
+    limit once that is well over MAX_ATTITUDE_SIGMA, valid while well under it (the
+    nutation phase, K s t with K = 0.354 here, stays under MAX_PHASE_SIGMA until then:
+    for K < MAX_PHASE_SIGMA / MAX_ATTITUDE_SIGMA the attitude limit comes first)."""
+    s = 0.01
+    times = np.linspace(0.0, 200.0, 201)
+    r = ap.propagate(INERTIA, W0, Q0, np.zeros(3), times,
+                     omega0_covariance=np.diag([1e-10, 1e-10, s**2]))
+    assert r.covariance_valid is not None
+    spread = s * times
+    assert np.all(r.covariance_valid[spread < 0.8 * cov.MAX_ATTITUDE_SIGMA])
+    assert not np.any(r.covariance_valid[spread > 1.25 * cov.MAX_ATTITUDE_SIGMA])
+
+
+def test_flags_of_the_linearised_part() -> None:
+    """combined_validity without sigma pairs: the nutation phase 1-sigma K sigma_psi
+    against MAX_PHASE_SIGMA, the rates' second-order estimate sqrt(3 trace) / |w|
+    against NONLINEARITY_LIMIT, each on its own."""
+    n = 4
+    covariances = np.zeros((2, n, 3, 3))
+    omega = np.tile([0.0, 0.0, 1.0], (n, 1))
+    big_k = 0.8
+    linearised = np.zeros((2, n))
+    linearised[0] = (np.array([0.9, 1.1, 0.5, 0.5]) * cov.MAX_PHASE_SIGMA / big_k) ** 2
+    linearised[1] = np.array([0.0, 0.0, 0.9, 1.1]) ** 2 * cov.NONLINEARITY_LIMIT**2 / 3.0
+    valid = np.empty(n, dtype=np.bool_)
+    sigma_kernels.combined_validity(np.zeros((0, n)), np.arange(n, dtype=float),
+                                    np.arange(n, dtype=float), np.zeros((2, n)),
+                                    np.zeros((2, n)), covariances, linearised, big_k, omega,
+                                    cov.NONLINEARITY_LIMIT, cov.MAX_PHASE_SIGMA,
+                                    cov.MAX_RELATIVE_PHASE_SIGMA, cov.MAX_ATTITUDE_SIGMA,
+                                    valid)
+    assert valid.tolist() == [True, False, True, False]
+
+
+def test_large_rate_uncertainty_is_flagged() -> None:
+    """A rate 1-sigma comparable to the rates themselves: Euler's second-order term is
+    as large as the first (sqrt(3) sigma > NONLINEARITY_LIMIT |w|), flagged from the
+    start."""
+    r = ap.propagate(INERTIA, W0, Q0, TORQUE, TIMES[:5],
+                     omega0_covariance=np.eye(3) * 0.4**2)
+    assert r.covariance_valid is not None and not np.any(r.covariance_valid)
+    small = ap.propagate(INERTIA, W0, Q0, TORQUE, TIMES[:5],
+                         omega0_covariance=np.eye(3) * 0.04**2)
+    assert small.covariance_valid is not None and small.covariance_valid[0]
 
 
 def test_compiled_sigma_points_equal_propagate() -> None:
-    """Each sigma point through the compiled run equals propagate() for its inputs."""
+    """Each inertia sigma point (the forecast's sigma points) through the compiled run
+    equals propagate() for its inputs, under a schedule with a switch."""
     schedule = [(0.0, TORQUE), (10.0, np.zeros(3)), (25.0, -TORQUE)]
     model = unc.UncertaintyModel.build(**ALL)
     values = np.array([v for _, v in ap.core.propagation.normalize_schedule(schedule)])
     settings = DEFAULT_SETTINGS
-    points = cov.sigma_points(model, np.asarray(INERTIA), W0, values)
-    # 6 rates, 6 inertia, 2 non-zero entries x (2 magnitude + 4 direction)
-    assert len(points) == 24
+    # all inputs: 6 rates, 6 inertia, 2 non-zero entries x (2 magnitude + 4 direction)
+    assert len(cov.sigma_points(model, np.asarray(INERTIA), W0, values)) == 24
+    points = cov.sigma_points(unc.UncertaintyModel.build(inertia_stddev=ALL["inertia_stddev"]),
+                              np.asarray(INERTIA), W0, values)
     fixed = cov._sigma_set(model, np.asarray(INERTIA), values, settings)
-    bodies = np.concatenate([np.zeros(6, dtype=np.int64), fixed.body])
+    assert len(points) == len(fixed.body) == 6
     w0 = np.array([p.omega0 for p in points])
     torques = np.array([p.torques for p in points])
+    assert np.array_equal(torques, fixed.torques)
     starts = np.array([s for s, _ in ap.core.propagation.normalize_schedule(schedule)])
-    omega, quaternion, _ = cov._run_set(fixed, bodies=bodies, omega0=w0, torques=torques,
+    omega, quaternion, _ = cov._run_set(fixed, bodies=fixed.body, omega0=w0, torques=torques,
                                      q0=Q0, starts=starts, times=TIMES)
     for i, point in enumerate(points):
-        body = INERTIA if point.inertia is None else point.inertia
-        ref = ap.propagate(body, point.omega0, Q0,
+        assert point.inertia is not None
+        assert np.array_equal(point.inertia, fixed.tensors[fixed.body[i]].diagonal())
+        ref = ap.propagate(point.inertia, point.omega0, Q0,
                            [(s, v) for s, v in zip(starts, point.torques, strict=True)], TIMES)
         assert np.max(np.abs(omega[i] - ref.omega)) <= 1e-12 * np.max(np.abs(ref.omega))
         assert np.max(quat.angle_between(quaternion[i], ref.quaternion)) <= 1e-12
