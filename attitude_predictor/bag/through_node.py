@@ -189,9 +189,10 @@ def replay_through_node(
             c = node.predictor.counters()
             return c.inputs[IMU].count, c.inputs[TORQUE].count
 
-        def forecasts_in() -> bool:
+        def forecasts_in() -> bool:  # (the node's forecast thread has nothing left)
             made = node.predictor.counters().forecasts
-            return len(received[forecast_topic]) >= made and len(received[spin_topic]) >= made
+            return (node.publications_pending == 0 and len(received[forecast_topic]) >= made
+                    and len(received[spin_topic]) >= made)
 
         truth = TruthCollector()
         imu_times: list[float] = []

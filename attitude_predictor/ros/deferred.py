@@ -64,6 +64,7 @@ class DeferredPublication:
             collections.deque())
         self._depth = max(1, depth)
         self._running = False
+        self._active = 0  # a job is running (1) or not
         self.dropped = 0
         self._changed = threading.Condition()  # guards _pending; a job waits or ends
         self._job = threading.Lock()  # held while a job runs (clear waits for it)
@@ -77,6 +78,12 @@ class DeferredPublication:
     @property
     def threaded(self) -> bool:
         return self._thread is not None
+
+    @property
+    def pending(self) -> int:
+        """Jobs waiting or running now (0: everything submitted has been published)."""
+        with self._changed:
+            return len(self._pending) + self._active
 
     def warm_up(self, config: PredictorConfig) -> None:
         self._forecaster.warm_up(config)
@@ -139,7 +146,12 @@ class DeferredPublication:
         self._running = True
         try:
             while self._pending:
-                self._run_job(self._pending.popleft())
+                job = self._pending.popleft()
+                self._active = 1
+                try:
+                    self._run_job(job)
+                finally:
+                    self._active = 0
                 if self._pending and take_inputs:
                     self._take_inputs()
         finally:
@@ -158,7 +170,12 @@ class DeferredPublication:
                     if not self._pending:  # cleared meanwhile
                         continue
                     job = self._pending.popleft()
-                self._run_job(job)
+                    self._active = 1
+                try:
+                    self._run_job(job)
+                finally:
+                    with self._changed:
+                        self._active = 0
 
     def _run_job(self, job: tuple[ForecastRequest, int | None, int | None]) -> None:
         request, stamp_ns, now_ns = job

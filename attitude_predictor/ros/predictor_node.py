@@ -299,6 +299,12 @@ class PredictorNode(Node):
         super().destroy_node()  # type: ignore[no-untyped-call, unused-ignore]
 
     @property
+    def publications_pending(self) -> int:
+        """Forecasts and published states waiting for, or being published by, the forecast
+        thread (0: all that became due so far has been published)."""
+        return self._forecasts.pending
+
+    @property
     def forecasts_dropped(self) -> int:
         """Forecasts dropped unpublished: more than ``qos_depth`` were waiting (the oldest
         waiting one goes; only with ``forecast_rate`` 0 and a backlog)."""

@@ -97,6 +97,8 @@ class Harness:
         self.now = t
         self.clock_pub.publish(Clock(clock=seconds_to_stamp(t)))
         self.spin_until(lambda: abs(self.node.now_seconds() - t) < 1e-9, f"clock {t}")
+        # what the new time made due is published by the node's forecast thread
+        self.spin_until(lambda: self.node.publications_pending == 0, "the publications")
 
     def counts(self) -> tuple[int, int]:
         c = self.node.predictor.counters()
@@ -561,6 +563,7 @@ def set_clock_ns(h: Harness, t_ns: int) -> None:
     h.now = t_ns / 1e9
     h.clock_pub.publish(Clock(clock=conv.ns_to_stamp(t_ns)))
     h.spin_until(lambda: h.node.now_ns() == t_ns, f"clock {t_ns} ns")
+    h.spin_until(lambda: h.node.publications_pending == 0, "the publications")
 
 
 def imu_ns(t_ns: int, orientation: Any = None, rates: Any = RATES) -> Imu:

@@ -332,6 +332,9 @@ class InProcess(Probe):
         self.now = t
         self.clock_pub.publish(Clock(clock=seconds_to_stamp(t)))
         self.spin_until(lambda: abs(self.predictor_node.now_seconds() - t) < 1e-9, f"clock {t}")
+        # what the new time made due is published by the node's forecast thread
+        self.spin_until(lambda: self.predictor_node.publications_pending == 0,
+                        "the publications")
 
     def send(self, msg: Any) -> None:
         """Publish one imu or torque message and wait until the node has taken it."""
