@@ -34,7 +34,8 @@ def test_tiny_run_gives_every_key_as_a_finite_float() -> None:
     assert set(results) == set(bench.KEYS) | {f"{key}_detail" for key in bench.KEYS}
     for key in bench.KEYS:
         assert isinstance(results[key], float), key
-        assert math.isfinite(results[key]), (key, results[key])
+        assert math.isfinite(results[key]), (key, results[key],
+                                             str(results.get(f"{key}_detail"))[:2000])
         assert isinstance(results[f"{key}_detail"], dict), key
     json.dumps(results)  # plain Python values all the way down
 
