@@ -171,3 +171,7 @@ attitude_predictor:
     # Period of /diagnostics on the node clock (sim time: seconds of sim time). [s] Must be
     # a finite number >= 0.01 s and <= 3600 s; runtime.
     diagnostics_period: 1.0
+    # Compute and publish forecasts and the published states on a thread of the node's (the
+    # compiled kernels release the GIL); false: on the executor thread once no measurement
+    # is queued. Equal latency on 2 cores (README). Must be true or false; read-only.
+    forecast_thread: false

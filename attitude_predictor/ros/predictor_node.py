@@ -75,13 +75,16 @@ Hot path: ``imu`` and ``torque_cmd`` are raw subscriptions whose CDR bytes
 :mod:`attitude_predictor.ros.codec` reads straight into the predictor's records; the
 trajectories, odometry and attitude are written into serialised templates and published
 as bytes; a callback also takes what else is queued on its input (up to ``qos_depth``),
-so a backlog costs one executor round. Forecasts and the published states are computed
-and published by the node's forecast thread (:mod:`attitude_predictor.ros.deferred`), one
-at a time, each from the state fixed when it became due (the forecast of the measurement
-that made it due), while the executor thread goes on rectifying: a measurement does not
-wait behind a forecast (at most ``qos_depth`` forecasts wait; more: the oldest is dropped,
-:attr:`PredictorNode.forecasts_dropped`). :meth:`PredictorNode.destroy_node` stops the
-thread. ``latency_probe`` (:data:`LatencyProbe`) is the public timing hook.
+so a backlog costs one executor round. Forecasts and the published states
+(:mod:`attitude_predictor.ros.deferred`) are computed and published one at a time, each
+from the state fixed when it became due (the forecast of the measurement that made it
+due): on the executor thread once nothing is queued on ``imu``, taking the queue again
+before each, or (``forecast_thread``) on a thread of the node's while the executor
+thread goes on rectifying (:meth:`PredictorNode.destroy_node` stops it). At most
+``qos_depth`` forecasts wait (more: the oldest is dropped,
+:attr:`PredictorNode.forecasts_dropped`); :attr:`PredictorNode.publications_pending`
+says what still waits. ``latency_probe`` (:data:`LatencyProbe`) is the public timing
+hook.
 
 No TF is broadcast (there is no tf2 on PyPI); the odometry carries the attitude.
 
@@ -167,8 +170,9 @@ ConfigurationError = params.ParameterError
 LatencyProbe = Callable[[str, int | None], None]
 """``probe(event, stamp_ns)``: called on the executor thread right after an IMU message of
 header stamp ``stamp_ns`` is rectified (``event`` ``"rectified"``, also for a rejected one)
-and on the forecast thread right after its forecast was handed to the middleware
-(``"forecast"``). It reads its own clock; keep it short (it runs on the hot path)."""
+and right after its forecast was handed to the middleware (``"forecast"``; on the forecast
+thread with ``forecast_thread``). It reads its own clock; keep it short (it runs on the
+hot path)."""
 
 
 @dataclass(frozen=True)
@@ -179,6 +183,7 @@ class NodeSettings:
     preview_horizons: tuple[float, ...]
     hardware_id: str
     diagnostics_period: float
+    forecast_thread: bool = False
 
 
 def _settings(values: Mapping[str, Any]) -> NodeSettings:
@@ -190,7 +195,8 @@ def _settings(values: Mapping[str, Any]) -> NodeSettings:
     return NodeSettings(
         config=PredictorConfig.from_mapping({k: values[k] for k in _CONFIG_NAMES}),
         preview_horizons=horizons, hardware_id=values["hardware_id"],
-        diagnostics_period=values["diagnostics_period"])
+        diagnostics_period=values["diagnostics_period"],
+        forecast_thread=values["forecast_thread"])
 
 
 def _volatile_publisher(info: Any) -> None:
@@ -277,7 +283,8 @@ class PredictorNode(Node):
         self._forecasts = DeferredPublication(
             self._predictor.forecaster(), depth, guarded=self._guarded,
             publish_forecast=self._publish_forecast, publish_states=self._on_publish_states,
-            take_inputs=lambda: self._drain(IMU, self._on_imu_message), threaded=True)
+            take_inputs=lambda: self._drain(IMU, self._on_imu_message),
+            threaded=settings.forecast_thread)
         # last: the endpoints above are being discovered (in the middleware's threads)
         # while the compiled kernels load (about a second at start-up)
         started = time.perf_counter()
@@ -617,8 +624,8 @@ class WithMessageInfo:
 
 #: The interval (s) at which the interpreter hands the GIL from a running thread to a
 #: waiting one (``sys.setswitchinterval``; Python's default is 5 ms) in the node's own
-#: process: a measurement callback waits at most about this long for the forecast
-#: thread's Python (README "The node at 1 kHz").
+#: process: with ``forecast_thread``, a measurement callback waits at most about this
+#: long for the forecast thread's Python (README "The node at 1 kHz").
 SWITCH_INTERVAL_S = 2e-4
 
 

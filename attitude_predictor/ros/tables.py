@@ -60,6 +60,11 @@ PREDICTOR_NODE_PARAMETERS: tuple[Param, ...] = (
     Param("diagnostics_period", "float", 1.0,
           "Period of /diagnostics on the node clock (sim time: seconds of sim time).",
           unit="s", minimum=0.01, maximum=3600.0),
+    Param("forecast_thread", "bool", False,
+          "Compute and publish forecasts and the published states on a thread of the "
+          "node's (the compiled kernels release the GIL); false: on the executor thread "
+          "once no measurement is queued. Equal latency on 2 cores (README).",
+          read_only=True),
 )
 PREDICTOR_COUPLINGS: tuple[frozenset[str], ...] = (
     frozenset({"stale_warn_after", "stale_error_after"}),
