@@ -20,6 +20,7 @@ from collections.abc import Sequence
 
 import numba
 import numpy as np
+from numba.extending import register_jitable
 from numpy.typing import NDArray
 
 from attitude_predictor.core import dop853_coefficients as coef
@@ -33,7 +34,7 @@ from attitude_predictor.core.reference import (
     StepBudgetExceeded,
 )
 
-__all__ = ["integrate", "integrate_segment"]
+__all__ = ["dense_value", "integrate", "integrate_segment"]
 
 FloatArray = NDArray[np.float64]
 
@@ -214,12 +215,20 @@ def _dense(tensor: FloatArray, inverse: FloatArray, torque: FloatArray, k: Float
     while i < n and times[i] <= t_new:
         x = (times[i] - t_old) / h
         for j in range(_N):
-            v = 0.0
-            for r in range(_POWER):
-                v += f[_POWER - 1 - r, j]
-                v *= x if r % 2 == 0 else 1.0 - x
-            out[i, j] = v + y_old[j]
+            out[i, j] = dense_value(f, x, j) + y_old[j]
         i += 1
+
+
+@register_jitable
+def dense_value(f: FloatArray, x: float, j: int) -> float:  # pragma: no cover (compiled)
+    """The dense-output polynomial of component ``j`` at ``x`` = (t - t_old) / h in [0, 1]
+    (its coefficients ``f`` ``(INTERPOLATOR_POWER, n)``, as scipy's DOP853 lays them
+    out): the increment over ``y_old``."""
+    v = 0.0
+    for r in range(_POWER):
+        v += f[_POWER - 1 - r, j]
+        v *= x if r % 2 == 0 else 1.0 - x
+    return v
 
 
 def _solution(states: FloatArray, end: FloatArray, steps: int) -> SegmentSolution:

@@ -50,6 +50,7 @@ from numba.extending import register_jitable
 from numpy.typing import NDArray
 
 from attitude_predictor.core import dop853_coefficients as coef
+from attitude_predictor.core.dop853 import dense_value
 from attitude_predictor.core.dynamics import angular_acceleration
 
 __all__ = [
@@ -193,6 +194,22 @@ def _rhs(y: Any, out: Any, torque: Any, tensor: Any, inverse: Any, spin_axis: An
         out[b + 6] = sx * dx + sy * dy + sz * dz
 
 
+@register_jitable
+def _stage_state(s: int, y: Any, k: Any, h: float, work: Any,
+                 n: int) -> None:  # pragma: no cover (compiled)
+    """``work[:n]`` = the state at which stage ``s`` is evaluated: ``y + h sum_r A[s, r]
+    k[r]``."""
+    for q in range(n):
+        work[q] = 0.0
+    for r in range(s):
+        coefficient = _A[s, r]
+        if coefficient != 0.0:
+            for q in range(n):
+                work[q] += coefficient * k[r, q]
+    for q in range(n):
+        work[q] = y[q] + h * work[q]
+
+
 @numba.njit(cache=True, nogil=True)
 def _output(y: Any, i: int, columns: int, covariances: Any,
             extra: Any) -> None:  # pragma: no cover (compiled)
@@ -281,15 +298,7 @@ def linear_response(times: FloatArray, starts: FloatArray, torques: FloatArray,
             else:
                 t_new = t + h
             for s in range(1, _STAGES):
-                for q in range(n):
-                    work[q] = 0.0
-                for r in range(s):
-                    coefficient = _A[s, r]
-                    if coefficient != 0.0:
-                        for q in range(n):
-                            work[q] += coefficient * k[r, q]
-                for q in range(n):
-                    work[q] = y[q] + h * work[q]
+                _stage_state(s, y, k, h, work, n)
                 _rhs(work, k[s], torque, tensor, inverse, spin_axis, forcing, active, a)
             for q in range(n):
                 work[q] = 0.0
@@ -304,15 +313,7 @@ def linear_response(times: FloatArray, starts: FloatArray, torques: FloatArray,
             if i < count and times[i] <= t_new:
                 # the 7th-order dense output (dop853._dense's formulas)
                 for s in range(_STAGES + 1, _EXTENDED):
-                    for q in range(n):
-                        work[q] = 0.0
-                    for r in range(s):
-                        coefficient = _A[s, r]
-                        if coefficient != 0.0:
-                            for q in range(n):
-                                work[q] += coefficient * k[r, q]
-                    for q in range(n):
-                        work[q] = y[q] + h * work[q]
+                    _stage_state(s, y, k, h, work, n)
                     _rhs(work, k[s], torque, tensor, inverse, spin_axis, forcing, active, a)
                 for q in range(n):
                     dy = y_new[q] - y[q]
@@ -330,11 +331,7 @@ def linear_response(times: FloatArray, starts: FloatArray, torques: FloatArray,
                 while i < count and times[i] <= t_new:
                     x = (times[i] - t) / h
                     for q in range(n):
-                        v = 0.0
-                        for r in range(_POWER):
-                            v += f[_POWER - 1 - r, q]
-                            v *= x if r % 2 == 0 else 1.0 - x
-                        work[q] = v + y[q]
+                        work[q] = dense_value(f, x, q) + y[q]
                     _output(work, i, c, covariances, extra)
                     i += 1
             for q in range(n):

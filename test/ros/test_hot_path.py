@@ -26,10 +26,14 @@ def _imu(stamp_ns: int) -> Imu:
     return msg
 
 
-def test_probe_sees_every_rectification_and_the_forecasts(context: Context) -> None:
+@pytest.mark.parametrize("thread", [False, True], ids=["inline", "forecast_thread"])
+def test_probe_sees_every_rectification_and_the_forecasts(context: Context,
+                                                          thread: bool) -> None:
+    # forecast_rate 0: a forecast for every accepted measurement, each the forecast of
+    # its measurement, in order, computed on the executor thread or the node's own
     executor = make_executor(context)
     node = PredictorNode(context=context, parameter_overrides=parameters(
-        {"forecast_rate": 0.0}))  # a forecast for every accepted measurement
+        {"forecast_rate": 0.0, "forecast_thread": thread}))
     events: list[tuple[str, int | None]] = []
     node.latency_probe = lambda event, stamp: events.append((event, stamp))
     tester = Node("hot_path_probe", context=context)
@@ -51,8 +55,8 @@ def test_probe_sees_every_rectification_and_the_forecasts(context: Context) -> N
         stamps = [start + k * 10_000_000 for k in range(3)]
         for stamp in stamps:
             imu.publish(_imu(stamp))
-        spin_until(executor, lambda: len(forecasts) >= 3 and len(spins) >= 3,
-                   "three forecasts")
+        spin_until(executor, lambda: len(forecasts) >= 3 and len(spins) >= 3
+                   and node.publications_pending == 0, "three forecasts")
     finally:
         executor.shutdown()
         tester.destroy_node()
@@ -145,38 +149,3 @@ def test_a_callback_with_message_info_is_called_either_way() -> None:
     inspect.signature(callback).bind(object(), object())
     with pytest.raises(TypeError):
         inspect.signature(callback).bind(object())
-
-
-def test_the_forecast_thread_publishes_the_same_forecasts(context: Context) -> None:
-    # forecast_thread: the forecasts come from the node's thread, one per measurement
-    # (forecast_rate 0), each the forecast of its measurement, in order
-    executor = make_executor(context)
-    node = PredictorNode(context=context, parameter_overrides=parameters(
-        {"forecast_rate": 0.0, "forecast_thread": True}))
-    events: list[tuple[str, int | None]] = []
-    node.latency_probe = lambda event, stamp: events.append((event, stamp))
-    tester = Node("hot_path_thread", context=context)
-    forecasts: list[MultiDOFJointTrajectory] = []
-    tester.create_subscription(MultiDOFJointTrajectory, "attitude_predictor/forecast",
-                               forecasts.append, 10)
-    imu = tester.create_publisher(Imu, "imu", 10)
-    for x in (node, tester):
-        executor.add_node(x)
-    try:
-        spin_until(executor, lambda: imu.get_subscription_count() >= 1
-                   and node.count_subscribers("attitude_predictor/forecast") >= 1,
-                   "discovery")
-        start = time.time_ns() - 1_000_000_000
-        stamps = [start + k * 10_000_000 for k in range(3)]
-        for stamp in stamps:
-            imu.publish(_imu(stamp))
-        spin_until(executor, lambda: len(forecasts) >= 3
-                   and node.publications_pending == 0, "three forecasts")
-    finally:
-        executor.shutdown()
-        tester.destroy_node()
-        node.destroy_node()
-    assert [s for e, s in events if e == "forecast"] == stamps
-    assert [divmod(s, 10**9) for s in stamps] == [
-        (f.header.stamp.sec, f.header.stamp.nanosec) for f in forecasts]
-    assert node.callback_errors == 0
