@@ -17,6 +17,7 @@ import json
 import math
 import os
 import platform
+import statistics
 import sys
 import time
 from collections.abc import Callable
@@ -76,6 +77,9 @@ class BenchConfig:
     order_variant: bool = True  # also the other attitude order (1 or 2; details only)
     plan_samples: int = 72  # torque angles scanned by the planning benchmark
     plan_repeats: int = 3
+    # starts of the real executable for node_startup_s (the median: the middleware's
+    # discovery adds 0.1 to 3 s depending on the peers' announcement phase)
+    startup_runs: int = 3
 
 
 FULL = BenchConfig()
@@ -228,7 +232,12 @@ def run_bench(config: BenchConfig, *, log: Callable[[str], None] | None = None
     double = next((r for r in node_runs if r.get("method") == "perturbation"
                    and r.get("imu_rate_hz") == 2000.0 and "error" not in r), None)
     try:
-        startup: dict[str, Any] = node.node_startup()
+        starts = [node.node_startup() for _ in range(max(1, config.startup_runs))]
+        median = statistics.median(run["startup_s"] for run in starts)
+        startup: dict[str, Any] = {
+            **min(starts, key=lambda run: abs(run["startup_s"] - median)),
+            "startup_s": median, "runs": starts,
+            "statistic": f"median of {len(starts)} starts"}
     except Exception as exc:  # a ROS problem must not lose the other sections
         startup = {"error": f"{type(exc).__name__}: {exc}", "startup_s": math.nan}
     environment["load_average_end"] = _load()

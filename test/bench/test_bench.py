@@ -18,7 +18,7 @@ TINY = bench.BenchConfig(
     repeats=1, min_time=0.0, batch_states=40, batch_subsample=2, batch_repeats=1,
     growth_points=(10, 50), growth_periods=(1, 2),
     node_runs=(("perturbation", 1000.0, 0.6), ("perturbation", 2000.0, 0.3)),
-    node_warm_up_s=0.0, order_variant=False)
+    node_warm_up_s=0.0, order_variant=False, startup_runs=1)
 
 
 def test_arguments() -> None:
