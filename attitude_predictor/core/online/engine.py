@@ -104,6 +104,16 @@ class Engine:
             return math.inf
         return float(nutation_period(rate / spin, spin))
 
+    def nutation_period_below(self, omega: FloatArray, length: float) -> bool:
+        """Whether :meth:`nutation_period` of the state is below ``length`` s (a cheap
+        lower bound on the period first, ``2 pi / (K_max |omega|)``: the common case
+        costs no frame)."""
+        x, y, z = omega.tolist()
+        rate = math.sqrt(x * x + y * y + z * z)
+        if not rate > 0.0 or float(nutation_period(self._k_max, rate)) >= length:
+            return False
+        return self.nutation_period(omega) < length
+
     def segment_length(self, omega: FloatArray) -> float:
         """The work unit at this state, s (module doc); inf for a body at rest."""
         rate = float(np.linalg.norm(omega))

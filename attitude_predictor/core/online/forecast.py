@@ -165,8 +165,8 @@ def predicted_state(result: PropagationResult, t_ns: int, *, attitude_known: boo
 
 
 def finite_state(state: State) -> bool:
-    return bool(np.all(np.isfinite(state.quaternion)) and np.all(np.isfinite(state.omega))
-                and np.all(np.isfinite(state.angular_acceleration)))
+    return bool(np.isfinite(np.concatenate([state.quaternion, state.omega,
+                                            state.angular_acceleration])).all())
 
 
 def _crossing(times: FloatArray, rate: FloatArray, low: float,

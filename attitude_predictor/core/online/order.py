@@ -126,7 +126,7 @@ class OrderChooser:
             return None if choice is None else choice.propagator
         engine, cfg = self._engine, self._engine.config
         shortest = cfg.forecast_horizon / cfg.max_propagation_segments * (1.0 + 1e-9)
-        if cfg.rectify_interval == 0.0 and engine.nutation_period(omega) < shortest:
+        if cfg.rectify_interval == 0.0 and engine.nutation_period_below(omega, shortest):
             return self._propagator(cfg.rate_order, cfg.attitude_order, shortest)
         return engine.propagator
 

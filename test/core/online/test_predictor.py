@@ -54,7 +54,8 @@ def cmd(p: OnlinePredictor, t: float, torque: Any = TORQUE, **kw: Any) -> pr.Out
 
 def test_yaml_holds_every_parameter_with_the_builtin_default() -> None:
     data = yaml.safe_load(CONFIG_FILE.read_text())["attitude_predictor"]["ros__parameters"]
-    node_only = {"preview_horizons", "hardware_id", "diagnostics_period"}  # the node's own
+    node_only = {"preview_horizons", "hardware_id", "diagnostics_period",  # the node's own
+                 "forecast_thread"}
     assert set(data) - node_only == {spec.name for spec in pr.PARAMETERS}
     config = {k: v for k, v in data.items() if k not in node_only}
     assert PredictorConfig.from_mapping(config) == PredictorConfig()
