@@ -307,8 +307,8 @@ class PredictorNode(Node):
 
     @property
     def publications_pending(self) -> int:
-        """Forecasts and published states waiting for, or being published by, the forecast
-        thread (0: all that became due so far has been published)."""
+        """Forecasts and published states that became due and are not yet published
+        (waiting, or being computed; with ``forecast_thread`` on the node's thread)."""
         return self._forecasts.pending
 
     @property

@@ -143,13 +143,15 @@ class OnlinePredictor:
         for i in np.argsort(-np.asarray(body.moments)).tolist():  # major axis first
             scratch = OnlinePredictor(cfg)
             omega = tuple(float(v) for v in rate * body.axes[:, i])
-            outcomes = [scratch.add_imu(ImuMeasurement(stamp_ns=epoch + k * 10**7,
-                                                       frame_id=cfg.body_frame_id,
-                                                       rates=omega, orientation_known=False),
-                                        now_ns=epoch + k * 10**7) for k in range(2)]
-            if all(o.accepted for o in outcomes) and scratch.forecast() is not None:
-                scratch.state_at_ns(epoch + 2 * 10**7)
-                return
+            try:
+                outcomes = [scratch.add_imu(ImuMeasurement(
+                    stamp_ns=epoch + k * 10**7, frame_id=cfg.body_frame_id, rates=omega,
+                    orientation_known=False), now_ns=epoch + k * 10**7) for k in range(2)]
+                if all(o.accepted for o in outcomes) and scratch.forecast() is not None:
+                    scratch.state_at_ns(epoch + 2 * 10**7)
+                    return
+            except Exception:  # best effort: the first real forecast loads what is left
+                continue
 
     def _build(self, config: PredictorConfig) -> None:
         self._config = config
