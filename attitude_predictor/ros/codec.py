@@ -142,6 +142,13 @@ class _Writer:
         self._align(4)
         self.buf.extend(struct.pack("<i", value))
 
+    def header(self, frame: str) -> None:
+        """``std_msgs/Header``: a zero stamp (:meth:`_Template.stamp` writes it) and
+        ``frame``."""
+        self.i32(0)
+        self.u32(0)
+        self.string(frame)
+
     def string(self, text: str) -> None:
         raw = text.encode("utf-8") + b"\x00"
         self.u32(len(raw))
@@ -181,9 +188,7 @@ class _Template:
 
 def _multi_template(times: Sequence[float], frame: str, joint: str) -> _Template:
     w = _Writer()
-    w.i32(0)
-    w.u32(0)
-    w.string(frame)
+    w.header(frame)
     w.u32(1)
     w.string(joint)
     w.u32(len(times))
@@ -206,9 +211,7 @@ def _multi_template(times: Sequence[float], frame: str, joint: str) -> _Template
 
 def _spin_template(times: Sequence[float], frame: str, joint: str) -> _Template:
     w = _Writer()
-    w.i32(0)
-    w.u32(0)
-    w.string(frame)
+    w.header(frame)
     w.u32(1)
     w.string(joint)
     w.u32(len(times))
@@ -307,9 +310,7 @@ def odometry_covariances(state: State) -> tuple[NDArray[np.float64], NDArray[np.
 
 def _odometry_template(frame: str, child: str) -> _Template:
     w = _Writer()
-    w.i32(0)
-    w.u32(0)
-    w.string(frame)
+    w.header(frame)
     w.string(child)
     first = w.doubles(3 + 4 + 36 + 3 + 3 + 36)  # position, orientation, covariance, twist
     def span(start: int, width: int) -> NDArray[np.intp]:
@@ -320,9 +321,7 @@ def _odometry_template(frame: str, child: str) -> _Template:
 
 def _attitude_template(frame: str) -> _Template:
     w = _Writer()
-    w.i32(0)
-    w.u32(0)
-    w.string(frame)
+    w.header(frame)
     first = w.doubles(4)
     return _Template(w, {"quaternion": np.arange(first, first + 4, dtype=np.intp)})
 

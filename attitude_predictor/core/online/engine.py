@@ -108,11 +108,16 @@ class Engine:
         """Whether :meth:`nutation_period` of the state is below ``length`` s (a cheap
         lower bound on the period first, ``2 pi / (K_max |omega|)``: the common case
         costs no frame)."""
-        x, y, z = omega.tolist()
-        rate = math.sqrt(x * x + y * y + z * z)
-        if not rate > 0.0 or float(nutation_period(self._k_max, rate)) >= length:
+        if self._shortest_nutation_period(omega) >= length:
             return False
         return self.nutation_period(omega) < length
+
+    def _shortest_nutation_period(self, omega: FloatArray) -> float:
+        """A lower bound on :meth:`nutation_period` from the rate alone,
+        ``2 pi / (K_max |omega|)`` (K <= K_max, spin <= |omega|); inf at rest."""
+        x, y, z = omega.tolist()
+        rate = math.sqrt(x * x + y * y + z * z)
+        return float(nutation_period(self._k_max, rate)) if rate > 0.0 else math.inf
 
     def segment_length(self, omega: FloatArray) -> float:
         """The work unit at this state, s (module doc); inf for a body at rest."""
@@ -130,11 +135,9 @@ class Engine:
     def within(self, omega: FloatArray, span_s: float, bound: int) -> bool:
         """Whether a propagation over ``span_s`` takes at most ``bound`` segments (a cheap
         lower bound on the segment length first: the common case costs no frame)."""
-        x, y, z = omega.tolist()
-        rate = math.sqrt(x * x + y * y + z * z)
         interval = self.config.rectify_interval
         shortest = min(interval if interval > 0.0 else math.inf,
-                       float(nutation_period(self._k_max, rate)) if rate > 0.0 else math.inf)
+                       self._shortest_nutation_period(omega))
         if math.isinf(shortest) or span_s <= bound * shortest:
             return True
         return self.segments(omega, span_s) <= bound
