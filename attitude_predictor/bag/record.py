@@ -40,7 +40,12 @@ from rosbags.rosbag2 import StoragePlugin
 
 from attitude_predictor.bag import messages as m
 from attitude_predictor.bag.bagwriter import BagWriter
-from attitude_predictor.bag.staging import CUSTOM_PREFIX, StagedOutputs, StagingError
+from attitude_predictor.bag.staging import (
+    CUSTOM_PREFIX,
+    StagedOutputs,
+    StagingError,
+    raise_if_terminated,
+)
 from attitude_predictor.core.scenario import Scenario
 from attitude_predictor.core.simulation import (
     ImuModel,
@@ -223,6 +228,7 @@ def record_bag(
             last = cfg.start_time
             for event in simulate(simulator, imu, duration=span, imu_rate=cfg.imu_rate,
                                   truth_rate=cfg.truth_rate, commands=commands):
+                raise_if_terminated()
                 if isinstance(event, TorqueCommand):
                     msg, msgtype, conn, topic = (
                         m.torque_message(event, frame_id=cfg.body_frame_id),

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from attitude_predictor.bag import messages as m
+from attitude_predictor.bag.staging import raise_if_terminated
 from attitude_predictor.core.yamlio import YamlError, load_yaml
 
 __all__ = ["BagSource", "ReplayError", "decode_message", "open_bag"]
@@ -51,6 +52,7 @@ class BagSource:
         n = 0
         try:
             for connection, timestamp, data in self.reader.messages(connections=connections):
+                raise_if_terminated()
                 n += 1
                 read[connection.topic] += 1
                 yield connection, int(timestamp), bytes(data)

@@ -44,6 +44,7 @@ __all__ = [
     "is_our_bag",
     "is_our_report",
     "overlaps",
+    "raise_if_terminated",
     "termination_as_interrupt",
     "was_interrupted",
 ]
@@ -213,6 +214,7 @@ class StagedOutputs:
 
 _held: list[int] = []
 _holding = [False]
+_inside = [False]  # within termination_as_interrupt (raise_if_terminated applies)
 _raised: list[int] = []  # signals raised as KeyboardInterrupt inside termination_as_interrupt
 
 
@@ -222,6 +224,16 @@ def _raise_interrupt(signum: int, frame: FrameType | None) -> None:
         return
     _raised.append(signum)
     raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+
+def raise_if_terminated() -> None:
+    """Raise again the ``KeyboardInterrupt`` of a termination signal that did not stop the
+    run: one raised while C code calls back into Python (llvmlite's object-cache callback
+    during a numba cache load, measured) is printed as "Exception ignored" and lost, and
+    the run would go on. A long loop calls this once per item; outside
+    :func:`termination_as_interrupt`, or with the signals held, it does nothing."""
+    if _inside[0] and _raised and not _holding[0]:
+        raise KeyboardInterrupt(f"signal {signal.Signals(_raised[-1]).name}")
 
 
 def was_interrupted(exc: BaseException) -> bool:
@@ -283,8 +295,10 @@ def termination_as_interrupt() -> Iterator[None]:
         return
     _raised.clear()
     previous = {s: signal.signal(s, _raise_interrupt) for s in _TERMINATION}
+    _inside[0] = True
     try:
         yield
     finally:
+        _inside[0] = False
         for s, handler in previous.items():
             signal.signal(s, handler)

@@ -103,3 +103,20 @@ def test_an_interrupt_re_raised_as_another_error_is_still_an_interrupt() -> None
         assert was_interrupted(RuntimeError("swallowed by C code"))
     with termination_as_interrupt():  # each run starts uninterrupted
         assert not was_interrupted(RuntimeError("an ordinary failure"))
+
+
+def test_a_swallowed_termination_is_raised_again_at_the_next_item() -> None:
+    # llvmlite's object-cache callback (a ctypes callback, during a numba cache load)
+    # prints an interrupt raised inside it as "Exception ignored" and goes on: the run's
+    # loops raise it again at their next item, and only inside termination_as_interrupt
+    with termination_as_interrupt():
+        staging.raise_if_terminated()  # nothing was raised yet: no effect
+        try:
+            os.kill(os.getpid(), signal.SIGHUP)
+        except KeyboardInterrupt:
+            pass  # swallowed, as by the C callback
+        with pytest.raises(KeyboardInterrupt, match="SIGHUP"):
+            staging.raise_if_terminated()
+    staging.raise_if_terminated()  # outside: no effect
+    with termination_as_interrupt():  # a new run starts uninterrupted
+        staging.raise_if_terminated()
