@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 from pathlib import Path
@@ -111,10 +112,8 @@ def test_a_swallowed_termination_is_raised_again_at_the_next_item() -> None:
     # loops raise it again at their next item, and only inside termination_as_interrupt
     with termination_as_interrupt():
         staging.raise_if_terminated()  # nothing was raised yet: no effect
-        try:
+        with contextlib.suppress(KeyboardInterrupt):  # swallowed, as by the C callback
             os.kill(os.getpid(), signal.SIGHUP)
-        except KeyboardInterrupt:
-            pass  # swallowed, as by the C callback
         with pytest.raises(KeyboardInterrupt, match="SIGHUP"):
             staging.raise_if_terminated()
     staging.raise_if_terminated()  # outside: no effect
