@@ -26,6 +26,7 @@ from __future__ import annotations
 import os
 import shutil
 import signal
+import sys
 import tempfile
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -295,10 +296,21 @@ def termination_as_interrupt() -> Iterator[None]:
         return
     _raised.clear()
     previous = {s: signal.signal(s, _raise_interrupt) for s in _TERMINATION}
+    hook = sys.unraisablehook
+
+    def unraisable(info: Any) -> None:
+        # our termination's interrupt, lost in a C callback: raise_if_terminated raises
+        # it again (its "Exception ignored" report would read as a crash)
+        if isinstance(info.exc_value, KeyboardInterrupt) and _raised:
+            return
+        hook(info)
+
+    sys.unraisablehook = unraisable
     _inside[0] = True
     try:
         yield
     finally:
         _inside[0] = False
+        sys.unraisablehook = hook
         for s, handler in previous.items():
             signal.signal(s, handler)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import sys
+import types
 from pathlib import Path
 
 import pytest
@@ -116,6 +118,19 @@ def test_a_swallowed_termination_is_raised_again_at_the_next_item() -> None:
             os.kill(os.getpid(), signal.SIGHUP)
         with pytest.raises(KeyboardInterrupt, match="SIGHUP"):
             staging.raise_if_terminated()
+        # the C callback's "Exception ignored" report of it is not printed; others are
+        reported: list[BaseException] = []
+        previous, sys.unraisablehook = sys.unraisablehook, lambda info: reported.append(
+            info.exc_value)
+        try:
+            with termination_as_interrupt():
+                with contextlib.suppress(KeyboardInterrupt):
+                    os.kill(os.getpid(), signal.SIGTERM)
+                for exc in (KeyboardInterrupt("signal SIGTERM"), ValueError("other")):
+                    sys.unraisablehook(types.SimpleNamespace(exc_value=exc))
+        finally:
+            sys.unraisablehook = previous
+        assert [type(e) for e in reported] == [ValueError]
     staging.raise_if_terminated()  # outside: no effect
     with termination_as_interrupt():  # a new run starts uninterrupted
         staging.raise_if_terminated()
