@@ -4,14 +4,21 @@ A single default forecast (``propagate()``, 100 points over one nutation period,
 truncation-error estimate on) with every uncertainty input given (initial rates and
 attitude, relative inertia, torque magnitude and direction: 6 inertia sigma points, 6
 linearised columns and the exact attitude block) against the same forecast without;
-the key is the larger (worse) of the major- and minor-axis ratios of the median times.
-The details hold the measurement-only case (rates and attitude: 3 linearised columns
-and the attitude block), the CPU-time ratios (insensitive to other processes on a
-loaded machine) and the load.
+the key is the largest (worst) of the major- and minor-axis ratios of the median times
+and the node's. The node's (``node`` in the details): the predictor node's own forecast
+path (``Forecaster.compute`` of a fixed request, the covariance at the horizon alone as
+the node publishes it; the defaults of
+``config/predictor.yaml``: 101 points, error estimate on; ``inertia_stddev`` 0.02,
+torque 3 % and 1 degree, a torque commanded) from a state with its measurement
+covariances against the same request from the state without them. The details hold the
+measurement-only case (rates and attitude: 3 linearised columns and the attitude
+block), the CPU-time ratios (insensitive to other processes on a loaded machine) and
+the load.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from collections.abc import Callable
@@ -21,6 +28,7 @@ import numpy as np
 
 import attitude_predictor as ap
 from attitude_predictor.bench import common
+from attitude_predictor.core.rigid_body import RigidBody
 
 __all__ = ["UNCERTAINTY", "covariance_overhead"]
 
@@ -52,6 +60,46 @@ def _median_pair(with_fn: Callable[[], object], without_fn: Callable[[], object]
     return out
 
 
+def _node_forecasts() -> tuple[Callable[[], object], Callable[[], object]]:
+    """The node's forecast with the state's covariances and without them (module
+    docstring): two forecasters, each with its own fixed request."""
+    from attitude_predictor.core.online import (
+        ImuMeasurement,
+        OnlinePredictor,
+        PredictorConfig,
+        TorqueCommand,
+    )
+
+    config = PredictorConfig(inertia_stddev=(0.02,), torque_magnitude_stddev=0.03,
+                             torque_direction_stddev=0.0175)
+    predictor = OnlinePredictor(config)
+    body = RigidBody.from_inertia(config.inertia)
+    spin = 1.0 * body.axes[:, int(np.argmax(body.moments))]
+    epoch = 1_765_000_000 * 10**9
+    predictor.add_torque_command(
+        TorqueCommand(stamp_ns=epoch, torque=0.05 * body.axes[:, 0],
+                      frame_id=config.body_frame_id),
+        now_ns=epoch)
+    for k in range(2):
+        t = epoch + k * 10**7
+        predictor.add_imu(ImuMeasurement(stamp_ns=t, rates=spin + np.array([0.02, -0.01, 0.0]),
+                                         orientation_known=False,
+                                         frame_id=config.body_frame_id), now_ns=t)
+    request = predictor.forecast_request()
+    if request is None or request.last.rate_covariance is None:
+        raise RuntimeError("the node's forecast has no state to start from")
+    bare = dataclasses.replace(request, last=dataclasses.replace(
+        request.last, rate_covariance=None, attitude_covariance=None))
+    with_cov = predictor.forecaster(horizon_covariance_only=True)
+    without_cov = OnlinePredictor(config).forecaster(horizon_covariance_only=True)
+    for forecaster, req, covariance in ((with_cov, request, True),
+                                        (without_cov, bare, False)):
+        forecast = forecaster.compute(req)
+        if forecast is None or (forecast.rate_covariance is not None) != covariance:
+            raise RuntimeError("the node's forecast did not come out as measured")
+    return (lambda: with_cov.compute(request)), (lambda: without_cov.compute(bare))
+
+
 def covariance_overhead(*, repeats: int = 7, calls: int = 50) -> dict[str, Any]:
     """The ``covariance_forecast_overhead`` key and its detail."""
     load_start = os.getloadavg()
@@ -73,16 +121,19 @@ def covariance_overhead(*, repeats: int = 7, calls: int = 50) -> dict[str, Any]:
         cases[case.name] = {"all_inputs": _median_pair(full, without, repeats, calls),
                             "measurement_only": _median_pair(measurement, without, repeats,
                                                              calls)}
-    worst = max(c["all_inputs"]["ratio"] for c in cases.values())
+    node = _median_pair(*_node_forecasts(), repeats, calls)
+    worst = max([c["all_inputs"]["ratio"] for c in cases.values()] + [node["ratio"]])
     return {
         "covariance_forecast_overhead": worst,
         "covariance_forecast_overhead_detail": {
             "definition": "propagate() with omega0_covariance, q0_covariance, "
             "inertia_stddev (relative) and torque_stddev over the same call without "
             "(default settings, 100 points over one nutation period), median seconds "
-            "per call, interleaved; the larger of the major- and minor-axis ratios",
+            "per call, interleaved; the largest of the major- and minor-axis ratios and "
+            "the node's (its forecast path with the state's covariances, inertia 2 %, "
+            "torque 3 % and 1 deg, over the same request without them)",
             "target": 5.0, "uncertainty": {k: np.asarray(v).tolist()
                                            for k, v in UNCERTAINTY.items()},
-            "cases": cases, "load_average_start": list(load_start),
+            "cases": cases, "node": node, "load_average_start": list(load_start),
             "load_average_end": list(os.getloadavg())},
     }

@@ -485,19 +485,180 @@ def _fill(result: PropagationResult, *, inertia: ArrayLike, omega0: ArrayLike, q
           settings: PropagationSettings | dict[str, Any], omega0_covariance: Any,
           q0_covariance: Any, inertia_stddev: Any, torque_stddev: Any) -> None:
     """:func:`with_covariance` into ``result`` itself (:func:`propagate`'s own, new
-    result: its fields set directly, as propagation sets them)."""
-    model = _model(omega0_covariance, q0_covariance, inertia_stddev, torque_stddev)
+    result: its fields set directly, as propagation sets them): in one compiled call
+    (:func:`sigma_kernels.one_call`) where its plan applies, otherwise
+    :func:`forecast_covariance`."""
+    start_q = inputs._unit_quaternion(q0, "q0")
+    plan = _one_call_plan(inertia, torque, settings, omega0_covariance, q0_covariance,
+                          inertia_stddev, torque_stddev, omega0)
+    if plan is not None:
+        n = len(result.times)
+        covariances = np.zeros((2, n, 3, 3))
+        valid = np.empty(n, dtype=np.bool_)
+        rate_estimate, attitude_estimate = (result.rate_error_estimate,
+                                            result.attitude_error_estimate)
+        contiguous = np.ascontiguousarray  # (a view of the result may be strided: one
+        outcome = sigma_kernels.one_call(  # specialisation of the kernel, not two)
+            contiguous(result.times), contiguous(result.spin_axis), plan.omega0(omega0),
+            start_q, contiguous(result.omega), contiguous(result.quaternion),
+            np.zeros(n) if rate_estimate is None else contiguous(rate_estimate),
+            np.zeros(n) if attitude_estimate is None else contiguous(attitude_estimate),
+            covariances, valid, *plan.arguments)
+        if outcome == 0:
+            if not result.eps <= MAX_EPS:
+                valid[:] = False
+            result.__dict__.update(rate_covariance=covariances[0],
+                                   attitude_covariance=covariances[1], covariance_valid=valid)
+            return
+        if outcome == 1:  # the points' frames moved: a new plan next time
+            with _SETS_LOCK:
+                _PLANS.pop(plan.key, None)
+    model = plan.model if plan is not None else _model(
+        omega0_covariance, q0_covariance, inertia_stddev, torque_stddev)
     cov = forecast_covariance(
         model=model, inertia=np.asarray(inertia, dtype=np.float64),
-        omega0=np.asarray(omega0, dtype=np.float64), q0=inputs._unit_quaternion(q0, "q0"),
-        schedule=inputs.normalize_schedule(torque), times=result.times,
-        nominal_omega=result.omega, nominal_quaternion=result.quaternion,
+        omega0=np.asarray(omega0, dtype=np.float64), q0=start_q,
+        schedule=plan.schedule if plan is not None else inputs.normalize_schedule(torque),
+        times=result.times, nominal_omega=result.omega,
+        nominal_quaternion=result.quaternion,
         rate_error_estimate=result.rate_error_estimate,
         attitude_error_estimate=result.attitude_error_estimate, settings=settings,
         spin_axis=result.spin_axis)
     result.__dict__.update(rate_covariance=cov.rate_covariance,
                            attitude_covariance=cov.attitude_covariance,
                            covariance_valid=cov.covariance_valid & (result.eps <= MAX_EPS))
+
+
+@dataclass(frozen=True)
+class _OneCallPlan:
+    """The inputs of :func:`sigma_kernels.one_call` that one body, uncertainty model,
+    torque schedule and settings share (``arguments``, from ``starts`` on), made once
+    (:func:`_one_call_plan`) for the inertia points' frame keys at the ``omega0`` it was
+    made from; ``key`` its entry in the plans kept."""
+
+    key: tuple[object, ...]
+    model: unc.UncertaintyModel
+    schedule: list[tuple[float, FloatArray]]
+    arguments: tuple[Any, ...]
+
+    @staticmethod
+    def omega0(value: ArrayLike) -> FloatArray:
+        """The forecast's initial rates as the kernel takes them."""
+        return inputs._vector(value, "omega0")
+
+
+_PLANS: OrderedDict[tuple[object, ...], _OneCallPlan | None] = OrderedDict()
+_PLANS_KEPT = 16
+_MISSING = object()
+# the limits one_call takes, in its order
+_LIMITS = np.array([1.0 / (2.0 * SIGMA_SCALE**2), NONLINEARITY_LIMIT, MAX_PHASE_SIGMA,
+                    MAX_RELATIVE_PHASE_SIGMA, MAX_ATTITUDE_SIGMA, NODES_PER_PERIOD,
+                    len(_GRADING), _GRID_GAIN], dtype=np.float64)
+
+
+def _schedule_key(torque: Any) -> object:
+    """A torque or schedule by value when it is plain floats (a 3-vector as a float
+    array or a tuple or list of floats, or ``(t_start, torque)`` pairs of them);
+    ``None`` otherwise (the plan is not kept)."""
+    vector = _vector_key(torque)
+    if vector is not None or type(torque) is not list:
+        return vector
+    key: list[object] = []
+    for entry in torque:
+        if type(entry) is not tuple or len(entry) != 2 or type(entry[0]) is not float:
+            return None
+        value = _vector_key(entry[1])
+        if value is None:
+            return None
+        key.extend((entry[0], value))
+    return tuple(key)
+
+
+def _vector_key(value: Any) -> object:
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        return value.shape, value.tobytes()
+    if (type(value) in (tuple, list) and len(value) == 3 and type(value[0]) is float
+            and type(value[1]) is float and type(value[2]) is float):
+        return tuple(value)
+    return None
+
+
+def _one_call_plan(inertia: ArrayLike, torque: Any,
+                   settings: PropagationSettings | dict[str, Any], omega0_covariance: Any,
+                   q0_covariance: Any, inertia_stddev: Any, torque_stddev: Any,
+                   omega0: ArrayLike) -> _OneCallPlan | None:
+    """The plan of these inputs, kept (the last few); ``None`` where the one call does
+    not apply (inputs not plain arrays, a body whose propagation is numerical, points
+    whose frames the nominal's compiled structure does not cover): the general path."""
+    try:
+        torque_key = _schedule_key(torque)
+        tensor = np.asarray(inertia, dtype=np.float64)
+        key: tuple[object, ...] = (
+            _key_of(omega0_covariance), _key_of(q0_covariance), _key_of(inertia_stddev),
+            None if torque_stddev is None else torque_stddev
+            if type(torque_stddev) is tuple and all(type(v) is float for v in torque_stddev)
+            else (type(torque_stddev), repr(torque_stddev)), tensor.shape,
+            tensor.tobytes(), torque_key, _settings(settings))
+        found = _PLANS.get(key, _MISSING)  # (one lookup: first in, first out)
+    except (TypeError, ValueError):
+        return None  # the general path says what is wrong
+    if found is not _MISSING:
+        return found  # type: ignore[return-value]
+    if torque_key is None:
+        return None
+    plan = _made_plan(key, tensor, torque, key[-1], omega0_covariance, q0_covariance,
+                      inertia_stddev, torque_stddev, omega0)
+    with _SETS_LOCK:
+        _PLANS[key] = plan
+        while len(_PLANS) > _PLANS_KEPT:
+            _PLANS.popitem(last=False)
+    return plan
+
+
+def _made_plan(key: tuple[object, ...], tensor: FloatArray, torque: Any,
+               settings: Any, omega0_covariance: Any, q0_covariance: Any,
+               inertia_stddev: Any, torque_stddev: Any,
+               omega0: ArrayLike) -> _OneCallPlan | None:
+    """:func:`_one_call_plan`'s plan, made (the model, the sigma set, the columns, the
+    points' frame data for ``omega0``'s frame keys)."""
+    model = _model(omega0_covariance, q0_covariance, inertia_stddev, torque_stddev)
+    schedule = inputs.normalize_schedule(torque)
+    values = np.array([v for _, v in schedule])
+    starts = np.array([s for s, _ in schedule], dtype=np.float64)
+    fixed = _sigma_set(model, tensor, values, settings)
+    if fixed.bodies[0].method != "perturbation":
+        return None
+    columns = _columns(fixed, _rate_columns(model), model.torque_stddev)
+    initial, forcing, pieces = columns if columns is not None else (
+        np.zeros((0, 7)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64))
+    bodies, _, torques = _stacked(fixed, values)
+    bodies, torques = bodies[:-1], torques[:-1]
+    count = len(bodies)
+    w0 = inputs._vector(omega0, "omega0")
+    index = np.zeros(count, dtype=np.int64)
+    positive = np.zeros(count, dtype=np.bool_)
+    data: Any = (np.zeros(0, dtype=np.bool_), np.zeros(0, dtype=np.int64),
+                 np.zeros((0, 3, 3)), np.zeros((0, 4, 4)), np.zeros((0, 16)),
+                 np.zeros((0, 1)), np.zeros((0, 1), dtype=np.complex128))  # (no points)
+    if count:
+        points = np.tile(w0, (count, 1))
+        fixed_index = -1 if fixed.fixed_index is None else fixed.fixed_index
+        sigma_kernels.frame_keys(points, fixed.axes, bodies, fixed_index, index, positive)
+        data = _frame_arrays(fixed, bodies, index, positive)
+        if data is None or not bool(np.all(data[0])):
+            return None
+    together, ints, matrices, to_paper, packed, floats, plan_values = data
+    del together
+    interval = fixed.bodies[0].rectify_interval
+    arguments = (
+        starts, values, fixed.tensors, fixed.inverses, fixed.axes, fixed.ratios, initial,
+        forcing, pieces, bodies, torques,
+        -1 if fixed.fixed_index is None else fixed.fixed_index, index, positive,
+        math.nan if interval is None else interval, fixed.bodies[0].eps_max,
+        prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES, ints, floats, plan_values, matrices,
+        to_paper, packed, fixed.frequency_factor,
+        np.zeros((3, 3)) if model.q0_covariance is None else model.q0_covariance, _LIMITS)
+    return _OneCallPlan(key=key, model=model, schedule=schedule, arguments=arguments)
 
 
 def _settings(settings: PropagationSettings | dict[str, Any]) -> PropagationSettings:
@@ -622,6 +783,29 @@ def _frame_data(sigma: _SigmaSet, bodies: NDArray[np.int64], keys: NDArray[np.in
     return entries, together
 
 
+def _frame_arrays(sigma: _SigmaSet, bodies: NDArray[np.int64], index: NDArray[np.int64],
+                  positive: NDArray[np.bool_]) -> tuple[Any, ...] | None:
+    """The points' (body indices, frame keys) paper-frame data as the kernels take them,
+    kept on the set: whether each shares the nominal's compiled structure, that
+    structure's integers, and per point its frame matrix, map to the paper frame,
+    packed frame and plan numbers (a point that does not share the structure repeats
+    the first that does); ``None`` when none does."""
+    cache_key = bodies.tobytes() + index.tobytes() + positive.tobytes()
+    data = sigma._frames.get(cache_key)
+    if data is None:
+        entries, together = _frame_data(sigma, bodies, np.column_stack([index, positive]))
+        first = next((e for e, ok in zip(entries, together, strict=True) if ok), None)
+        rows: list[Any] = [e if ok else first for e, ok in zip(entries, together, strict=True)]
+        data = sigma._frames[cache_key] = None if first is None else (
+            together, first.compiled.plan.ints,
+            np.array([e.frame.matrix for e in rows]),
+            np.array([e.to_paper for e in rows]),
+            np.array([e.packed for e in rows]),
+            np.array([e.compiled.plan.floats for e in rows]),
+            np.array([e.compiled.plan.values for e in rows]))
+    return data
+
+
 def _run_set(sigma: _SigmaSet, *, bodies: NDArray[np.int64], omega0: FloatArray,
              torques: FloatArray, q0: FloatArray, starts: FloatArray, times: FloatArray
              ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -647,20 +831,7 @@ def _run_set(sigma: _SigmaSet, *, bodies: NDArray[np.int64], omega0: FloatArray,
         sigma_kernels.frame_keys(omega0, sigma.axes, bodies,
                                  -1 if sigma.fixed_index is None else sigma.fixed_index,
                                  index, positive)
-        cache_key = bodies.tobytes() + index.tobytes() + positive.tobytes()
-        data = sigma._frames.get(cache_key)
-        if data is None:
-            entries, together = _frame_data(sigma, bodies, np.column_stack([index, positive]))
-            first = next((e for e, ok in zip(entries, together, strict=True) if ok), None)
-            rows: list[Any] = [e if ok else first
-                               for e, ok in zip(entries, together, strict=True)]
-            data = sigma._frames[cache_key] = None if first is None else (
-                together, first.compiled.plan.ints,
-                np.array([e.frame.matrix for e in rows]),
-                np.array([e.to_paper for e in rows]),
-                np.array([e.packed for e in rows]),
-                np.array([e.compiled.plan.floats for e in rows]),
-                np.array([e.compiled.plan.values for e in rows]))
+        data = _frame_arrays(sigma, bodies, index, positive)
         if data is None:
             alone = list(range(count))
         else:

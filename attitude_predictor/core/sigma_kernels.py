@@ -10,7 +10,10 @@
 * :func:`finish` adds the exact initial-attitude term ``C(dq)^T P_q0 C(dq)`` and the
   truncation floor;
 * :func:`combined_validity` evaluates the ``covariance_valid`` flags (:func:`validity`:
-  the same for sigma points alone).
+  the same for sigma points alone);
+* :func:`one_call` is the whole covariance of a forecast in one call (the linearised
+  part and all of the above) for the common case, whose inputs the covariance module
+  prepares once per body, model and schedule.
 
 The weights, the bias terms and the validity flags are defined in the covariance
 module's documentation; these kernels only evaluate them.
@@ -28,9 +31,10 @@ from numpy.typing import NDArray
 from attitude_predictor.core import dynamics
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.series import chain, kernels
+from attitude_predictor.core.variational import linear_response
 
 __all__ = ["combined_validity", "finish", "frame_keys", "interpolated_moments",
-           "largest_norm", "moments", "run_points", "validity"]
+           "largest_norm", "moments", "one_call", "run_points", "validity"]
 
 FloatArray = NDArray[np.float64]
 _LOG_ROWS = 64  # segments per compiled call (the chain's log)
@@ -393,3 +397,97 @@ def combined_validity(phase: FloatArray, phase_times: FloatArray, times: FloatAr
             ok = ok and math.sqrt(3.0 * linearised[1, i]) <= nonlinearity * w
         trace = covariances[1, i, 0, 0] + covariances[1, i, 1, 1] + covariances[1, i, 2, 2]
         valid[i] = ok and trace <= max_attitude**2
+
+
+@numba.njit(cache=True, nogil=True)
+def _has_node_grid(times: FloatArray, starts: FloatArray, rate: float,
+                   frequency_factor: float, nodes_per_period: float, grading: int,
+                   grid_gain: float) -> bool:  # pragma: no cover (compiled)
+    """Whether the covariance module's ``_node_times`` gives a node grid (the same
+    arithmetic; the grid itself is not made)."""
+    n = times.shape[0]
+    if n < 3:
+        return False
+    first, last = times[0], times[n - 1]
+    fastest = rate * frequency_factor
+    if not (last > first and math.isfinite(fastest) and fastest > 0.0):
+        return False
+    intervals = math.ceil((last - first) * fastest * nodes_per_period / (2.0 * math.pi))
+    if grid_gain * (intervals + 1 + grading) > n:
+        return False
+    inside = 0
+    for s in starts:
+        if first < s < last:
+            inside += 1
+    return not grid_gain * (intervals + 1 + grading + inside) > n
+
+
+@numba.njit(cache=True, nogil=True)
+def one_call(times: FloatArray, spin_axis: FloatArray, omega0: FloatArray, q0: FloatArray,
+             nominal_omega: FloatArray, nominal_quaternion: FloatArray,
+             rate_estimate: FloatArray, attitude_estimate: FloatArray,
+             covariances: FloatArray, valid: Any, starts: FloatArray, values: FloatArray,
+             tensors: FloatArray, inverses: FloatArray, axes: FloatArray,
+             ratios: FloatArray, initial: FloatArray, forcing: FloatArray, pieces: Any,
+             bodies: Any, torques: FloatArray, fixed_index: int, index: Any,
+             positive: Any, interval: float, eps_max: float, min_k: float,
+             eps_samples: int, ints: Any, floats: Any, plan_values: Any, matrices: Any,
+             to_paper: Any, packed: Any, frequency_factor: float,
+             q0_covariance: FloatArray, limits: FloatArray) -> int:  # pragma: no cover
+    """The covariance module's ``forecast_covariance`` in one call for a set whose
+    inertia points all share the nominal's compiled structure: the same kernels in the
+    same order (:func:`variational.linear_response` when there are columns,
+    :func:`run_points`, :func:`moments`, :func:`finish`, :func:`combined_validity`)
+    into ``covariances`` ``(2, N, 3, 3)`` (zero on entry) and ``valid`` ``(N,)``. The
+    arguments from ``starts`` on are the set's (the covariance module's plan), those
+    before the forecast's.
+
+    ``index``/``positive``: the points' frame keys the set's data were made for;
+    ``limits``: the sigma weight, the nonlinearity, phase, relative-phase and attitude
+    limits, nodes per period, the grading's node count and the grid's gain. Returns 0
+    when done, 1 when a point's frame key differs from the data's, 2 when a point left
+    validity (it needs the numerical fallback), 3 when the outputs call for the node
+    grid: then ``covariances`` is to be discarded and the general path taken."""
+    n = times.shape[0]
+    count = bodies.shape[0]
+    if count and _has_node_grid(times, starts, largest_norm(nominal_omega),
+                                frequency_factor, limits[5], int(limits[6]), limits[7]):
+        return 3
+    points = np.empty((count, 3))
+    for s in range(count):
+        for j in range(3):
+            points[s, j] = omega0[j] + 0.0  # (as the offsets' sum, signed zeros included)
+    if count:
+        found = np.empty(count, dtype=np.int64)
+        sign = np.empty(count, dtype=np.bool_)
+        frame_keys(points, axes, bodies, fixed_index, found, sign)
+        for s in range(count):
+            if found[s] != index[s] or sign[s] != positive[s]:
+                return 1
+    extra = np.zeros((2, n))
+    big_k = 0.0
+    if forcing.shape[0]:
+        big_k = linear_response(times, starts, values, tensors[0], inverses[0], axes[0],
+                                ratios, spin_axis, omega0, initial, forcing, pieces,
+                                covariances, extra)
+    omega = np.empty((count, n, 3))
+    quaternion = np.empty((count, n, 4))
+    phase = np.empty((count, n))
+    linear = np.zeros((2, n))
+    quadratic = np.zeros((2, n))
+    if count:
+        ok = np.empty(count, dtype=np.bool_)
+        run = np.ones(count, dtype=np.bool_)
+        run_points(times, starts, torques, points, q0, interval, eps_max, min_k, eps_samples,
+                   ints, floats, plan_values, matrices, to_paper, packed, run, omega,
+                   quaternion, phase, ok)
+        for s in range(count):
+            if not ok[s]:
+                return 2
+        moments(omega, quaternion, nominal_omega, nominal_quaternion, limits[0], covariances,
+                linear, quadratic)
+    finish(q0, nominal_quaternion, q0_covariance, rate_estimate, attitude_estimate,
+           covariances)
+    combined_validity(phase, times, times, linear, quadratic, covariances, extra, big_k,
+                      nominal_omega, limits[1], limits[2], limits[3], limits[4], valid)
+    return 0

@@ -285,8 +285,9 @@ class PredictorNode(Node):
             1.0 / config.publish_rate, lambda: self._guarded(self._on_publish))
         self._diagnostics_timer = self.create_timer(
             settings.diagnostics_period, lambda: self._guarded(self._on_diagnostics))
+        # (the node publishes a forecast's covariance at its horizon alone: diagnostics)
         self._forecasts = DeferredPublication(
-            self._predictor.forecaster(), depth, guarded=self._guarded,
+            self._predictor.forecaster(horizon_covariance_only=True), depth, guarded=self._guarded,
             publish_forecast=self._publish_forecast, publish_states=self._on_publish_states,
             take_inputs=lambda: self._drain(IMU, self._on_imu_message),
             threaded=settings.forecast_thread)

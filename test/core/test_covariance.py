@@ -341,3 +341,89 @@ def test_node_grid_only_for_dense_outputs() -> None:
     # spacing: NODES_PER_PERIOD per period of the fastest frequency, 1.5 rad/s
     assert np.max(np.diff(nodes)) <= 2 * math.pi / 1.5 / cov.NODES_PER_PERIOD + 1e-12
     assert cov.node_times(times[::10], np.array([0.0]), omega[::10], 1.5) is None
+
+
+_ONE_CALL_INPUTS = [ALL, {k: ALL[k] for k in ("omega0_covariance", "q0_covariance")},
+                    {"inertia_stddev": np.array([2.0, 1.0, 3.0])},
+                    {"torque_stddev": (0.03, 0.01)}]
+
+
+@pytest.mark.parametrize("given", _ONE_CALL_INPUTS, ids=["all", "measurement", "inertia",
+                                                         "torque"])
+@pytest.mark.parametrize("inertia, omega0, torque", [
+    (INERTIA, W0, TORQUE),
+    (INERTIA, W0, [(0.0, TORQUE), (10.0, np.zeros(3)), (25.0, -TORQUE)]),
+    ((150.0, 120.0, 100.0), (0.02, 0.01, -0.8), (0.0, 0.02, -0.03)),  # minor axis, tuples
+    ([[110.0, 4.0, -2.0], [4.0, 95.0, 3.0], [-2.0, 3.0, 140.0]], (0.02, 0.0, 0.7), TORQUE),
+], ids=["major", "schedule", "minor", "tensor"])
+def test_the_one_call_path_equals_the_general_path(
+        monkeypatch: pytest.MonkeyPatch, given: dict[str, object], inertia: object,
+        omega0: object, torque: object) -> None:
+    """propagate()'s covariance in one compiled call (sigma_kernels.one_call, from a
+    plan kept per body, model and schedule) is bit for bit forecast_covariance's, and a
+    repeat call does not take the general path."""
+    ap.propagate(inertia, omega0, Q0, torque, TIMES, **given)  # (the plan is made)
+    general = cov.forecast_covariance
+    taken: list[bool] = []
+
+    def counted(**kwargs: object) -> cov.ForecastCovariance:
+        taken.append(True)
+        return general(**kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(cov, "forecast_covariance", counted)
+    fast = ap.propagate(inertia, omega0, Q0, torque, TIMES, **given)
+    assert not taken
+    assert fast.rate_covariance is not None and fast.attitude_covariance is not None
+    reference_cov = general(
+        model=cov._model(*(given.get(k) for k in ("omega0_covariance", "q0_covariance",
+                                                  "inertia_stddev", "torque_stddev"))),
+        inertia=np.asarray(inertia, dtype=np.float64),
+        omega0=np.asarray(omega0, dtype=np.float64), q0=Q0,
+        schedule=ap.core.propagation.normalize_schedule(torque),  # type: ignore[arg-type]
+        times=fast.times, nominal_omega=fast.omega, nominal_quaternion=fast.quaternion,
+        rate_error_estimate=fast.rate_error_estimate,
+        attitude_error_estimate=fast.attitude_error_estimate, settings=DEFAULT_SETTINGS,
+        spin_axis=fast.spin_axis)
+    assert np.array_equal(fast.rate_covariance, reference_cov.rate_covariance)
+    assert np.array_equal(fast.attitude_covariance, reference_cov.attitude_covariance)
+    assert np.array_equal(fast.covariance_valid,
+                          reference_cov.covariance_valid & (fast.eps <= cov.MAX_EPS))
+
+
+def test_the_one_call_path_gives_way_where_its_plan_does_not_hold(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Dense outputs (the node grid) and rates whose inertia points change frame take
+    the general path, with the same result as a first call."""
+    dense = np.linspace(0.0, 40.0, 2001)
+    ap.propagate(INERTIA, W0, Q0, TORQUE, TIMES, **ALL)  # (the plan of these inputs)
+    first = ap.propagate(INERTIA, W0, Q0, TORQUE, dense, **ALL)
+    taken: list[bool] = []
+    general = cov.forecast_covariance
+
+    def counted(**kwargs: object) -> cov.ForecastCovariance:
+        taken.append(True)
+        return general(**kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(cov, "forecast_covariance", counted)
+    again = ap.propagate(INERTIA, W0, Q0, TORQUE, dense, **ALL)
+    assert taken  # the node grid
+    assert again.rate_covariance is not None and first.rate_covariance is not None
+    assert np.array_equal(again.rate_covariance, first.rate_covariance)
+    # spun about the minor axis: the points' frame keys differ from the plan's
+    flipped = np.array([1.0, 0.02, -0.03])
+    taken.clear()
+    moved = ap.propagate(INERTIA, flipped, Q0, TORQUE, TIMES, **ALL)
+    assert taken
+    monkeypatch.setattr(cov, "forecast_covariance", general)
+    assert moved.rate_covariance is not None
+    assert np.all(np.isfinite(moved.rate_covariance))
+
+
+def test_the_one_call_kernel_has_one_specialisation() -> None:
+    """With and without inertia points, one schedule entry or several, the one call's
+    arguments have the same types (a second specialisation would compile, for many
+    seconds, at a user's first forecast of that kind)."""
+    for given in _ONE_CALL_INPUTS:
+        for torque in (TORQUE, [(0.0, TORQUE), (5.0, np.zeros(3))]):
+            ap.propagate(INERTIA, W0, Q0, torque, TIMES, **given)
+    assert len(sigma_kernels.one_call.signatures) == 1

@@ -100,15 +100,18 @@ class Forecast:
     attitude_known: bool = True
     # forecast uncertainty (attitude_predictor.core.covariance), (N, 3, 3) each, body
     # frame: rates rad^2/s^2, attitude rad^2 of dtheta with q_true = q (x) Exp(dtheta);
-    # (N,) where they are trustworthy. None: not computed
+    # (N,) where they are trustworthy; (1, 3, 3) and (1,) at the last time alone from a
+    # Forecaster made with horizon_covariance_only (the node's). None: not computed
     rate_covariance: FloatArray | None = None
     attitude_covariance: FloatArray | None = None
     covariance_valid: NDArray[np.bool_] | None = None
 
 
 def assemble(choice: Choice, config: PredictorConfig, *, epoch_ns: int,
-             attitude_known: bool) -> Forecast:
-    """The :class:`Forecast` of a chosen propagation."""
+             attitude_known: bool, rate_covariance: FloatArray | None = None,
+             attitude_covariance: FloatArray | None = None,
+             covariance_valid: NDArray[np.bool_] | None = None) -> Forecast:
+    """The :class:`Forecast` of a chosen propagation (with its covariances, if given)."""
     result = choice.result
     zeros = np.zeros(len(result.times))
     spin_acc = np.asarray(result.angular_acceleration @ result.spin_axis, dtype=np.float64)
@@ -128,7 +131,8 @@ def assemble(choice: Choice, config: PredictorConfig, *, epoch_ns: int,
                                  else result.attitude_error_estimate),
         rate_order=choice.rate_order, attitude_order=choice.attitude_order,
         rectify_interval=choice.rectify_interval, epoch_ns=epoch_ns,
-        attitude_known=attitude_known)
+        attitude_known=attitude_known, rate_covariance=rate_covariance,
+        attitude_covariance=attitude_covariance, covariance_valid=covariance_valid)
 
 
 class Throttle:

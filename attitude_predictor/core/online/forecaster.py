@@ -53,9 +53,14 @@ class Forecaster:
     """Computes forecasts from :class:`ForecastRequest` s with propagators of its own
     (nothing shared with the predictor but the counters, ``monitor``): one forecaster
     per thread. The result is the predictor's :meth:`OnlinePredictor.forecast` for the
-    same state."""
+    same state; with ``horizon_covariance_only`` its covariances are those of the last
+    forecast time alone (the same numbers as that row of the full ones: a point of a
+    propagation and of its covariance does not depend on the other output times), for
+    a user who publishes no more of them (the node: the 1-sigma at the horizon in its
+    diagnostics), at a fraction of the cost."""
 
-    def __init__(self, monitor: Monitor) -> None:
+    def __init__(self, monitor: Monitor, *, horizon_covariance_only: bool = False) -> None:
+        self._horizon_only = horizon_covariance_only
         self._monitor = monitor
         self._config: PredictorConfig | None = None
         self._engine: Engine | None = None
@@ -84,7 +89,8 @@ class Forecaster:
     def compute(self, request: ForecastRequest) -> Forecast | None:
         """The forecast of ``request``; None if its propagation failed (counted)."""
         engine, orders = self._for(request)
-        return build_forecast(request, engine, orders)
+        return build_forecast(request, engine, orders,
+                              horizon_covariance_only=self._horizon_only)
 
     def state_at_ns(self, request: ForecastRequest, t_ns: int) -> State | None:
         """:meth:`OnlinePredictor.state_at_ns` of the state of ``request``."""
@@ -98,24 +104,25 @@ class Forecaster:
         return states_at(request, times_ns, engine, orders)
 
 
-def build_forecast(request: ForecastRequest, engine: Engine,
-                   orders: OrderChooser) -> Forecast | None:
+def build_forecast(request: ForecastRequest, engine: Engine, orders: OrderChooser, *,
+                   horizon_covariance_only: bool = False) -> Forecast | None:
     """The forecast of ``request`` with ``engine``'s propagators (orders chosen by
-    ``orders``) and its covariances; None if the propagation failed."""
+    ``orders``) and its covariances (at every time, or at the last alone:
+    :class:`Forecaster`); None if the propagation failed."""
     last, config = request.last, request.config
     choice = orders.choose(last.stamp_ns, last.omega, last.q, request.schedule,
                            request.times)
     if choice is None:
         return None
     engine.monitor.count_forecast()
-    forecast = assemble(choice, config, epoch_ns=last.stamp_ns,
-                        attitude_known=last.attitude_known)
-    rate, attitude, valid = _covariances(choice.result, choice.propagator, last,
-                                         request.schedule, config, engine.monitor)
-    if rate is None:
-        return forecast
-    return dataclasses.replace(forecast, rate_covariance=rate, attitude_covariance=attitude,
-                               covariance_valid=valid)
+    rate = attitude = valid = None
+    if last.rate_covariance is not None and last.attitude_covariance is not None:
+        result = _at_horizon(choice.result) if horizon_covariance_only else choice.result
+        rate, attitude, valid = _covariances(result, choice.propagator, last,
+                                             request.schedule, config, engine.monitor)
+    return assemble(choice, config, epoch_ns=last.stamp_ns,
+                    attitude_known=last.attitude_known, rate_covariance=rate,
+                    attitude_covariance=attitude, covariance_valid=valid)
 
 
 def state_at(request: ForecastRequest, t_ns: int, engine: Engine,
@@ -173,6 +180,21 @@ def states_at(request: ForecastRequest, times_ns: Sequence[int], engine: Engine,
     return states
 
 
+def _at_horizon(result: PropagationResult) -> PropagationResult:
+    """``result`` at its last output time alone (a copy whose per-time fields are their
+    last rows, made as propagation makes results: fields set directly)."""
+    last = slice(len(result.times) - 1, None)
+    out: PropagationResult = object.__new__(type(result))
+    fields = out.__dict__
+    fields.update(result.__dict__)
+    for name in ("times", "omega", "quaternion", "spin_rate", "spin_angle",
+                 "angular_acceleration", "rate_error_estimate", "attitude_error_estimate"):
+        value = fields[name]
+        if value is not None:
+            fields[name] = value[last]
+    return out
+
+
 def _covariances(result: PropagationResult, propagator: Propagator, last: Rectification,
                  schedule: list[tuple[float, FloatArray]], config: PredictorConfig,
                  monitor: Monitor) -> tuple[FloatArray | None, FloatArray | None,
@@ -184,21 +206,18 @@ def _covariances(result: PropagationResult, propagator: Propagator, last: Rectif
 
     if last.rate_covariance is None or last.attitude_covariance is None:
         return None, None, None
-    p = propagator
-    settings = {"method": p.method, "rate_order": p.rate_order,
-                "attitude_order": p.attitude_order, "rectify_interval": p.rectify_interval,
-                "spin_axis": p.spin_axis, "eps_max": p.eps_max}
     try:
         out = covariance.with_covariance(
             result, inertia=config.inertia, omega0=last.omega, q0=last.q,
-            torque=schedule, settings=settings, omega0_covariance=last.rate_covariance,
+            torque=schedule, settings=propagator.settings,
+            omega0_covariance=last.rate_covariance,
             q0_covariance=last.attitude_covariance, **config.uncertainty())
     except (ValueError, ArithmeticError) as exc:
         monitor.last_failure = f"forecast covariance: {exc}"
         return None, None, None
     rate, attitude = out.rate_covariance, out.attitude_covariance
-    if (rate is None or attitude is None or not np.all(np.isfinite(rate))
-            or not np.all(np.isfinite(attitude))):
+    if (rate is None or attitude is None or not np.isfinite(rate).all()
+            or not np.isfinite(attitude).all()):
         monitor.last_failure = "forecast covariance: not finite"
         return None, None, None
     return rate, attitude, out.covariance_valid

@@ -335,9 +335,10 @@ class OnlinePredictor:
             self._forecast_cache = build_forecast(request, self._engine, self._orders)
         return self._forecast_cache
 
-    def forecaster(self) -> Forecaster:
-        """A :class:`Forecaster` for this predictor's requests (its counters shared)."""
-        return Forecaster(self._monitor)
+    def forecaster(self, *, horizon_covariance_only: bool = False) -> Forecaster:
+        """A :class:`Forecaster` for this predictor's requests (its counters shared;
+        ``horizon_covariance_only``: see :class:`Forecaster`)."""
+        return Forecaster(self._monitor, horizon_covariance_only=horizon_covariance_only)
 
     def forecast_request(self) -> ForecastRequest | None:
         """What the forecast from the last rectification needs, fixed now (None before

@@ -108,3 +108,33 @@ def test_states_from_one_propagation_are_the_single_states(rectification: str) -
         if k != 2:
             _same(state, p.forecaster().state_at_ns(request, t))
             _same(state, p.state_at_ns(t))
+
+
+@pytest.mark.parametrize("rectification", ["reset", "filter"])
+def test_a_horizon_only_forecaster_gives_the_last_row_of_the_covariance(
+        rectification: str) -> None:
+    """The node's forecaster (covariance at the horizon alone) gives the same forecast
+    and, at the last time, the same covariances as the full one, to the bit: a point of
+    the covariance does not depend on the other output times."""
+    p = _predictor(rectification=rectification, inertia_stddev=[0.02],
+                   torque_magnitude_stddev=0.03, torque_direction_stddev=0.0175)
+    for k in range(5):
+        add_imu(p, stamp=1.0 + 0.01 * k, rates=W, now=1.0 + 0.01 * k)
+    add_torque(p, stamp=1.02, torque=(0.01, 0.0, 0.002), now=1.045)
+    request = p.forecast_request()
+    assert request is not None
+    full = p.forecaster().compute(request)
+    horizon = p.forecaster(horizon_covariance_only=True).compute(request)
+    assert full is not None and horizon is not None
+    assert full.rate_covariance is not None and full.attitude_covariance is not None
+    assert full.covariance_valid is not None
+    assert horizon.rate_covariance is not None and horizon.attitude_covariance is not None
+    assert horizon.covariance_valid is not None
+    assert horizon.rate_covariance.shape == (1, 3, 3) and horizon.covariance_valid.shape == (1,)
+    np.testing.assert_array_equal(horizon.rate_covariance[0], full.rate_covariance[-1])
+    np.testing.assert_array_equal(horizon.attitude_covariance[0], full.attitude_covariance[-1])
+    assert horizon.covariance_valid[0] == full.covariance_valid[-1]
+    _same(dataclasses.replace(horizon, rate_covariance=None, attitude_covariance=None,
+                              covariance_valid=None),
+          dataclasses.replace(full, rate_covariance=None, attitude_covariance=None,
+                              covariance_valid=None))
