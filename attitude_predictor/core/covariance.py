@@ -44,6 +44,15 @@ Method (README "Forecast uncertainty"):
   the evaluation at every output: at most 1.5e-3 relative (Frobenius) in the covariance
   where ``covariance_valid``, test_covariance.py.
 
+* **One call.** :func:`propagate`'s covariance (:func:`with_covariance`) is, where it
+  can be, one compiled call (:func:`attitude_predictor.core.sigma_kernels.one_call`:
+  the same kernels in the same order as :func:`forecast_covariance`, bit for bit) from
+  a plan kept per body, inertia and torque uncertainty, schedule and settings (the sigma
+  set, the torque's columns, the points' frame data); the measurement covariances are
+  each forecast's own, validated and factored per call. The node grid, a point that
+  leaves validity and points whose frames the plan does not cover take the general
+  path.
+
 ``covariance_valid`` flags the points where the second-order picture breaks (the
 covariance is still reported there): the quadratic part of an inertia sigma pair,
 ``(d+ + d-) / 2``, larger than :data:`NONLINEARITY_LIMIT` times its linear part
@@ -491,7 +500,9 @@ def _fill(result: PropagationResult, *, inertia: ArrayLike, omega0: ArrayLike, q
     start_q = inputs._unit_quaternion(q0, "q0")
     plan = _one_call_plan(inertia, torque, settings, omega0_covariance, q0_covariance,
                           inertia_stddev, torque_stddev, omega0)
-    if plan is not None:
+    measured = None if plan is None else _measurement_inputs(plan, omega0_covariance,
+                                                             q0_covariance)
+    if plan is not None and measured is not None:
         n = len(result.times)
         covariances = np.zeros((2, n, 3, 3))
         valid = np.empty(n, dtype=np.bool_)
@@ -503,7 +514,7 @@ def _fill(result: PropagationResult, *, inertia: ArrayLike, omega0: ArrayLike, q
             start_q, contiguous(result.omega), contiguous(result.quaternion),
             np.zeros(n) if rate_estimate is None else contiguous(rate_estimate),
             np.zeros(n) if attitude_estimate is None else contiguous(attitude_estimate),
-            covariances, valid, *plan.arguments)
+            measured[0], measured[1], covariances, valid, *plan.arguments)
         if outcome == 0:
             if not result.eps <= MAX_EPS:
                 valid[:] = False
@@ -513,8 +524,7 @@ def _fill(result: PropagationResult, *, inertia: ArrayLike, omega0: ArrayLike, q
         if outcome == 1:  # the points' frames moved: a new plan next time
             with _SETS_LOCK:
                 _PLANS.pop(plan.key, None)
-    model = plan.model if plan is not None else _model(
-        omega0_covariance, q0_covariance, inertia_stddev, torque_stddev)
+    model = _model(omega0_covariance, q0_covariance, inertia_stddev, torque_stddev)
     cov = forecast_covariance(
         model=model, inertia=np.asarray(inertia, dtype=np.float64),
         omega0=np.asarray(omega0, dtype=np.float64), q0=start_q,
@@ -531,14 +541,18 @@ def _fill(result: PropagationResult, *, inertia: ArrayLike, omega0: ArrayLike, q
 
 @dataclass(frozen=True)
 class _OneCallPlan:
-    """The inputs of :func:`sigma_kernels.one_call` that one body, uncertainty model,
-    torque schedule and settings share (``arguments``, from ``starts`` on), made once
-    (:func:`_one_call_plan`) for the inertia points' frame keys at the ``omega0`` it was
-    made from; ``key`` its entry in the plans kept."""
+    """The inputs of :func:`sigma_kernels.one_call` that one body, inertia and torque
+    uncertainty, torque schedule and settings share (``arguments``, from ``starts`` on),
+    made once (:func:`_one_call_plan`) for the inertia points' frame keys at the
+    ``omega0`` it was made from; ``key`` its entry in the plans kept. The measurement
+    covariances are the forecast's own (a filter's change at every step): the plan
+    knows only whether they are given, and ``initial`` holds the torque's columns after
+    ``rate_rows`` rows for the initial-rate columns (:func:`_measurement_inputs`)."""
 
     key: tuple[object, ...]
-    model: unc.UncertaintyModel
     schedule: list[tuple[float, FloatArray]]
+    initial: FloatArray
+    rate_rows: int
     arguments: tuple[Any, ...]
 
     @staticmethod
@@ -594,7 +608,7 @@ def _one_call_plan(inertia: ArrayLike, torque: Any,
         torque_key = _schedule_key(torque)
         tensor = np.asarray(inertia, dtype=np.float64)
         key: tuple[object, ...] = (
-            _key_of(omega0_covariance), _key_of(q0_covariance), _key_of(inertia_stddev),
+            omega0_covariance is None, q0_covariance is None, _key_of(inertia_stddev),
             None if torque_stddev is None else torque_stddev
             if type(torque_stddev) is tuple and all(type(v) is float for v in torque_stddev)
             else (type(torque_stddev), repr(torque_stddev)), tensor.shape,
@@ -621,14 +635,17 @@ def _made_plan(key: tuple[object, ...], tensor: FloatArray, torque: Any,
                omega0: ArrayLike) -> _OneCallPlan | None:
     """:func:`_one_call_plan`'s plan, made (the model, the sigma set, the columns, the
     points' frame data for ``omega0``'s frame keys)."""
-    model = _model(omega0_covariance, q0_covariance, inertia_stddev, torque_stddev)
+    model = _model(None, None, inertia_stddev, torque_stddev)
     schedule = inputs.normalize_schedule(torque)
     values = np.array([v for _, v in schedule])
     starts = np.array([s for s, _ in schedule], dtype=np.float64)
     fixed = _sigma_set(model, tensor, values, settings)
     if fixed.bodies[0].method != "perturbation":
         return None
-    columns = _columns(fixed, _rate_columns(model), model.torque_stddev)
+    # the initial-rate columns' rows (3: a rank-deficient covariance leaves zero rows,
+    # which add nothing), filled per forecast, then the torque's
+    rate_rows = 0 if omega0_covariance is None else 3
+    columns = _columns(fixed, np.zeros((rate_rows, 3)), model.torque_stddev)
     initial, forcing, pieces = columns if columns is not None else (
         np.zeros((0, 7)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64))
     bodies, _, torques = _stacked(fixed, values)
@@ -651,14 +668,48 @@ def _made_plan(key: tuple[object, ...], tensor: FloatArray, torque: Any,
     del together
     interval = fixed.bodies[0].rectify_interval
     arguments = (
-        starts, values, fixed.tensors, fixed.inverses, fixed.axes, fixed.ratios, initial,
-        forcing, pieces, bodies, torques,
-        -1 if fixed.fixed_index is None else fixed.fixed_index, index, positive,
-        math.nan if interval is None else interval, fixed.bodies[0].eps_max,
-        prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES, ints, floats, plan_values, matrices,
-        to_paper, packed, fixed.frequency_factor,
-        np.zeros((3, 3)) if model.q0_covariance is None else model.q0_covariance, _LIMITS)
-    return _OneCallPlan(key=key, model=model, schedule=schedule, arguments=arguments)
+        starts, values, fixed.tensors, fixed.inverses, fixed.axes, fixed.ratios, forcing,
+        pieces, bodies, torques, -1 if fixed.fixed_index is None else fixed.fixed_index,
+        index, positive, math.nan if interval is None else interval,
+        fixed.bodies[0].eps_max, prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES, ints, floats,
+        plan_values, matrices, to_paper, packed, fixed.frequency_factor, _LIMITS)
+    return _OneCallPlan(key=key, schedule=schedule, initial=initial.copy(),
+                        rate_rows=rate_rows, arguments=arguments)
+
+
+def _measurement_inputs(plan: _OneCallPlan, omega0_covariance: Any, q0_covariance: Any
+                        ) -> tuple[FloatArray, FloatArray] | None:
+    """The forecast's linearised initial columns (the plan's, the initial-rate rows
+    filled: :func:`_rate_columns` of ``omega0_covariance``) and its initial attitude
+    covariance, validated as :meth:`UncertaintyModel.build` validates them; the last
+    values' kept (a reset's state covariance repeats); ``None`` when one is not valid
+    (the general path says why)."""
+    try:
+        key = (_key_of(omega0_covariance), _key_of(q0_covariance))
+        last = _LAST_MEASUREMENT[0]  # (one read: threads)
+        if last is not None and last[0] is plan and last[1] == key:
+            return last[2]
+        rates = None if omega0_covariance is None else unc._covariance(
+            omega0_covariance, "omega0_covariance")
+        attitude = (np.zeros((3, 3)) if q0_covariance is None
+                    else unc._covariance(q0_covariance, "q0_covariance"))
+    except (TypeError, ValueError):
+        return None
+    initial = plan.initial
+    if rates is not None:
+        initial = initial.copy()
+        eigen, vectors = np.linalg.eigh(rates)  # as _columns_of, kept columns in order
+        kept = np.sqrt(eigen[eigen > 0.0]) * vectors[:, eigen > 0.0]
+        initial[:plan.rate_rows, :3] = 0.0
+        initial[:kept.shape[1], :3] = kept.T
+    made = (initial, attitude)
+    _LAST_MEASUREMENT[0] = (plan, key, made)
+    return made
+
+
+# the last forecast's measurement inputs (_measurement_inputs): its plan, key and values
+_LAST_MEASUREMENT: list[tuple[_OneCallPlan, tuple[object, ...],
+                              tuple[FloatArray, FloatArray]] | None] = [None]
 
 
 def _settings(settings: PropagationSettings | dict[str, Any]) -> PropagationSettings:

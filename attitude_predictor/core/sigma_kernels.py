@@ -426,21 +426,23 @@ def _has_node_grid(times: FloatArray, starts: FloatArray, rate: float,
 def one_call(times: FloatArray, spin_axis: FloatArray, omega0: FloatArray, q0: FloatArray,
              nominal_omega: FloatArray, nominal_quaternion: FloatArray,
              rate_estimate: FloatArray, attitude_estimate: FloatArray,
-             covariances: FloatArray, valid: Any, starts: FloatArray, values: FloatArray,
-             tensors: FloatArray, inverses: FloatArray, axes: FloatArray,
-             ratios: FloatArray, initial: FloatArray, forcing: FloatArray, pieces: Any,
-             bodies: Any, torques: FloatArray, fixed_index: int, index: Any,
-             positive: Any, interval: float, eps_max: float, min_k: float,
-             eps_samples: int, ints: Any, floats: Any, plan_values: Any, matrices: Any,
-             to_paper: Any, packed: Any, frequency_factor: float,
-             q0_covariance: FloatArray, limits: FloatArray) -> int:  # pragma: no cover
+             initial: FloatArray, q0_covariance: FloatArray, covariances: FloatArray,
+             valid: Any, starts: FloatArray, values: FloatArray, tensors: FloatArray,
+             inverses: FloatArray, axes: FloatArray, ratios: FloatArray,
+             forcing: FloatArray, pieces: Any, bodies: Any, torques: FloatArray,
+             fixed_index: int, index: Any, positive: Any, interval: float,
+             eps_max: float, min_k: float, eps_samples: int, ints: Any, floats: Any,
+             plan_values: Any, matrices: Any, to_paper: Any, packed: Any,
+             frequency_factor: float, limits: FloatArray) -> int:  # pragma: no cover
     """The covariance module's ``forecast_covariance`` in one call for a set whose
     inertia points all share the nominal's compiled structure: the same kernels in the
     same order (:func:`variational.linear_response` when there are columns,
     :func:`run_points`, :func:`moments`, :func:`finish`, :func:`combined_validity`)
     into ``covariances`` ``(2, N, 3, 3)`` (zero on entry) and ``valid`` ``(N,)``. The
     arguments from ``starts`` on are the set's (the covariance module's plan), those
-    before the forecast's.
+    before the forecast's: among them the linearised part's initial columns
+    ``initial`` ``(c, 7)`` (the initial-rate columns of its measurement covariance,
+    then the torque's) and the initial attitude's covariance.
 
     ``index``/``positive``: the points' frame keys the set's data were made for;
     ``limits``: the sigma weight, the nonlinearity, phase, relative-phase and attitude

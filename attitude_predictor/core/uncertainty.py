@@ -81,12 +81,23 @@ def _covariance(value: ArrayLike, name: str) -> FloatArray:
         cov = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise UncertaintyError(f"{name} must be a 3x3 matrix of numbers, got {value!r}") from exc
-    if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
+    entries = cov.ravel().tolist() if cov.shape == (3, 3) else []
+    if not entries or not all(math.isfinite(v) for v in entries):
         raise UncertaintyError(f"{name} must be a finite 3x3 matrix, got shape {cov.shape}")
-    scale = float(np.max(np.abs(cov))) or 1.0
-    if np.max(np.abs(cov - cov.T)) > 1e-9 * scale:
+    scale = max(abs(v) for v in entries) or 1.0
+    # the largest |cov - cov^T| (its diagonal is zero), entry by entry
+    asymmetry = max(abs(entries[1] - entries[3]), abs(entries[2] - entries[6]),
+                    abs(entries[5] - entries[7]))
+    if asymmetry > 1e-9 * scale:
         raise UncertaintyError(f"{name} must be symmetric, got {cov.tolist()}")
-    if float(np.min(np.linalg.eigvalsh(cov))) < -1e-9 * scale:
+    # positive definite by the leading minors of the lower triangle (what eigvalsh
+    # reads; exact to rounding, far inside the tolerance), else the eigenvalues decide
+    a, b, c, d, e, f = (entries[0], entries[3], entries[4], entries[6], entries[7],
+                        entries[8])
+    minor = a * c - b * b
+    definite = a > 0.0 and minor > 0.0 and (
+        a * (c * f - e * e) - b * (b * f - e * d) + d * (b * e - c * d)) > 0.0
+    if not definite and float(np.min(np.linalg.eigvalsh(cov))) < -1e-9 * scale:
         raise UncertaintyError(f"{name} must be positive semi-definite, got {cov.tolist()}")
     return np.asarray(0.5 * (cov + cov.T), dtype=np.float64)
 

@@ -345,11 +345,12 @@ def test_node_grid_only_for_dense_outputs() -> None:
 
 _ONE_CALL_INPUTS = [ALL, {k: ALL[k] for k in ("omega0_covariance", "q0_covariance")},
                     {"inertia_stddev": np.array([2.0, 1.0, 3.0])},
-                    {"torque_stddev": (0.03, 0.01)}]
+                    {"torque_stddev": (0.03, 0.01)},
+                    {**ALL, "omega0_covariance": np.diag([1e-8, 0.0, 2e-8])}]
 
 
 @pytest.mark.parametrize("given", _ONE_CALL_INPUTS, ids=["all", "measurement", "inertia",
-                                                         "torque"])
+                                                         "torque", "rank_deficient"])
 @pytest.mark.parametrize("inertia, omega0, torque", [
     (INERTIA, W0, TORQUE),
     (INERTIA, W0, [(0.0, TORQUE), (10.0, np.zeros(3)), (25.0, -TORQUE)]),
@@ -360,8 +361,9 @@ def test_the_one_call_path_equals_the_general_path(
         monkeypatch: pytest.MonkeyPatch, given: dict[str, object], inertia: object,
         omega0: object, torque: object) -> None:
     """propagate()'s covariance in one compiled call (sigma_kernels.one_call, from a
-    plan kept per body, model and schedule) is bit for bit forecast_covariance's, and a
-    repeat call does not take the general path."""
+    plan kept per body, inertia and torque uncertainty and schedule) is bit for bit
+    forecast_covariance's, for the first measurement covariance and for another on the
+    same plan, without the general path."""
     ap.propagate(inertia, omega0, Q0, torque, TIMES, **given)  # (the plan is made)
     general = cov.forecast_covariance
     taken: list[bool] = []
@@ -373,21 +375,28 @@ def test_the_one_call_path_equals_the_general_path(
     monkeypatch.setattr(cov, "forecast_covariance", counted)
     fast = ap.propagate(inertia, omega0, Q0, torque, TIMES, **given)
     assert not taken
-    assert fast.rate_covariance is not None and fast.attitude_covariance is not None
-    reference_cov = general(
-        model=cov._model(*(given.get(k) for k in ("omega0_covariance", "q0_covariance",
-                                                  "inertia_stddev", "torque_stddev"))),
-        inertia=np.asarray(inertia, dtype=np.float64),
-        omega0=np.asarray(omega0, dtype=np.float64), q0=Q0,
-        schedule=ap.core.propagation.normalize_schedule(torque),  # type: ignore[arg-type]
-        times=fast.times, nominal_omega=fast.omega, nominal_quaternion=fast.quaternion,
-        rate_error_estimate=fast.rate_error_estimate,
-        attitude_error_estimate=fast.attitude_error_estimate, settings=DEFAULT_SETTINGS,
-        spin_axis=fast.spin_axis)
-    assert np.array_equal(fast.rate_covariance, reference_cov.rate_covariance)
-    assert np.array_equal(fast.attitude_covariance, reference_cov.attitude_covariance)
-    assert np.array_equal(fast.covariance_valid,
-                          reference_cov.covariance_valid & (fast.eps <= cov.MAX_EPS))
+    # and another measurement covariance on the same plan (a filter's next state)
+    other = {**given, "omega0_covariance": np.diag([3e-8, 1e-8, 5e-9]),
+             "q0_covariance": np.diag([2e-6, 1e-6, 3e-6])}
+    changed = ap.propagate(inertia, omega0, Q0, torque, TIMES, **other)
+    assert not taken
+    for inputs, result in ((given, fast), (other, changed)):
+        assert result.rate_covariance is not None and result.attitude_covariance is not None
+        reference_cov = general(
+            model=cov._model(*(inputs.get(k) for k in (
+                "omega0_covariance", "q0_covariance", "inertia_stddev", "torque_stddev"))),
+            inertia=np.asarray(inertia, dtype=np.float64),
+            omega0=np.asarray(omega0, dtype=np.float64), q0=Q0,
+            schedule=ap.core.propagation.normalize_schedule(torque),  # type: ignore[arg-type]
+            times=result.times, nominal_omega=result.omega,
+            nominal_quaternion=result.quaternion,
+            rate_error_estimate=result.rate_error_estimate,
+            attitude_error_estimate=result.attitude_error_estimate,
+            settings=DEFAULT_SETTINGS, spin_axis=result.spin_axis)
+        assert np.array_equal(result.rate_covariance, reference_cov.rate_covariance)
+        assert np.array_equal(result.attitude_covariance, reference_cov.attitude_covariance)
+        assert np.array_equal(result.covariance_valid,
+                              reference_cov.covariance_valid & (result.eps <= cov.MAX_EPS))
 
 
 def test_the_one_call_path_gives_way_where_its_plan_does_not_hold(

@@ -100,12 +100,28 @@ def test_inertia_absolute_as_given_order() -> None:
     ({"inertia_stddev": [1.0, 1.0]}, "inertia_stddev"),
     ({"omega0_covariance": [[1, 2, 0], [0, 1, 0], [0, 0, 1]]}, "symmetric"),
     ({"q0_covariance": -np.eye(3)}, "semi-definite"),
+    # positive leading minors but indefinite (det < 0), and a negative last eigenvalue
+    ({"omega0_covariance": [[1.0, 0.0, 0.0], [0.0, 1.0, 2.0], [0.0, 2.0, 1.0]]},
+     "semi-definite"),
+    ({"q0_covariance": np.diag([1.0, 1.0, -1e-6])}, "semi-definite"),
+    ({"q0_covariance": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, math.nan]]}, "finite"),
     ({"torque_stddev": (-0.1, 0.0)}, "torque_stddev.magnitude"),
     ({"torque_stddev": 0.1}, "pair"),
 ])
 def test_bad_inputs_name_the_argument(kwargs: dict[str, object], words: str) -> None:
     with pytest.raises(unc.UncertaintyError, match=words):
         unc.UncertaintyModel.build(**kwargs)  # type: ignore[arg-type]
+
+
+def test_semi_definite_and_definite_covariances_are_taken() -> None:
+    """Positive definite (decided by the leading minors), semi-definite and within the
+    tolerance of it (decided by the eigenvalues): accepted, symmetrised."""
+    for matrix in (np.diag([1e-8, 2e-8, 3e-8]), np.diag([1e-8, 0.0, 2e-8]),
+                   np.diag([1.0, 1.0, -1e-12]), np.zeros((3, 3)),
+                   [[2.0, 1.0, 0.0], [1.0, 2.0, 1.0], [0.0, 1.0, 2.0]]):
+        model = unc.UncertaintyModel.build(omega0_covariance=matrix)
+        assert model.omega0_covariance is not None
+        np.testing.assert_array_equal(model.omega0_covariance, np.asarray(matrix))
 
 
 def test_build_single_number_is_relative() -> None:
