@@ -367,19 +367,14 @@ def node_times(times: FloatArray, starts: FloatArray, nominal_omega: FloatArray,
 def _node_times(times: FloatArray, starts: FloatArray, rate: float,
                 frequency_factor: float) -> FloatArray | None:
     """:func:`node_times` for the nominal's largest rate ``rate`` rad/s."""
-    n = len(times)
-    if n < 3:
+    intervals = sigma_kernels.node_intervals(
+        np.ascontiguousarray(times, dtype=np.float64),
+        np.ascontiguousarray(starts, dtype=np.float64), float(rate), float(frequency_factor),
+        float(NODES_PER_PERIOD), len(_GRADING), float(_GRID_GAIN))
+    if not intervals:
         return None
     first, last = float(times[0]), float(times[-1])
-    fastest = rate * frequency_factor
-    if not (last > first and math.isfinite(fastest) and fastest > 0.0):
-        return None
-    intervals = math.ceil((last - first) * fastest * NODES_PER_PERIOD / (2.0 * math.pi))
-    if _GRID_GAIN * (intervals + 1 + len(_GRADING)) > n:
-        return None  # (before the switches inside are counted)
     inside = starts[(starts > first) & (starts < last)]
-    if _GRID_GAIN * (intervals + 1 + len(_GRADING) + len(inside)) > n:
-        return None
     grid = np.linspace(first, last, intervals + 1)
     grid = np.concatenate([grid, first + (grid[1] - first) * _GRADING, inside])
     grid.sort()
@@ -571,8 +566,8 @@ _LIMITS = np.array([1.0 / (2.0 * SIGMA_SCALE**2), NONLINEARITY_LIMIT, MAX_PHASE_
 
 
 def _schedule_key(torque: Any) -> object:
-    """A torque or schedule by value when it is plain floats (a 3-vector as a float
-    array or a tuple or list of floats, or ``(t_start, torque)`` pairs of them);
+    """A torque or schedule by value when it is plain numbers (a 3-vector as a float
+    array or a tuple or list of numbers, or ``(t_start, torque)`` pairs of them);
     ``None`` otherwise (the plan is not kept)."""
     vector = _vector_key(torque)
     if vector is not None or type(torque) is not list:
@@ -588,12 +583,15 @@ def _schedule_key(torque: Any) -> object:
     return tuple(key)
 
 
+_NUMBERS = (float, int)  # (not bool: its type is not int)
+
+
 def _vector_key(value: Any) -> object:
     if type(value) is np.ndarray and value.dtype == np.float64:
         return value.shape, value.tobytes()
-    if (type(value) in (tuple, list) and len(value) == 3 and type(value[0]) is float
-            and type(value[1]) is float and type(value[2]) is float):
-        return tuple(value)
+    if (type(value) in (tuple, list) and len(value) == 3 and type(value[0]) in _NUMBERS
+            and type(value[1]) in _NUMBERS and type(value[2]) in _NUMBERS):
+        return tuple(value)  # (0 and 0.0 are one key: equal, and of equal hash)
     return None
 
 

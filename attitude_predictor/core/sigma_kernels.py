@@ -34,7 +34,8 @@ from attitude_predictor.core.series import chain, kernels
 from attitude_predictor.core.variational import linear_response
 
 __all__ = ["combined_validity", "finish", "frame_keys", "interpolated_moments",
-           "largest_norm", "moments", "one_call", "run_points", "validity"]
+           "largest_norm", "moments", "node_intervals", "one_call", "run_points",
+           "validity"]
 
 FloatArray = NDArray[np.float64]
 _LOG_ROWS = 64  # segments per compiled call (the chain's log)
@@ -400,26 +401,29 @@ def combined_validity(phase: FloatArray, phase_times: FloatArray, times: FloatAr
 
 
 @numba.njit(cache=True, nogil=True)
-def _has_node_grid(times: FloatArray, starts: FloatArray, rate: float,
+def node_intervals(times: FloatArray, starts: FloatArray, rate: float,
                    frequency_factor: float, nodes_per_period: float, grading: int,
-                   grid_gain: float) -> bool:  # pragma: no cover (compiled)
-    """Whether the covariance module's ``_node_times`` gives a node grid (the same
-    arithmetic; the grid itself is not made)."""
+                   grid_gain: float) -> int:  # pragma: no cover (compiled)
+    """The number of equal intervals of the sigma points' node grid (the covariance
+    module's ``node_times``: ``nodes_per_period`` per period of ``rate *
+    frequency_factor``, plus ``grading`` nodes in the first interval and the torque
+    switches inside), or 0 when the output ``times`` are fewer than ``grid_gain`` per
+    node: no grid, the points run at the outputs."""
     n = times.shape[0]
     if n < 3:
-        return False
+        return 0
     first, last = times[0], times[n - 1]
     fastest = rate * frequency_factor
     if not (last > first and math.isfinite(fastest) and fastest > 0.0):
-        return False
+        return 0
     intervals = math.ceil((last - first) * fastest * nodes_per_period / (2.0 * math.pi))
     if grid_gain * (intervals + 1 + grading) > n:
-        return False
+        return 0  # (before the switches inside are counted)
     inside = 0
     for s in starts:
         if first < s < last:
             inside += 1
-    return not grid_gain * (intervals + 1 + grading + inside) > n
+    return 0 if grid_gain * (intervals + 1 + grading + inside) > n else intervals
 
 
 @numba.njit(cache=True, nogil=True)
@@ -452,7 +456,7 @@ def one_call(times: FloatArray, spin_axis: FloatArray, omega0: FloatArray, q0: F
     grid: then ``covariances`` is to be discarded and the general path taken."""
     n = times.shape[0]
     count = bodies.shape[0]
-    if count and _has_node_grid(times, starts, largest_norm(nominal_omega),
+    if count and node_intervals(times, starts, largest_norm(nominal_omega),
                                 frequency_factor, limits[5], int(limits[6]), limits[7]):
         return 3
     points = np.empty((count, 3))
