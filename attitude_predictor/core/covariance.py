@@ -618,28 +618,31 @@ def _one_call_plan(inertia: ArrayLike, torque: Any,
         return found  # type: ignore[return-value]
     if torque_key is None:
         return None
-    plan = _made_plan(key, tensor, torque, key[-1], omega0_covariance, q0_covariance,
-                      inertia_stddev, torque_stddev, omega0)
-    with _SETS_LOCK:
-        _PLANS[key] = plan
-        while len(_PLANS) > _PLANS_KEPT:
-            _PLANS.popitem(last=False)
+    plan, kept = _made_plan(key, tensor, torque, key[-1], omega0_covariance,
+                            q0_covariance, inertia_stddev, torque_stddev, omega0)
+    if kept:  # (not a refusal that depends on this forecast's rates: their frames)
+        with _SETS_LOCK:
+            _PLANS[key] = plan
+            while len(_PLANS) > _PLANS_KEPT:
+                _PLANS.popitem(last=False)
     return plan
 
 
 def _made_plan(key: tuple[object, ...], tensor: FloatArray, torque: Any,
                settings: Any, omega0_covariance: Any, q0_covariance: Any,
                inertia_stddev: Any, torque_stddev: Any,
-               omega0: ArrayLike) -> _OneCallPlan | None:
+               omega0: ArrayLike) -> tuple[_OneCallPlan | None, bool]:
     """:func:`_one_call_plan`'s plan, made (the model, the sigma set, the columns, the
-    points' frame data for ``omega0``'s frame keys)."""
+    points' frame data for ``omega0``'s frame keys), and whether to keep it (``None``
+    for a numerical body is kept; for points whose frames at ``omega0`` the plan cannot
+    cover, not)."""
     model = _model(None, None, inertia_stddev, torque_stddev)
     schedule = inputs.normalize_schedule(torque)
     values = np.array([v for _, v in schedule])
     starts = np.array([s for s, _ in schedule], dtype=np.float64)
     fixed = _sigma_set(model, tensor, values, settings)
     if fixed.bodies[0].method != "perturbation":
-        return None
+        return None, True
     # the initial-rate columns' rows (3: a rank-deficient covariance leaves zero rows,
     # which add nothing), filled per forecast, then the torque's
     rate_rows = 0 if omega0_covariance is None else 3
@@ -661,7 +664,7 @@ def _made_plan(key: tuple[object, ...], tensor: FloatArray, torque: Any,
         sigma_kernels.frame_keys(points, fixed.axes, bodies, fixed_index, index, positive)
         data = _frame_arrays(fixed, bodies, index, positive)
         if data is None or not bool(np.all(data[0])):
-            return None
+            return None, False
     together, ints, matrices, to_paper, packed, floats, plan_values = data
     del together
     interval = fixed.bodies[0].rectify_interval
@@ -672,7 +675,7 @@ def _made_plan(key: tuple[object, ...], tensor: FloatArray, torque: Any,
         fixed.bodies[0].eps_max, prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES, ints, floats,
         plan_values, matrices, to_paper, packed, fixed.frequency_factor, _LIMITS)
     return _OneCallPlan(key=key, schedule=schedule, initial=initial.copy(),
-                        rate_rows=rate_rows, arguments=arguments)
+                        rate_rows=rate_rows, arguments=arguments), True
 
 
 def _measurement_inputs(plan: _OneCallPlan, omega0_covariance: Any, q0_covariance: Any

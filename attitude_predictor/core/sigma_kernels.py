@@ -439,9 +439,9 @@ def one_call(times: FloatArray, spin_axis: FloatArray, omega0: FloatArray, q0: F
              plan_values: Any, matrices: Any, to_paper: Any, packed: Any,
              frequency_factor: float, limits: FloatArray) -> int:  # pragma: no cover
     """The covariance module's ``forecast_covariance`` in one call for a set whose
-    inertia points all share the nominal's compiled structure: the same kernels in the
-    same order (:func:`variational.linear_response` when there are columns,
-    :func:`run_points`, :func:`moments`, :func:`finish`, :func:`combined_validity`)
+    inertia points all share the nominal's compiled structure: the same kernels, whose
+    sums in the same order (:func:`run_points`, :func:`variational.linear_response` when
+    there are columns, :func:`moments`, :func:`finish`, :func:`combined_validity`)
     into ``covariances`` ``(2, N, 3, 3)`` (zero on entry) and ``valid`` ``(N,)``. The
     arguments from ``starts`` on are the set's (the covariance module's plan), those
     before the forecast's: among them the linearised part's initial columns
@@ -470,17 +470,11 @@ def one_call(times: FloatArray, spin_axis: FloatArray, omega0: FloatArray, q0: F
         for s in range(count):
             if found[s] != index[s] or sign[s] != positive[s]:
                 return 1
-    extra = np.zeros((2, n))
-    big_k = 0.0
-    if forcing.shape[0]:
-        big_k = linear_response(times, starts, values, tensors[0], inverses[0], axes[0],
-                                ratios, spin_axis, omega0, initial, forcing, pieces,
-                                covariances, extra)
+    # the points first (a point outside validity ends the call before any other work;
+    # they touch no covariance), then the sums in the general path's order
     omega = np.empty((count, n, 3))
     quaternion = np.empty((count, n, 4))
     phase = np.empty((count, n))
-    linear = np.zeros((2, n))
-    quadratic = np.zeros((2, n))
     if count:
         ok = np.empty(count, dtype=np.bool_)
         run = np.ones(count, dtype=np.bool_)
@@ -490,6 +484,15 @@ def one_call(times: FloatArray, spin_axis: FloatArray, omega0: FloatArray, q0: F
         for s in range(count):
             if not ok[s]:
                 return 2
+    extra = np.zeros((2, n))
+    big_k = 0.0
+    if forcing.shape[0]:
+        big_k = linear_response(times, starts, values, tensors[0], inverses[0], axes[0],
+                                ratios, spin_axis, omega0, initial, forcing, pieces,
+                                covariances, extra)
+    linear = np.zeros((2, n))
+    quadratic = np.zeros((2, n))
+    if count:
         moments(omega, quaternion, nominal_omega, nominal_quaternion, limits[0], covariances,
                 linear, quadratic)
     finish(q0, nominal_quaternion, q0_covariance, rate_estimate, attitude_estimate,
