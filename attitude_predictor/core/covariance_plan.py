@@ -130,6 +130,7 @@ _NUMBERS = (float, int)  # (not bool: its type is not int)
 
 
 def _vector_key(value: Any) -> object:
+    """A 3-vector by value (a float array, or 3 plain numbers); ``None`` otherwise."""
     if type(value) is np.ndarray and value.dtype == np.float64:
         return value.shape, value.tobytes()
     if (type(value) in (tuple, list) and len(value) == 3 and type(value[0]) in _NUMBERS
@@ -138,10 +139,9 @@ def _vector_key(value: Any) -> object:
     return None
 
 
-def plan_for(inertia: ArrayLike, torque: Any,
-                   settings: PropagationSettings | dict[str, Any], omega0_covariance: Any,
-                   q0_covariance: Any, inertia_stddev: Any, torque_stddev: Any,
-                   omega0: ArrayLike) -> Plan | None:
+def plan_for(inertia: ArrayLike, torque: Any, settings: PropagationSettings | dict[str, Any],
+             omega0_covariance: Any, q0_covariance: Any, inertia_stddev: Any,
+             torque_stddev: Any, omega0: ArrayLike) -> Plan | None:
     """The plan of these inputs, kept (the last few); ``None`` where the one call does
     not apply (inputs not plain arrays, a body whose propagation is numerical, points
     whose frames the nominal's compiled structure does not cover): the general path."""
@@ -217,17 +217,17 @@ def _made_plan(key: tuple[object, ...], tensor: FloatArray, torque: Any,
         index, positive, math.nan if interval is None else interval,
         fixed.bodies[0].eps_max, prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES, ints, floats,
         plan_values, matrices, to_paper, packed, fixed.frequency_factor, _LIMITS)
-    return Plan(key=key, schedule=schedule, initial=initial.copy(),
-                        rate_rows=rate_rows, arguments=arguments), True
+    return Plan(key=key, schedule=schedule, initial=initial.copy(), rate_rows=rate_rows,
+                arguments=arguments), True
 
 
 def measurement_inputs(plan: Plan, omega0_covariance: Any, q0_covariance: Any
-                        ) -> tuple[FloatArray, FloatArray] | None:
+                       ) -> tuple[FloatArray, FloatArray] | None:
     """The forecast's linearised initial columns (the plan's, the initial-rate rows
-    filled: :func:`covariance._rate_columns` of ``omega0_covariance``) and its initial attitude
-    covariance, validated as :meth:`UncertaintyModel.build` validates them; the last
-    values' kept (a reset's state covariance repeats); ``None`` when one is not valid
-    (the general path says why)."""
+    filled: ``L`` of ``omega0_covariance = L L^T`` as the covariance module makes it)
+    and its initial attitude covariance, validated as :meth:`UncertaintyModel.build`
+    validates them; the last values' kept (a reset's state covariance repeats); ``None``
+    when one is not valid (the general path says why)."""
     try:
         key = (cov._key_of(omega0_covariance), cov._key_of(q0_covariance))
         last = _LAST_MEASUREMENT[0]  # (one read: threads)
@@ -242,7 +242,7 @@ def measurement_inputs(plan: Plan, omega0_covariance: Any, q0_covariance: Any
     initial = plan.initial
     if rates is not None:
         initial = initial.copy()
-        eigen, vectors = np.linalg.eigh(rates)  # as _columns_of, kept columns in order
+        eigen, vectors = np.linalg.eigh(rates)  # (covariance._columns_of's arithmetic)
         kept = np.sqrt(eigen[eigen > 0.0]) * vectors[:, eigen > 0.0]
         initial[:plan.rate_rows, :3] = 0.0
         initial[:kept.shape[1], :3] = kept.T
