@@ -101,6 +101,7 @@ __all__ = [
     "ForecastCovariance",
     "SigmaPoint",
     "error_rotation_vector",
+    "factor_columns",
     "forecast_covariance",
     "node_times",
     "sigma_points",
@@ -249,18 +250,20 @@ def forecast_covariance(
             times, starts, values, fixed.tensors[0], fixed.inverses[0], fixed.axes[0],
             fixed.ratios, axis, w0, initial, forcing, pieces, covariances, extra)
     if len(fixed.body):
-        bodies, rate_offsets, torques = _stacked(fixed, values)
+        bodies, torques = _stacked(fixed, values)
+        # every run from the forecast's rates (+ 0.0: a signed zero as one_call has it)
+        points = np.tile(w0 + 0.0, (len(bodies), 1))
         nodes = _node_times(times, starts, rate, fixed.frequency_factor)
         if nodes is None:
             omega, quaternion, phase = _run_set(
-                fixed, bodies=bodies[:-1], omega0=w0 + rate_offsets[:-1],
+                fixed, bodies=bodies[:-1], omega0=points[:-1],
                 torques=torques[:-1], q0=start_q, starts=starts, times=times)
             sigma_kernels.moments(omega, quaternion, nominal_omega, nominal_quaternion,
                                   1.0 / (2.0 * SIGMA_SCALE**2), covariances, linear, quadratic)
         else:
             # the points and the nominal (last) at the nodes, carried to the outputs
             node_omega, node_quaternion, node_phase = _run_set(
-                fixed, bodies=bodies, omega0=w0 + rate_offsets, torques=torques, q0=start_q,
+                fixed, bodies=bodies, omega0=points, torques=torques, q0=start_q,
                 starts=starts, times=nodes)
             sigma_kernels.interpolated_moments(
                 nodes, node_omega, node_quaternion, fixed.tensors, fixed.inverses, bodies,
@@ -332,15 +335,14 @@ def _columns(sigma: _SigmaSet, rate_columns: FloatArray, torque: unc.TorqueStdde
 
 
 def _stacked(sigma: _SigmaSet, values: FloatArray
-             ) -> tuple[NDArray[np.int64], FloatArray, FloatArray]:
+             ) -> tuple[NDArray[np.int64], FloatArray]:
     """Every inertia sigma point of a forecast, and last the nominal: body indices
-    ``(S+1,)``, initial-rate offsets ``(S+1, 3)`` (zero) and torques ``(S+1, P, 3)``,
-    kept on the set."""
+    ``(S+1,)`` and torques ``(S+1, P, 3)``, kept on the set (every point starts from
+    the forecast's initial rates)."""
     found = sigma._stacked.get(b"")
     if found is not None:
         return found
     made = (np.concatenate([sigma.body, [0]]).astype(np.int64),
-            np.zeros((len(sigma.body) + 1, 3)),
             np.concatenate([sigma.torques, values[None]]))
     with _SETS_LOCK:
         sigma._stacked[b""] = made
@@ -401,10 +403,7 @@ def _built(omega0_covariance: Any, q0_covariance: Any, inertia_stddev: Any,
     key: tuple[object, ...] | None
     try:
         key = (_key_of(omega0_covariance), _key_of(q0_covariance), _key_of(inertia_stddev),
-               None if torque_stddev is None
-               else torque_stddev if type(torque_stddev) is tuple
-               and all(type(v) is float for v in torque_stddev)
-               else (type(torque_stddev), repr(torque_stddev)))
+               _torque_key_of(torque_stddev))
     except (TypeError, ValueError):
         key = None  # build says what is wrong
     with _SETS_LOCK:
@@ -437,6 +436,16 @@ def _key_of(value: Any) -> object:
     return np.shape(value), np.asarray(value, dtype=np.float64).tobytes()
 
 
+def _torque_key_of(torque_stddev: Any) -> object:
+    """A torque 1-sigma input by value (a pair of floats as is, anything else by its type
+    and repr)."""
+    if torque_stddev is None:
+        return None
+    if type(torque_stddev) is tuple and all(type(v) is float for v in torque_stddev):
+        return torque_stddev
+    return type(torque_stddev), repr(torque_stddev)
+
+
 def _rate_columns(model: unc.UncertaintyModel) -> FloatArray:
     """The initial-rate columns ``(r, 3)``: ``L`` with ``omega0_covariance = L L^T``
     (its principal directions times their 1-sigma), r its rank (cached for the models
@@ -457,7 +466,14 @@ _COLUMNS: dict[int, tuple[unc.UncertaintyModel, FloatArray]] = {}
 def _columns_of(model: unc.UncertaintyModel) -> FloatArray:
     if model.omega0_covariance is None:
         return _NO_COLUMNS
-    eigen, vectors = np.linalg.eigh(model.omega0_covariance)
+    return factor_columns(model.omega0_covariance)
+
+
+def factor_columns(covariance: FloatArray) -> FloatArray:
+    """The columns ``(r, 3)`` of a (validated, symmetric) covariance, ``L`` with
+    ``covariance = L L^T``: its principal directions with non-zero variance times their
+    1-sigma, in ``eigh``'s order."""
+    eigen, vectors = np.linalg.eigh(covariance)
     keep = eigen > 0.0
     return np.asarray((np.sqrt(eigen[keep]) * vectors[:, keep]).T, dtype=np.float64)
 
@@ -568,7 +584,7 @@ class _SigmaSet:
     values: FloatArray  # (P, 3): the schedule's torques
     ratios: FloatArray  # (3,): the nominal body's K (eq. 3) for a spin about each axis
     _frames: dict[bytes, Any]
-    _stacked: dict[bytes, tuple[NDArray[np.int64], FloatArray, FloatArray]]
+    _stacked: dict[bytes, tuple[NDArray[np.int64], FloatArray]]
     _torque_columns: dict[Any, tuple[FloatArray, NDArray[np.int64]]]
     _last_columns: list[Any]  # the last call's (rate columns, torque key, columns)
 

@@ -150,10 +150,8 @@ def plan_for(inertia: ArrayLike, torque: Any, settings: PropagationSettings | di
         tensor = np.asarray(inertia, dtype=np.float64)
         key: tuple[object, ...] = (
             omega0_covariance is None, q0_covariance is None, cov._key_of(inertia_stddev),
-            None if torque_stddev is None else torque_stddev
-            if type(torque_stddev) is tuple and all(type(v) is float for v in torque_stddev)
-            else (type(torque_stddev), repr(torque_stddev)), tensor.shape,
-            tensor.tobytes(), torque_key, cov._settings(settings))
+            cov._torque_key_of(torque_stddev), tensor.shape, tensor.tobytes(), torque_key,
+            cov._settings(settings))
         found = _PLANS.get(key, _MISSING)  # (one lookup: first in, first out)
     except (TypeError, ValueError):
         return None  # the general path says what is wrong
@@ -192,7 +190,7 @@ def _made_plan(key: tuple[object, ...], tensor: FloatArray, torque: Any,
     columns = cov._columns(fixed, np.zeros((rate_rows, 3)), model.torque_stddev)
     initial, forcing, pieces = columns if columns is not None else (
         np.zeros((0, 7)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64))
-    bodies, _, torques = cov._stacked(fixed, values)
+    bodies, torques = cov._stacked(fixed, values)
     bodies, torques = bodies[:-1], torques[:-1]
     count = len(bodies)
     w0 = inputs._vector(omega0, "omega0")
@@ -242,10 +240,9 @@ def measurement_inputs(plan: Plan, omega0_covariance: Any, q0_covariance: Any
     initial = plan.initial
     if rates is not None:
         initial = initial.copy()
-        eigen, vectors = np.linalg.eigh(rates)  # (covariance._columns_of's arithmetic)
-        kept = np.sqrt(eigen[eigen > 0.0]) * vectors[:, eigen > 0.0]
+        columns = cov.factor_columns(rates)
         initial[:plan.rate_rows, :3] = 0.0
-        initial[:kept.shape[1], :3] = kept.T
+        initial[:len(columns), :3] = columns
     made = (initial, attitude)
     _LAST_MEASUREMENT[0] = (plan, key, made)
     return made

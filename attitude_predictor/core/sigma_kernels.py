@@ -462,7 +462,7 @@ def one_call(times: FloatArray, spin_axis: FloatArray, omega0: FloatArray, q0: F
     points = np.empty((count, 3))
     for s in range(count):
         for j in range(3):
-            points[s, j] = omega0[j] + 0.0  # (as the offsets' sum, signed zeros included)
+            points[s, j] = omega0[j] + 0.0  # (as the general path has it, signed zeros)
     if count:
         found = np.empty(count, dtype=np.int64)
         sign = np.empty(count, dtype=np.bool_)
