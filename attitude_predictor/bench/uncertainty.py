@@ -6,11 +6,12 @@ attitude, relative inertia, torque magnitude and direction: 6 inertia sigma poin
 linearised columns and the exact attitude block) against the same forecast without;
 the key is the largest (worst) of the major- and minor-axis ratios of the median times
 and the node's. The node's (``node`` in the details): the predictor node's own forecast
-path (``Forecaster.compute`` of a fixed request, the covariance at the horizon alone as
-the node publishes it; the defaults of
-``config/predictor.yaml``: 101 points, error estimate on; ``inertia_stddev`` 0.02,
-torque 3 % and 1 degree, a torque commanded) from a state with its measurement
-covariances against the same request from the state without them. The details hold the
+path (``Forecaster.compute``, the covariance at the horizon alone as the node publishes
+it; the defaults of ``config/predictor.yaml``: 101 points, error estimate on;
+``inertia_stddev`` 0.02, torque 3 % and 1 degree, a torque commanded): the requests of
+consecutive measurements, each state with its measurement covariances, against the
+same requests from the states without them; each call a new request, as each
+forecast is in the node (its propagation included). The details hold the
 measurement-only case (rates and attitude: 3 linearised columns and the attitude
 block), the CPU-time ratios (insensitive to other processes on a loaded machine) and
 the load.
@@ -19,6 +20,7 @@ the load.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import os
 import time
 from collections.abc import Callable
@@ -38,6 +40,8 @@ UNCERTAINTY: dict[str, Any] = {
     "omega0_covariance": np.eye(3) * 1e-4**2, "q0_covariance": np.eye(3) * 1e-3**2,
     "inertia_stddev": 0.02, "torque_stddev": (0.03, 0.0175)}
 MEASUREMENT_ONLY = {k: UNCERTAINTY[k] for k in ("omega0_covariance", "q0_covariance")}
+# the node's forecasts: requests of this many consecutive measurements, cycled
+NODE_REQUESTS = 8
 
 
 def _median_pair(with_fn: Callable[[], object], without_fn: Callable[[], object],
@@ -62,7 +66,10 @@ def _median_pair(with_fn: Callable[[], object], without_fn: Callable[[], object]
 
 def _node_forecasts() -> tuple[Callable[[], object], Callable[[], object]]:
     """The node's forecast with the state's covariances and without them (module
-    docstring): two forecasters, each with its own fixed request."""
+    docstring): two forecasters, each cycling through the same :data:`NODE_REQUESTS`
+    requests of consecutive measurements (with their covariances, and the same
+    stripped of them). Each call is a new request, as each forecast is in the node:
+    its propagation runs (a forecaster keeps the propagation of one request only)."""
     from attitude_predictor.core.online import (
         ImuMeasurement,
         OnlinePredictor,
@@ -80,24 +87,29 @@ def _node_forecasts() -> tuple[Callable[[], object], Callable[[], object]]:
         TorqueCommand(stamp_ns=epoch, torque=0.05 * body.axes[:, 0],
                       frame_id=config.body_frame_id),
         now_ns=epoch)
-    for k in range(2):
+    requests = []
+    for k in range(NODE_REQUESTS + 1):
         t = epoch + k * 10**7
         predictor.add_imu(ImuMeasurement(stamp_ns=t, rates=spin + np.array([0.02, -0.01, 0.0]),
                                          orientation_known=False,
                                          frame_id=config.body_frame_id), now_ns=t)
-    request = predictor.forecast_request()
-    if request is None or request.last.rate_covariance is None:
-        raise RuntimeError("the node's forecast has no state to start from")
-    bare = dataclasses.replace(request, last=dataclasses.replace(
-        request.last, rate_covariance=None, attitude_covariance=None))
+        request = predictor.forecast_request()
+        if k > 0:  # (from the second on: a state that has its covariances)
+            if request is None or request.last.rate_covariance is None:
+                raise RuntimeError("the node's forecast has no state to start from")
+            requests.append(request)
+    bare = [dataclasses.replace(r, last=dataclasses.replace(
+        r.last, rate_covariance=None, attitude_covariance=None)) for r in requests]
     with_cov = predictor.forecaster(horizon_covariance_only=True)
     without_cov = OnlinePredictor(config).forecaster(horizon_covariance_only=True)
-    for forecaster, req, covariance in ((with_cov, request, True),
-                                        (without_cov, bare, False)):
-        forecast = forecaster.compute(req)
-        if forecast is None or (forecast.rate_covariance is not None) != covariance:
-            raise RuntimeError("the node's forecast did not come out as measured")
-    return (lambda: with_cov.compute(request)), (lambda: without_cov.compute(bare))
+    for forecaster, reqs, covariance in ((with_cov, requests, True),
+                                         (without_cov, bare, False)):
+        for req in reqs:
+            forecast = forecaster.compute(req)
+            if forecast is None or (forecast.rate_covariance is not None) != covariance:
+                raise RuntimeError("the node's forecast did not come out as measured")
+    with_next, without_next = itertools.cycle(requests).__next__, itertools.cycle(bare).__next__
+    return (lambda: with_cov.compute(with_next())), (lambda: without_cov.compute(without_next()))
 
 
 def covariance_overhead(*, repeats: int = 7, calls: int = 50) -> dict[str, Any]:

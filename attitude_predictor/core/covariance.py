@@ -470,12 +470,35 @@ def _columns_of(model: unc.UncertaintyModel) -> FloatArray:
 
 
 def factor_columns(covariance: FloatArray) -> FloatArray:
-    """The columns ``(r, 3)`` of a (validated, symmetric) covariance, ``L`` with
-    ``covariance = L L^T``: its principal directions with non-zero variance times their
-    1-sigma, in ``eigh``'s order."""
-    eigen, vectors = np.linalg.eigh(covariance)
-    keep = eigen > 0.0
-    return np.asarray((np.sqrt(eigen[keep]) * vectors[:, keep]).T, dtype=np.float64)
+    """The columns ``(r, 3)`` of a (validated, symmetric, positive semi-definite) 3x3
+    covariance, ``L`` with ``covariance = L L^T``, ``r`` its rank: the Cholesky
+    factorisation with diagonal pivoting (each step on the largest remaining variance,
+    stopping where none is left above zero), in plain floats. Any ``L`` serves: the
+    linearised covariance ``sum (Phi l)(Phi l)^T`` and its variance sums are the same
+    for every factor of the input."""
+    a = covariance.ravel().tolist()
+    m = [a[0:3], a[3:6], a[6:9]]
+    columns: list[list[float]] = []
+    remaining = [0, 1, 2]
+    while remaining:
+        p = remaining[0]
+        for i in remaining:
+            if m[i][i] > m[p][p]:
+                p = i
+        pivot = m[p][p]
+        if not pivot > 0.0:
+            break
+        root = math.sqrt(pivot)
+        remaining.remove(p)
+        column = [0.0, 0.0, 0.0]
+        column[p] = root
+        for i in remaining:
+            column[i] = m[i][p] / root
+        for i in remaining:  # the Schur complement of the pivot
+            for j in remaining:
+                m[i][j] -= column[i] * column[j]
+        columns.append(column)
+    return np.array(columns, dtype=np.float64).reshape(len(columns), 3)
 
 
 def with_covariance(

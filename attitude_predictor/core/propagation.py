@@ -550,7 +550,14 @@ _KERNEL_LAYOUT = 0x0001 | 0x0100 | 0x0400
 def _plain_arrays(omega0: object, q0: object, torque: object, times: object
                   ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None:
     """The four arguments if they are arrays the one-call kernel takes as they are
-    (float64, shapes (3,), (4,), (3,) and (N,), C-contiguous, aligned and writeable)."""
+    (float64, shapes (3,), (4,), (3,) and (N,), C-contiguous, aligned and writeable); a
+    schedule of one entry from t <= 0 is its torque (as :func:`normalize_schedule` has
+    it: the torque in effect from 0 on)."""
+    if type(torque) is list and len(torque) == 1:
+        entry = torque[0]
+        if (type(entry) is tuple and len(entry) == 2 and type(entry[0]) in (float, int)
+                and -math.inf < entry[0] <= 0.0):
+            torque = entry[1]
     if (type(omega0) is type(q0) is type(torque) is type(times) is np.ndarray
             and omega0.dtype is q0.dtype is torque.dtype is times.dtype is _FLOAT64
             and (omega0.shape, q0.shape, torque.shape) == ((3,), (4,), (3,))

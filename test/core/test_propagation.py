@@ -139,6 +139,39 @@ def test_torque_schedule_pulses() -> None:
     np.testing.assert_allclose(pert.omega[t <= 1.0], free.omega, atol=1e-14)
 
 
+@pytest.mark.parametrize("start", [0.0, 0, -2.5])
+def test_a_schedule_of_one_entry_is_its_constant_torque(start: float) -> None:
+    """A schedule of one entry from t <= 0 is the constant torque from 0 on: the same
+    numbers, field by field, on the first call and on a repeat (the repeat takes the
+    one-call path)."""
+    propagator = ap.Propagator(INERTIA)
+    torque = np.array([0.3, -0.2, 0.05])
+    t = np.linspace(0.0, PERIOD, 37)
+    for _ in range(2):
+        constant = propagator.propagate(W0, Q0, torque, t)
+        scheduled = propagator.propagate(W0, Q0, [(start, torque)], t)
+        for name in ("omega", "quaternion", "angular_acceleration", "spin_rate", "spin_angle",
+                     "rate_error_estimate", "attitude_error_estimate"):
+            assert np.array_equal(getattr(scheduled, name), getattr(constant, name)), name
+        assert scheduled.segments == constant.segments
+
+
+def test_a_schedule_entry_after_zero_or_not_finite_is_not_a_constant_torque() -> None:
+    """The one-entry shortcut stops at what the schedule means: zero torque before an
+    entry after 0; a start that is not finite is refused with the schedule's error."""
+    propagator = ap.Propagator(INERTIA)
+    torque = np.array([0.3, -0.2, 0.05])
+    t = np.linspace(0.0, 2.0, 5)
+    propagator.propagate(W0, Q0, torque, t)  # (the one-call path is ready)
+    late = propagator.propagate(W0, Q0, [(1.0, torque)], t)
+    free = propagator.propagate(W0, Q0, np.zeros(3), t)
+    np.testing.assert_allclose(late.omega[:3], free.omega[:3], atol=1e-14)
+    assert not np.allclose(late.omega[-1], free.omega[-1], atol=1e-9)
+    for start in (-math.inf, math.nan):
+        with pytest.raises(ValueError, match="t_start must be finite"):
+            propagator.propagate(W0, Q0, [(start, torque)], t)
+
+
 def test_chaining_over_fifty_nutation_periods() -> None:
     """Rates stay near 1e-6; attitude error grows at most linearly.
 

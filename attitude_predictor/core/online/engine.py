@@ -62,6 +62,8 @@ class Engine:
                   for iz, ix, iy in ((moments[k], *(moments[:k] + moments[k + 1:]))
                                      for k in range(3))]
         self._k_max = max(1.0, *ratios)
+        # per principal spin axis: :meth:`_nutation_axis` (for :meth:`nutation_period`)
+        self._nutation_axes: dict[int, tuple[float | None, FloatArray]] = {}
 
     def fail(self, message: str) -> None:
         self.monitor.note_failure(message)
@@ -90,19 +92,35 @@ class Engine:
 
     def nutation_period(self, omega: FloatArray) -> float:
         """2 pi / (K spin rate) of the state (inf when it has none: K = 0, no spin)."""
-        body = self.propagator.body
         try:
-            frame = body.paper_frame(body.spin_index(omega, self.config.spin_axis), 1.0)
-        except ValueError:  # degenerate body: no nutation period
+            index = self.propagator.body.spin_index(omega, self.config.spin_axis)
+        except ValueError:
             return math.inf
-        ix, iy, iz = (float(m) for m in frame.moments)
-        if (iz - ix) * (iz - iy) <= 0.0:  # the intermediate axis (or K = 0): no nutation
+        axis = self._nutation_axes.get(index)
+        if axis is None:
+            axis = self._nutation_axes[index] = self._nutation_axis(index)
+        ratio, spin_axis = axis
+        if ratio is None:
             return math.inf
-        spin = abs(float(np.dot(omega, frame.spin_axis_body)))
-        rate = float(nutation_ratio(ix, iy, iz)) * spin
+        spin = abs(float(np.dot(omega, spin_axis)))
+        rate = ratio * spin
         if not rate > 0.0:  # (a subnormal spin underflows the product to 0)
             return math.inf
         return float(nutation_period(rate / spin, spin))
+
+    def _nutation_axis(self, index: int) -> tuple[float | None, FloatArray]:
+        """K of the paper frame about principal axis ``index`` and its spin axis in the
+        body frame; K None where that axis has no nutation (degenerate body, the
+        intermediate axis, K = 0)."""
+        body = self.propagator.body
+        try:
+            frame = body.paper_frame(index, 1.0)
+        except ValueError:  # degenerate body: no nutation period
+            return None, np.zeros(3)
+        ix, iy, iz = (float(m) for m in frame.moments)
+        if (iz - ix) * (iz - iy) <= 0.0:  # the intermediate axis (or K = 0): no nutation
+            return None, frame.spin_axis_body
+        return float(nutation_ratio(ix, iy, iz)), frame.spin_axis_body
 
     def nutation_period_below(self, omega: FloatArray, length: float) -> bool:
         """Whether :meth:`nutation_period` of the state is below ``length`` s (a cheap

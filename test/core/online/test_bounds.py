@@ -131,3 +131,28 @@ def test_a_programming_error_in_a_propagation_is_not_counted_but_raised() -> Non
     with pytest.raises(TypeError, match="a bug"):
         imu(p, T0 + NS // 10)
     assert p.counters().propagation_failures == 0
+
+
+def test_the_engine_nutation_period_is_the_paper_frame_one() -> None:
+    """The engine's period (its K kept per spin axis) is 2 pi / (K |spin|) of the state's
+    own paper frame, on every axis and for both signs of the spin; inf about the
+    intermediate axis."""
+    from attitude_predictor.core.dynamics import nutation_period, nutation_ratio
+    from attitude_predictor.core.online.engine import Engine
+    from attitude_predictor.core.online.monitor import Monitor
+
+    engine = Engine(PredictorConfig(inertia=(100.0, 120.0, 150.0)), Monitor())
+    body = engine.propagator.body
+    for _ in range(2):  # (the second time from what the engine kept)
+        for index in range(3):
+            for sign in (1.0, -1.0):
+                omega = sign * 0.7 * body.axes[:, index] + np.array([0.01, -0.02, 0.005])
+                frame = body.paper_frame(body.spin_index(omega), 1.0)
+                ix, iy, iz = (float(m) for m in frame.moments)
+                period = engine.nutation_period(omega)
+                if frame.spin_kind == "intermediate":
+                    assert period == math.inf
+                    continue
+                spin = abs(float(np.dot(omega, frame.spin_axis_body)))
+                k = float(nutation_ratio(ix, iy, iz))
+                assert period == float(nutation_period(k * spin / spin, spin))
