@@ -78,8 +78,16 @@ def build() -> float:
                  (0.0, 0.0, 0.0), [0.0, 0.05, 0.1])
     ap.propagate_batch((100.0, 120.0, 150.0), [(0.02, -0.01, 1.0), (0.01, 0.02, 1.1)],
                        (0.0, 0.0, 0.0, 1.0), (0.1, -0.05, 0.02), [0.0, 1.0, 2.0])
-    # a repeat forecast of plain arrays: its inputs checked in the one compiled call
+    # a batch of many bodies: their series filled on threads
     import numpy as np
+
+    from attitude_predictor.core.series import structure
+
+    bodies = 2 * structure._PARALLEL_BODIES
+    ap.propagate_batch(np.array([100.0, 120.0, 150.0]) * np.linspace(1.0, 1.01, bodies)[:, None],
+                       np.tile([0.02, -0.01, 1.0], (bodies, 1)), (0.0, 0.0, 0.0, 1.0),
+                       (0.1, -0.05, 0.02), [0.0, 1.0])
+    # a repeat forecast of plain arrays: its inputs checked in the one compiled call
 
     for estimate in (True, False):
         propagator = ap.Propagator((100.0, 120.0, 150.0), error_estimate=estimate)

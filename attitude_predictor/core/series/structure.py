@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -49,6 +50,8 @@ _KAPPA_TRACE = 0.6180339887498949
 _K_TRACE = 1.3247179572447460
 _W_OFFSET = 2.0**-20
 _CHUNK = 16  # bodies per replay
+# bodies per thread at least, where the replay of many runs on several threads
+_PARALLEL_BODIES = 256
 
 
 @dataclass(frozen=True)
@@ -220,9 +223,16 @@ def fill_many(w: NDArray[np.float64], kappa: NDArray[np.float64], k: NDArray[np.
         inputs[3] = 1j * w[members] / np.sqrt(k[members])  # pt._factor
         filled = np.empty((len(members), len(structure.value_nodes)), dtype=np.complex128)
         slots = structure.registers
-        tape.replay_registers(structure.tape.ops, slots.slots, slots.size,
-                              structure.tape.template, inputs, slots.value_start,
-                              slots.value_columns, _CHUNK, filled)
+        parts = min(numba.get_num_threads(), len(members) // _PARALLEL_BODIES)
+        if parts > 1:  # (a thread per run of at least _PARALLEL_BODIES bodies)
+            tape.replay_registers_parallel(structure.tape.ops, slots.slots, slots.size,
+                                           structure.tape.template, inputs,
+                                           slots.value_start, slots.value_columns, _CHUNK,
+                                           parts, filled)
+        else:
+            tape.replay_registers(structure.tape.ops, slots.slots, slots.size,
+                                  structure.tape.template, inputs, slots.value_start,
+                                  slots.value_columns, _CHUNK, filled)
         values.append(filled)
     return found, assigned, values
 

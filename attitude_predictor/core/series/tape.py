@@ -40,6 +40,7 @@ __all__ = [
     "registers",
     "replay",
     "replay_registers",
+    "replay_registers_parallel",
     "replay_values",
 ]
 
@@ -390,6 +391,44 @@ def _allocate(ops: IntArray, slots: IntArray) -> int:  # pragma: no cover (compi
     return size
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _replay_chunk(ops: IntArray, slots: IntArray, reg: ComplexArray, template: ComplexArray,
+                  inputs: ComplexArray, value_start: IntArray, value_columns: IntArray,
+                  first: int, count: int, out: ComplexArray) -> None:  # pragma: no cover
+    """Bodies ``first .. first + count`` of :func:`replay_registers` in the registers
+    ``reg`` ``(size, >= count)``."""
+    for i in range(ops.shape[0]):
+        op, d, a, b = ops[i, 0], slots[i, 0], slots[i, 1], slots[i, 2]
+        if op == _MUL:
+            for m in range(count):
+                reg[d, m] = reg[a, m] * reg[b, m]
+        elif op == _ADD:
+            for m in range(count):
+                reg[d, m] = reg[a, m] + reg[b, m]
+        elif op == _SUB:
+            for m in range(count):
+                reg[d, m] = reg[a, m] - reg[b, m]
+        elif op == _CONST:
+            for m in range(count):
+                reg[d, m] = template[i]
+        elif op == _INPUT:
+            for m in range(count):
+                reg[d, m] = inputs[a, first + m]
+        elif op == _DIV:
+            for m in range(count):
+                reg[d, m] = reg[a, m] / reg[b, m]
+        elif op == _NEG:
+            for m in range(count):
+                reg[d, m] = -reg[a, m]
+        else:
+            for m in range(count):
+                reg[d, m] = reg[a, m].conjugate()
+        for j in range(value_start[i], value_start[i + 1]):
+            column = value_columns[j]
+            for m in range(count):
+                out[first + m, column] = reg[d, m]
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def replay_registers(ops: IntArray, slots: IntArray, size: int, template: ComplexArray,
                      inputs: ComplexArray, value_start: IntArray, value_columns: IntArray,
@@ -400,34 +439,25 @@ def replay_registers(ops: IntArray, slots: IntArray, size: int, template: Comple
     bodies = inputs.shape[1]
     reg = np.empty((size, chunk), dtype=np.complex128)
     for first in range(0, bodies, chunk):
-        count = min(chunk, bodies - first)
-        for i in range(ops.shape[0]):
-            op, d, a, b = ops[i, 0], slots[i, 0], slots[i, 1], slots[i, 2]
-            if op == _MUL:
-                for m in range(count):
-                    reg[d, m] = reg[a, m] * reg[b, m]
-            elif op == _ADD:
-                for m in range(count):
-                    reg[d, m] = reg[a, m] + reg[b, m]
-            elif op == _SUB:
-                for m in range(count):
-                    reg[d, m] = reg[a, m] - reg[b, m]
-            elif op == _CONST:
-                for m in range(count):
-                    reg[d, m] = template[i]
-            elif op == _INPUT:
-                for m in range(count):
-                    reg[d, m] = inputs[a, first + m]
-            elif op == _DIV:
-                for m in range(count):
-                    reg[d, m] = reg[a, m] / reg[b, m]
-            elif op == _NEG:
-                for m in range(count):
-                    reg[d, m] = -reg[a, m]
-            else:
-                for m in range(count):
-                    reg[d, m] = reg[a, m].conjugate()
-            for j in range(value_start[i], value_start[i + 1]):
-                column = value_columns[j]
-                for m in range(count):
-                    out[first + m, column] = reg[d, m]
+        _replay_chunk(ops, slots, reg, template, inputs, value_start, value_columns, first,
+                      min(chunk, bodies - first), out)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def replay_registers_parallel(ops: IntArray, slots: IntArray, size: int,
+                              template: ComplexArray, inputs: ComplexArray,
+                              value_start: IntArray, value_columns: IntArray, chunk: int,
+                              parts: int, out: ComplexArray) -> None:  # pragma: no cover
+    """:func:`replay_registers` with the bodies in ``parts`` runs of whole chunks, one
+    thread each (each body the same operations: the same numbers); every run's
+    registers allocated before the parallel loop."""
+    bodies = inputs.shape[1]
+    chunks = (bodies + chunk - 1) // chunk
+    per_part = (chunks + parts - 1) // parts
+    regs = np.empty((parts, size, chunk), dtype=np.complex128)
+    for p in numba.prange(parts):
+        reg = regs[p]
+        for c in range(p * per_part, min((p + 1) * per_part, chunks)):
+            first = c * chunk
+            _replay_chunk(ops, slots, reg, template, inputs, value_start, value_columns,
+                          first, min(chunk, bodies - first), out)

@@ -11,6 +11,7 @@ K = 1/2 resonance, one near-disc (Iz close to Ix + Iy), rotated tensors.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 
@@ -113,6 +114,38 @@ def test_replay_on_reused_slots_equals_the_full_replay() -> None:
         tape.replay_registers(found.tape.ops, slots.slots, slots.size, found.tape.template,
                               inputs, slots.value_start, slots.value_columns, chunk, out)
         np.testing.assert_array_equal(out, full[found.value_nodes].T)
+        # the same on threads: runs of whole chunks, more runs than threads and than
+        # chunks too (a run with nothing to do)
+        for parts in (1, 2, 3, len(served) // chunk + 2):
+            parallel = np.full_like(out, np.nan)
+            tape.replay_registers_parallel(found.tape.ops, slots.slots, slots.size,
+                                           found.tape.template, inputs, slots.value_start,
+                                           slots.value_columns, chunk, parts, parallel)
+            np.testing.assert_array_equal(parallel, full[found.value_nodes].T)
+
+
+def test_many_bodies_on_threads_equal_one_thread() -> None:
+    """Enough bodies for the replay on threads (structure._PARALLEL_BODIES a thread):
+    the same values, bit for bit, as on one thread."""
+    rng = np.random.default_rng(11)
+    count = 3 * structure._PARALLEL_BODIES
+    tensors = np.array([np.diag(np.array([100.0, 120.0, 150.0])
+                                * (1.0 + 0.02 * rng.uniform(-1.0, 1.0, 3)))
+                        for _ in range(count)])
+    _, moments, axes = principal_axes(tensors)
+    frames = paper_frames(moments, axes, np.full(count, 2), np.ones(count, dtype=np.bool_))
+    floats, kappa = pt.body_constants_many(frames.moments)
+    arguments = (floats[:, 2], kappa, floats[:, 1], floats[:, 3].astype(np.int64), 2, 2)
+    threads = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        _, assigned_one, values_one = structure.fill_many(*arguments)
+    finally:
+        numba.set_num_threads(threads)
+    _, assigned, values = structure.fill_many(*arguments)
+    np.testing.assert_array_equal(assigned, assigned_one)
+    for a, b in zip(values, values_one, strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_a_bad_body_raises_the_single_body_error() -> None:
