@@ -17,6 +17,7 @@ predictor starts for one message.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Sequence
 
@@ -38,6 +39,18 @@ Schedule = Sequence[tuple[float, FloatArray]]
 # What a propagation may legitimately raise on bad physics input (module doc).
 PROPAGATION_ERRORS: tuple[type[Exception], ...] = (ValueError, ArithmeticError,
                                                    StepBudgetExceeded)
+
+
+# a result of at most this many numbers is checked in plain floats (fewer numpy calls)
+_SHORT = 64
+
+
+def _all_finite(arrays: Sequence[FloatArray]) -> bool:
+    """Whether every number of ``arrays`` is finite."""
+    if sum(a.size for a in arrays) <= _SHORT:
+        return all(map(math.isfinite, itertools.chain.from_iterable(
+            a.ravel().tolist() for a in arrays)))
+    return bool(np.isfinite(np.concatenate([a.reshape(-1) for a in arrays])).all())
 
 
 class Engine:
@@ -85,7 +98,7 @@ class Engine:
             return None
         arrays = (result.omega, result.quaternion, result.angular_acceleration,
                   result.spin_rate, result.spin_angle, result.spin_axis)
-        if not np.isfinite(np.concatenate([a.reshape(-1) for a in arrays])).all():
+        if not _all_finite(arrays):
             self.fail("propagation returned non-finite numbers")
             return None
         return result

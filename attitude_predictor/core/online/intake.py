@@ -260,8 +260,9 @@ def check_imu(m: ImuMeasurement, config: PredictorConfig) -> CheckedImu | Reject
         return Rejection(NON_FINITE)
     if not in_imu_stream(m, config):
         return Rejection(WRONG_FRAME, f"frame_id {m.frame_id!r:.80}")
-    if np.max(np.abs(w)) > config.max_abs_rate:
-        return Rejection(ABSURD_MAGNITUDE, f"rate {np.max(np.abs(w)):g} rad/s")
+    largest = max(abs(v) for v in w.tolist())  # (finite: checked above)
+    if largest > config.max_abs_rate:
+        return Rejection(ABSURD_MAGNITUDE, f"rate {largest:g} rad/s")
     renormalized = False
     if q_in is not None:
         scale = float(np.max(np.abs(q_in)))

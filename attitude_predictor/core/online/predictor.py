@@ -492,13 +492,12 @@ def _with_covariances(entry: Rectification, previous: Rectification | None,
     measurement's attitude where it gave one, else the previous state's attitude
     covariance grown by its rate covariance times the step squared (first order), and
     ``attitude_measurement_stddev`` squared for an attitude that is ``initial_attitude``."""
-    eye = np.eye(3)
-    floor = config.attitude_measurement_stddev ** 2 * eye
     if entry.covariance is not None:  # filter: the blocks of its error-state covariance
         rate_cov, att_cov = entry.covariance[:3, :3], entry.covariance[3:6, 3:6]
     elif entry.rate_variance is not None:  # weighted
         rate_cov = np.diag(entry.rate_variance)
-        att_cov = entry.attitude_variance * eye if entry.attitude_variance > 0.0 else floor
+        att_cov = (entry.attitude_variance * np.eye(3) if entry.attitude_variance > 0.0
+                   else _attitude_floor(config))
     else:
         rate_cov = rate if rate is not None else np.diag(entry.rate_noise)
         if entry.measured_q is not None and attitude is not None:
@@ -508,7 +507,15 @@ def _with_covariances(entry: Rectification, previous: Rectification | None,
             dt = (entry.stamp_ns - previous.stamp_ns) / 1e9
             att_cov = previous.attitude_covariance + previous.rate_covariance * dt * dt
         else:
-            att_cov = floor
-    return dataclasses.replace(entry, rate_covariance=rate_cov, attitude_covariance=att_cov,
-                               measured_rate_covariance=rate,
-                               measured_attitude_covariance=attitude)
+            att_cov = _attitude_floor(config)
+    # (dataclasses.replace, its fields set directly: the frozen constructor was a large
+    # part of a measurement's Python)
+    out: Rectification = object.__new__(type(entry))
+    out.__dict__.update(entry.__dict__, rate_covariance=rate_cov, attitude_covariance=att_cov,
+                        measured_rate_covariance=rate, measured_attitude_covariance=attitude)
+    return out
+
+
+def _attitude_floor(config: PredictorConfig) -> FloatArray:
+    """``attitude_measurement_stddev`` squared on the diagonal, rad^2."""
+    return np.asarray(config.attitude_measurement_stddev ** 2 * np.eye(3), dtype=np.float64)
