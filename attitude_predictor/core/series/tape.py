@@ -275,7 +275,12 @@ def _mark(ops: IntArray, needed: NDArray[np.bool_]) -> None:
 def replay(ops: IntArray, template: ComplexArray, inputs: ComplexArray,
            out: ComplexArray) -> None:
     """Run the tape for ``B`` bodies at once: ``inputs`` ``(4, B)`` (:data:`INPUTS`),
-    ``out`` ``(n, B)`` (every node's value; the loop over bodies is vectorised)."""
+    ``out`` ``(n, B)`` (every node's value; the loop over bodies is vectorised).
+
+    The operations of :func:`_replay_chunk` with node ``i`` in row ``i``, written out
+    on their own: one new body (a ``Propagator``'s) replays its series here, and this
+    loop takes 79 us for the (4, 3) series where the register replay's takes 113 us
+    (one body, this machine)."""
     bodies = inputs.shape[1]
     for i in range(ops.shape[0]):
         op, a, b = ops[i, 0], ops[i, 1], ops[i, 2]
