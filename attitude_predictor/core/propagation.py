@@ -142,6 +142,10 @@ class PropagationResult:
     covariance_valid: NDArray[np.bool_] | None = None
 
 
+# the unit quaternions e_x, e_y, e_z, e_w as plain numbers
+_UNITS = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+
+
 @dataclass(frozen=True)
 class _Frame:
     """A paper frame with what a propagation needs of it, built once per spin axis/sign."""
@@ -156,8 +160,7 @@ class _Frame:
     def build(cls, frame: PaperFrame, compiled: CompiledSolution | None) -> _Frame:
         fx, fy, fz, fw = frame.quaternion.tolist()
         # column i: e_i (x) frame quaternion, so to_paper @ q = q (x) frame quaternion
-        unit = np.eye(4)
-        to_paper = np.array(quat.product(unit[0], unit[1], unit[2], unit[3], fx, fy, fz, fw))
+        to_paper = np.array([quat.product(*unit, fx, fy, fz, fw) for unit in _UNITS]).T
         return cls(frame=frame, compiled=compiled, to_paper=to_paper,
                    packed=kernels.pack_frame(frame.matrix, np.array([fx, fy, fz, fw]),
                                              frame.moments),

@@ -10,6 +10,7 @@ see the internal frame.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -102,12 +103,16 @@ def _as_tensor(inertia: ArrayLike) -> FloatArray:
             "inertia must be 3 principal moments or a 3x3 tensor (9 numbers), "
             f"got shape {arr.shape}"
         )
-    if not np.all(np.isfinite(tensor)):
+    entries = tensor.ravel().tolist()  # (the checks in plain floats: 9 numbers)
+    if not all(math.isfinite(v) for v in entries):
         raise InertiaError(f"inertia must be finite, got {tensor.tolist()}")
-    scale = float(np.max(np.abs(tensor)))
+    scale = max(abs(v) for v in entries)
     if scale == 0.0:
         raise InertiaError("inertia must be positive definite, got all zeros")
-    if np.max(np.abs(tensor - tensor.T)) > _RELATIVE_TOLERANCE * scale:
+    # the largest |tensor - tensor^T| (its diagonal is zero)
+    asymmetry = max(abs(entries[1] - entries[3]), abs(entries[2] - entries[6]),
+                    abs(entries[5] - entries[7]))
+    if asymmetry > _RELATIVE_TOLERANCE * scale:
         raise InertiaError(f"inertia tensor must be symmetric, got {tensor.tolist()}")
     return np.asarray(0.5 * (tensor + tensor.T), dtype=np.float64)
 

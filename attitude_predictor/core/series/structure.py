@@ -171,8 +171,10 @@ def structure_for(rate_order: int, attitude_order: int, sign: int, w: float) -> 
     """The structure serving a body of this ``w`` (traced and stored if none does)."""
     with _LOCK:
         known = _known(rate_order, attitude_order, sign)
-        for candidate in known:
+        for index, candidate in enumerate(known):
             if candidate.tape.serves(w):
+                if index:  # the last one used first next time (bodies come in runs)
+                    known.insert(0, known.pop(index))
                 return candidate
         found = trace(rate_order, attitude_order, sign, w * (1.0 + _W_OFFSET))
         if not found.tape.serves(w):  # a class boundary, or an exact resonance

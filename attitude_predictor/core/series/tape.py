@@ -21,6 +21,7 @@ are dropped.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -228,10 +229,13 @@ class Tape:
 
     def serves(self, w: float) -> bool:
         """Whether a body of this ``w`` makes every recorded test decide as when traced."""
-        for (a, b), cls in zip(self.frequencies.tolist(), self.classes.tolist(), strict=True):
-            if classify(a, b, w) != cls:
-                return False
-        return True
+        return all(classify(a, b, w) == cls for a, b, cls in self._tests)
+
+    @functools.cached_property
+    def _tests(self) -> list[tuple[int, int, int]]:
+        """The recorded tests as plain numbers: ``(a, b, class)``."""
+        return [(a, b, cls) for (a, b), cls in zip(self.frequencies.tolist(),
+                                                    self.classes.tolist(), strict=True)]
 
     @classmethod
     def reduce(cls, tracer: Tracer, outputs: list[int]) -> tuple[Tape, IntArray]:
