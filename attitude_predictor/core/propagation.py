@@ -160,7 +160,8 @@ class _Frame:
     def build(cls, frame: PaperFrame, compiled: CompiledSolution | None) -> _Frame:
         fx, fy, fz, fw = frame.quaternion.tolist()
         # column i: e_i (x) frame quaternion, so to_paper @ q = q (x) frame quaternion
-        to_paper = np.array([quat.product(*unit, fx, fy, fz, fw) for unit in _UNITS]).T
+        to_paper = np.ascontiguousarray(  # (row-major, as every matrix the kernels take)
+            np.array([quat.product(*unit, fx, fy, fz, fw) for unit in _UNITS]).T)
         return cls(frame=frame, compiled=compiled, to_paper=to_paper,
                    packed=kernels.pack_frame(frame.matrix, np.array([fx, fy, fz, fw]),
                                              frame.moments),

@@ -322,3 +322,12 @@ def test_segment_estimate_matches_the_count() -> None:
                                       schedule=[(0.0, np.array(_T))], t_end=1e4,
                                       rectify_interval=None)
     assert abs(estimate - len(r.segments)) <= 0.05 * len(r.segments)
+
+
+def test_the_frames_matrices_are_row_major() -> None:
+    """The frame's matrices are C-contiguous, as the compiled kernels take them (another
+    layout is another specialisation, and a matrix product in another order)."""
+    propagator = ap.Propagator(INERTIA)
+    for w0 in (W0, -W0, np.array([1.0, 0.01, -0.02])):
+        entry = propagator._frame(np.asarray(w0, dtype=np.float64))
+        assert entry.to_paper.flags.c_contiguous and entry.packed.flags.c_contiguous
