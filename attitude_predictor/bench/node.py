@@ -22,6 +22,7 @@ from the moment the node's subscription is seen).
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import re
@@ -72,6 +73,7 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
         PredictorNode,
         configure_process,
         make_executor,
+        settle_start_up_heap,
     )
 
     count = round(rate_hz * duration_s)
@@ -116,6 +118,7 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
                 Parameter(name, value=value)  # type: ignore[no-untyped-call, unused-ignore]
                 for name, value in overrides.items()])
             node.latency_probe = probe
+            settle_start_up_heap()  # as the node's main does once the node is built
             executor.add_node(node)
             spinner.start()
             cpu_start = time.process_time()
@@ -144,6 +147,7 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
                 node.destroy_node()
             try_shutdown(context=context)
             sys.setswitchinterval(switch)
+            gc.unfreeze()
     first = fed["first_stamp_ns"]
     kept = {s: t for s, t in rectified.items() if s - first >= warm_up_s * 1e9}
     rectify_ms = [(t - s) * 1e-6 for s, t in sorted(kept.items())]

@@ -4,12 +4,14 @@ takes the message info in either executor of this rclpy, and the process setting
 
 from __future__ import annotations
 
+import gc
 import inspect
 import sys
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["SWITCH_INTERVAL_S", "WithMessageInfo", "configure_process", "make_executor"]
+__all__ = ["SWITCH_INTERVAL_S", "WithMessageInfo", "configure_process", "make_executor",
+           "settle_start_up_heap"]
 
 
 def make_executor(context: Any = None) -> Any:
@@ -65,3 +67,14 @@ def configure_process() -> None:
     switch interval :data:`SWITCH_INTERVAL_S`. (A node added to another program's
     executor leaves that program's settings alone.)"""
     sys.setswitchinterval(SWITCH_INTERVAL_S)
+
+
+def settle_start_up_heap() -> None:
+    """What the predictor node's ``main`` does once its node is built, before it spins:
+    every object made so far (the imported modules', numba's, rclpy's, the warmed-up
+    kernels') goes to the garbage collector's permanent generation (``gc.freeze``), so
+    that a full collection while the node runs scans only what it made since. A full
+    collection of the start-up heap took 55 ms in a 1 kHz run (measured with
+    ``gc.callbacks``), 55 measurements waiting behind it; after the freeze the
+    collections of a 6 s run took at most 0.4 ms."""
+    gc.freeze()

@@ -137,6 +137,7 @@ from attitude_predictor.ros.executor import (
     WithMessageInfo,
     configure_process,
     make_executor,
+    settle_start_up_heap,
 )
 from attitude_predictor.ros.runner import log_line, run
 
@@ -154,6 +155,7 @@ __all__ = [
     "main",
     "make_executor",
     "preview_topic",
+    "settle_start_up_heap",
     "status_prefix",
 ]
 
@@ -590,7 +592,8 @@ def _one_line(text: str) -> str:
 def main(args: list[str] | None = None) -> int:
     """Run the node: ``ros2 run attitude_predictor predictor_node [--ros-args ...]``."""
     configure_process()
-    return run(PredictorNode, NODE_NAME, args, executor=make_executor)
+    return run(PredictorNode, NODE_NAME, args, executor=make_executor,
+               before_spin=settle_start_up_heap)
 
 
 if __name__ == "__main__":

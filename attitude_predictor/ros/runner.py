@@ -124,9 +124,10 @@ def _held_stderr() -> Iterator[list[bool]]:
 
 
 def run(factory: Callable[[], Node], program: str, args: list[str] | None = None, *,
-        executor: Callable[[Any], Any] | None = None) -> int:
-    """rclpy.init, build the node, spin (surviving callback failures) in ``executor``
-    (see :func:`spin_surviving`), shut down cleanly.
+        executor: Callable[[Any], Any] | None = None,
+        before_spin: Callable[[], None] | None = None) -> int:
+    """rclpy.init, build the node, ``before_spin()`` (if given), spin (surviving callback
+    failures) in ``executor`` (see :func:`spin_surviving`), shut down cleanly.
 
     Bad start-up input (arguments rcl cannot parse, an invalid parameter): one line on
     stderr, ``"<program>: ..."``, and exit code 2.
@@ -150,6 +151,8 @@ def run(factory: Callable[[], Node], program: str, args: list[str] | None = None
             text: Any = exc.args[0] if isinstance(exc, ParameterException) and exc.args else exc
             print(f"{program}: invalid parameter: {_one_line(str(text))}", file=sys.stderr)
             return 2
+        if before_spin is not None:
+            before_spin()
         spin_surviving(node, executor=executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -149,3 +149,37 @@ def test_a_callback_with_message_info_is_called_either_way() -> None:
     inspect.signature(callback).bind(object(), object())
     with pytest.raises(TypeError):
         inspect.signature(callback).bind(object())
+
+
+def test_main_settles_the_start_up_heap_once_the_node_is_built() -> None:
+    """``run`` calls ``before_spin`` after the node is built and before it spins (the
+    predictor's ``main`` passes ``settle_start_up_heap``), and that freezes what the
+    start-up made: the collector's permanent generation holds it. A ``before_spin``
+    that stops the program (KeyboardInterrupt) ends it cleanly, the node destroyed."""
+    import gc
+
+    from attitude_predictor.ros import runner
+    from attitude_predictor.ros.executor import settle_start_up_heap
+
+    order: list[str] = []
+
+    class Probe(Node):
+        def destroy_node(self) -> None:
+            order.append("destroyed")
+            super().destroy_node()
+
+    def factory() -> Node:
+        order.append("built")
+        return Probe("before_spin_probe")
+
+    def before_spin() -> None:
+        order.append("before_spin")
+        settle_start_up_heap()
+        assert gc.get_freeze_count() > 0
+        raise KeyboardInterrupt
+
+    try:
+        assert runner.run(factory, "probe", [], before_spin=before_spin) == 0
+    finally:
+        gc.unfreeze()
+    assert order == ["built", "before_spin", "destroyed"]
