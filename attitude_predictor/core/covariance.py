@@ -85,6 +85,7 @@ from attitude_predictor.core import dynamics, inputs, sigma_kernels, variational
 from attitude_predictor.core import propagation as prop
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core import uncertainty as unc
+from attitude_predictor.core.records import replaced
 from attitude_predictor.core.settings import DEFAULT_SETTINGS, PropagationSettings
 
 if TYPE_CHECKING:
@@ -516,8 +517,7 @@ def with_covariance(
 ) -> PropagationResult:
     """``result`` (the nominal forecast of these inputs) with its covariances filled in
     (:func:`forecast_covariance`); the inputs' uncertainty as :func:`propagate` takes it."""
-    out: PropagationResult = object.__new__(type(result))
-    out.__dict__.update(result.__dict__)
+    out = replaced(result)
     _fill(out, inertia=inertia, omega0=omega0, q0=q0, torque=torque, settings=settings,
           omega0_covariance=omega0_covariance, q0_covariance=q0_covariance,
           inertia_stddev=inertia_stddev, torque_stddev=torque_stddev)

@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from attitude_predictor.core import dynamics
 from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core.checks import largest_asymmetry
 
 __all__ = [
     "AXIS_NAMES",
@@ -109,10 +110,7 @@ def _as_tensor(inertia: ArrayLike) -> FloatArray:
     scale = max(abs(v) for v in entries)
     if scale == 0.0:
         raise InertiaError("inertia must be positive definite, got all zeros")
-    # the largest |tensor - tensor^T| (its diagonal is zero)
-    asymmetry = max(abs(entries[1] - entries[3]), abs(entries[2] - entries[6]),
-                    abs(entries[5] - entries[7]))
-    if asymmetry > _RELATIVE_TOLERANCE * scale:
+    if largest_asymmetry(entries) > _RELATIVE_TOLERANCE * scale:
         raise InertiaError(f"inertia tensor must be symmetric, got {tensor.tolist()}")
     return np.asarray(0.5 * (tensor + tensor.T), dtype=np.float64)
 

@@ -37,6 +37,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core.checks import largest_asymmetry
 
 __all__ = [
     "TorqueStddev",
@@ -85,10 +86,7 @@ def _covariance(value: ArrayLike, name: str) -> FloatArray:
     if not entries or not all(math.isfinite(v) for v in entries):
         raise UncertaintyError(f"{name} must be a finite 3x3 matrix, got shape {cov.shape}")
     scale = max(abs(v) for v in entries) or 1.0
-    # the largest |cov - cov^T| (its diagonal is zero), entry by entry
-    asymmetry = max(abs(entries[1] - entries[3]), abs(entries[2] - entries[6]),
-                    abs(entries[5] - entries[7]))
-    if asymmetry > 1e-9 * scale:
+    if largest_asymmetry(entries) > 1e-9 * scale:
         raise UncertaintyError(f"{name} must be symmetric, got {cov.tolist()}")
     # positive definite by the leading minors of the lower triangle (what eigvalsh
     # reads; exact to rounding, far inside the tolerance), else the eigenvalues decide

@@ -17,7 +17,6 @@ predictor starts for one message.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 from collections.abc import Sequence
 
@@ -25,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core.checks import all_finite
 from attitude_predictor.core.dynamics import nutation_period, nutation_ratio
 from attitude_predictor.core.online.config import PredictorConfig
 from attitude_predictor.core.online.monitor import Monitor
@@ -39,18 +39,6 @@ Schedule = Sequence[tuple[float, FloatArray]]
 # What a propagation may legitimately raise on bad physics input (module doc).
 PROPAGATION_ERRORS: tuple[type[Exception], ...] = (ValueError, ArithmeticError,
                                                    StepBudgetExceeded)
-
-
-# a result of at most this many numbers is checked in plain floats (fewer numpy calls)
-_SHORT = 64
-
-
-def _all_finite(arrays: Sequence[FloatArray]) -> bool:
-    """Whether every number of ``arrays`` is finite."""
-    if sum(a.size for a in arrays) <= _SHORT:
-        return all(map(math.isfinite, itertools.chain.from_iterable(
-            a.ravel().tolist() for a in arrays)))
-    return bool(np.isfinite(np.concatenate([a.reshape(-1) for a in arrays])).all())
 
 
 class Engine:
@@ -98,7 +86,7 @@ class Engine:
             return None
         arrays = (result.omega, result.quaternion, result.angular_acceleration,
                   result.spin_rate, result.spin_angle, result.spin_axis)
-        if not _all_finite(arrays):
+        if not all_finite(arrays):
             self.fail("propagation returned non-finite numbers")
             return None
         return result

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from attitude_predictor.core.checks import all_finite
 from attitude_predictor.core.online.config import PredictorConfig
 from attitude_predictor.core.online.order import Choice
 from attitude_predictor.core.online.update import Rectification
@@ -169,8 +170,7 @@ def predicted_state(result: PropagationResult, t_ns: int, *, attitude_known: boo
 
 
 def finite_state(state: State) -> bool:
-    return bool(np.isfinite(np.concatenate([state.quaternion, state.omega,
-                                            state.angular_acceleration])).all())
+    return all_finite([state.quaternion, state.omega, state.angular_acceleration])
 
 
 def _crossing(times: FloatArray, rate: FloatArray, low: float,

@@ -31,6 +31,7 @@ from attitude_predictor.core.online.monitor import Monitor
 from attitude_predictor.core.online.order import OrderChooser
 from attitude_predictor.core.online.update import Rectification
 from attitude_predictor.core.propagation import PropagationResult, Propagator
+from attitude_predictor.core.records import replaced
 
 __all__ = ["ForecastRequest", "Forecaster", "build_forecast", "state_at", "states_at"]
 
@@ -182,17 +183,13 @@ def states_at(request: ForecastRequest, times_ns: Sequence[int], engine: Engine,
 
 def _at_horizon(result: PropagationResult) -> PropagationResult:
     """``result`` at its last output time alone (a copy whose per-time fields are their
-    last rows, made as propagation makes results: fields set directly)."""
+    last rows)."""
     last = slice(len(result.times) - 1, None)
-    out: PropagationResult = object.__new__(type(result))
-    fields = out.__dict__
-    fields.update(result.__dict__)
-    for name in ("times", "omega", "quaternion", "spin_rate", "spin_angle",
-                 "angular_acceleration", "rate_error_estimate", "attitude_error_estimate"):
-        value = fields[name]
-        if value is not None:
-            fields[name] = value[last]
-    return out
+    fields = result.__dict__
+    return replaced(result, **{
+        name: fields[name][last] for name in (
+            "times", "omega", "quaternion", "spin_rate", "spin_angle", "angular_acceleration",
+            "rate_error_estimate", "attitude_error_estimate") if fields[name] is not None})
 
 
 def _covariances(result: PropagationResult, propagator: Propagator, last: Rectification,

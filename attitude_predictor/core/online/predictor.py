@@ -73,6 +73,7 @@ from attitude_predictor.core.online.update import (
     make_update,
 )
 from attitude_predictor.core.propagation import PropagationResult
+from attitude_predictor.core.records import replaced
 
 __all__ = ["ForecastRequest", "Forecaster", "MeasurementStatus", "OnlinePredictor",
            "Outcome", "build_forecast", "state_at", "states_at"]
@@ -508,12 +509,8 @@ def _with_covariances(entry: Rectification, previous: Rectification | None,
             att_cov = previous.attitude_covariance + previous.rate_covariance * dt * dt
         else:
             att_cov = _attitude_floor(config)
-    # (dataclasses.replace, its fields set directly: the frozen constructor was a large
-    # part of a measurement's Python)
-    out: Rectification = object.__new__(type(entry))
-    out.__dict__.update(entry.__dict__, rate_covariance=rate_cov, attitude_covariance=att_cov,
-                        measured_rate_covariance=rate, measured_attitude_covariance=attitude)
-    return out
+    return replaced(entry, rate_covariance=rate_cov, attitude_covariance=att_cov,
+                    measured_rate_covariance=rate, measured_attitude_covariance=attitude)
 
 
 def _attitude_floor(config: PredictorConfig) -> FloatArray:

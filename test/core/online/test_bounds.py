@@ -157,17 +157,3 @@ def test_the_engine_nutation_period_is_the_paper_frame_one() -> None:
                 k = float(nutation_ratio(ix, iy, iz))
                 assert period == float(nutation_period(k * spin / spin, spin))
 
-
-@pytest.mark.parametrize("points", [1, 101])
-def test_the_engine_finds_a_non_finite_number_in_a_short_and_a_long_result(points: int) -> None:
-    """Both ways of the engine's check (plain floats for a short result, one numpy
-    reduction for a long one) find one NaN or inf anywhere, and pass finite numbers."""
-    from attitude_predictor.core.online.engine import _all_finite
-
-    arrays = [np.ones((points, 3)), np.ones((points, 4)), np.ones(points), np.ones(3)]
-    assert _all_finite(arrays)
-    for k in range(len(arrays)):
-        for bad in (math.nan, math.inf, -math.inf):
-            broken = [a.copy() for a in arrays]
-            broken[k].reshape(-1)[-1] = bad
-            assert not _all_finite(broken)
