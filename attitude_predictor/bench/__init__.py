@@ -54,6 +54,7 @@ KEYS = (
     "node_lost_1khz",
     "node_lost_2khz",
     "node_startup_s",
+    "node_transport_p99_ms_1khz",  # the floor under the node's latencies
     # forecast uncertainty (attitude_predictor.bench.uncertainty)
     "covariance_forecast_overhead",
 )
@@ -227,6 +228,7 @@ def run_bench(config: BenchConfig, *, log: Callable[[str], None] | None = None
                                               min_time=config.min_time)}
     say("bench: (d) node")
     node_runs = _node_runs(node.node_latency, config)
+    floor = _transport_floor(config)
     fast = next((r for r in node_runs if r.get("method") == "perturbation"
                  and r.get("imu_rate_hz") == 1000.0 and "error" not in r), None)
     double = next((r for r in node_runs if r.get("method") == "perturbation"
@@ -287,6 +289,9 @@ def run_bench(config: BenchConfig, *, log: Callable[[str], None] | None = None
             "feeder in a separate process) to ~/forecast handed to the middleware, forecasts "
             "of 101 points at forecast_rate 10 Hz, error estimate on",
             "environment": environment},
+        "node_transport_p99_ms_1khz": float(floor["latency"]["p99_ms"]) if "latency" in floor
+        else math.nan,
+        "node_transport_p99_ms_1khz_detail": {**floor, "environment": environment},
         "node_lost_1khz": float(fast["lost"]) if fast else math.nan,
         "node_lost_1khz_detail": {"run": fast, "environment": environment},
         "node_lost_2khz": float(double["lost"]) if double else math.nan,
@@ -325,6 +330,19 @@ def _filter_node(config: BenchConfig, environment: dict[str, Any]) -> dict[str, 
             "node_p99_forecast_ms_1khz_filter": (run["forecast_latency"]["p99_ms"] if ok
                                                  else math.nan),
             "node_p99_forecast_ms_1khz_filter_detail": detail}
+
+
+def _transport_floor(config: BenchConfig) -> dict[str, Any]:
+    """:func:`node.transport_floor` at 1 kHz for as long as the 1 kHz node run, right
+    after it (key ``node_transport_p99_ms_1khz``)."""
+    from attitude_predictor.bench import node
+
+    duration = max((d for m, r, d in config.node_runs if r == 1000.0), default=2.0)
+    try:
+        return node.transport_floor(rate_hz=1000.0, duration_s=duration,
+                                    warm_up_s=config.node_warm_up_s)
+    except Exception as exc:  # a ROS problem must not lose the other sections
+        return {"error": f"{type(exc).__name__}: {exc}"}
 
 
 def _node_runs(latency: Callable[..., dict[str, Any]], config: BenchConfig

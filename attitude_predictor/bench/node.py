@@ -40,7 +40,7 @@ import numpy as np
 
 from attitude_predictor.bench import common
 
-__all__ = ["node_latency", "node_startup"]
+__all__ = ["node_latency", "node_startup", "transport_floor"]
 
 
 def _percentile(values: list[float], q: float) -> float:
@@ -123,15 +123,7 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
             spinner.start()
             cpu_start = time.process_time()
             wall_start = time.perf_counter()
-            feeder = subprocess.run(
-                [sys.executable, "-m", "attitude_predictor.bench.imu_feeder",
-                 "--rate", repr(rate_hz), "--rates-file", str(rates)],
-                env=_ros_env(), capture_output=True, text=True, timeout=duration_s + 120.0,
-                check=False)
-            if feeder.returncode != 0:
-                raise RuntimeError(f"imu feeder failed ({feeder.returncode}): "
-                                   f"{feeder.stderr.strip()[-600:]}")
-            fed = json.loads(feeder.stdout.strip().splitlines()[-1])
+            fed = _feed(rate_hz, rates, duration_s)
             deadline = time.monotonic() + 2.0  # let the last ones arrive
             while len(rectified) < fed["published"] and time.monotonic() < deadline:
                 time.sleep(0.05)
@@ -190,6 +182,103 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
                       "feeder in a separate process) to the rectified state / to ~/forecast "
                       "handed to the middleware; the node in its own main's executor",
     }
+
+
+def _feed(rate_hz: float, rates: Path, duration_s: float) -> dict[str, Any]:
+    """Run the feeder process on ``rates`` (a .npy of body rates) at ``rate_hz``; its
+    JSON line (``published``, ``first_stamp_ns``, ``late_p99_ms``)."""
+    feeder = subprocess.run(
+        [sys.executable, "-m", "attitude_predictor.bench.imu_feeder",
+         "--rate", repr(rate_hz), "--rates-file", str(rates)],
+        env=_ros_env(), capture_output=True, text=True, timeout=duration_s + 120.0,
+        check=False)
+    if feeder.returncode != 0:
+        raise RuntimeError(f"imu feeder failed ({feeder.returncode}): "
+                           f"{feeder.stderr.strip()[-600:]}")
+    fed: dict[str, Any] = json.loads(feeder.stdout.strip().splitlines()[-1])
+    return fed
+
+
+def transport_floor(*, rate_hz: float, duration_s: float, warm_up_s: float = 0.3,
+                    qos_depth: int = 100) -> dict[str, Any]:
+    """The same feeder and executor as :func:`node_latency` with a subscriber that does
+    nothing: a raw, best-effort ``imu`` subscription (depth ``qos_depth``, as the node's)
+    whose callback reads the header stamp and the wall clock. Its latency is what the
+    middleware, the executor and this machine's scheduling cost before any node work:
+    the floor under ``node_latency``'s figures (JSON-ready)."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.utilities import try_shutdown
+    from sensor_msgs.msg import Imu  # type: ignore[import-untyped, unused-ignore]
+
+    from attitude_predictor.ros.codec import header_stamp_ns
+    from attitude_predictor.ros.predictor_node import (
+        configure_process,
+        make_executor,
+        settle_start_up_heap,
+    )
+
+    received: list[int] = []
+    clock = time.time_ns
+
+    def on_imu(message: Any) -> None:
+        data = message[0] if isinstance(message, tuple) else message  # (EventsExecutor)
+        stamp = header_stamp_ns(data)
+        if stamp is not None:
+            received.append(clock() - stamp)
+
+    switch = sys.getswitchinterval()
+    configure_process()
+    context = Context()
+    rclpy.init(context=context)
+    executor = make_executor(context)
+    spinning = threading.Event()
+    spinning.set()
+
+    def spin() -> None:
+        while spinning.is_set() and context.ok():
+            executor.spin_once(timeout_sec=0.05)
+
+    spinner = threading.Thread(target=spin, daemon=True)
+    node: Any = None
+    load = list(os.getloadavg())
+    with tempfile.TemporaryDirectory(prefix="attitude_predictor_bench_") as folder:
+        rates = Path(folder) / "rates.npy"
+        np.save(rates, np.tile([[0.02, -0.01, 1.15]], (round(rate_hz * duration_s), 1)))
+        try:
+            node = rclpy.create_node("bench_transport_floor", context=context)
+            qos = QoSProfile(  # type: ignore[no-untyped-call, unused-ignore]
+                depth=qos_depth, history=HistoryPolicy.KEEP_LAST,
+                reliability=ReliabilityPolicy.BEST_EFFORT)
+            node.create_subscription(Imu, "imu", on_imu, qos, raw=True)
+            settle_start_up_heap()
+            executor.add_node(node)
+            spinner.start()
+            fed = _feed(rate_hz, rates, duration_s)
+            deadline = time.monotonic() + 2.0
+            while len(received) < fed["published"] and time.monotonic() < deadline:
+                time.sleep(0.05)
+        finally:
+            spinning.clear()
+            if spinner.is_alive():
+                spinner.join(timeout=10.0)
+            executor.shutdown()
+            if node is not None:
+                node.destroy_node()  # type: ignore[no-untyped-call, unused-ignore]
+            try_shutdown(context=context)
+            sys.setswitchinterval(switch)
+            gc.unfreeze()
+    skip = round(warm_up_s * rate_hz)
+    return {"imu_rate_hz": rate_hz, "executor": type(executor).__name__,
+            "published": int(fed["published"]), "received": len(received),
+            "latency": _summary([v * 1e-6 for v in received[skip:]]),
+            "feeder_late_p99_ms": float(fed["late_p99_ms"]),
+            "load_average_start": load, "load_average_end": list(os.getloadavg()),
+            "definition": "feeder publish time (header stamp, wall clock) to a raw "
+                          "subscription's callback that only reads the stamp, in the "
+                          "executor and process set-up of node_latency: the floor under "
+                          "its latencies"}
 
 
 def node_startup(*, timeout_s: float = 120.0) -> dict[str, Any]:
