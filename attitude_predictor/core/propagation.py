@@ -18,9 +18,9 @@ from __future__ import annotations
 import math
 import threading
 from collections import OrderedDict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -63,6 +63,7 @@ __all__ = [
     "PropagationResult",
     "PropagationSettings",
     "Propagator",
+    "SegmentLog",
     "SegmentReport",
     "TorqueSchedule",
     "normalize_schedule",
@@ -130,7 +131,7 @@ class PropagationResult:
     spin_rate: FloatArray
     spin_angle: FloatArray
     angular_acceleration: FloatArray
-    segments: tuple[SegmentReport, ...]
+    segments: Sequence[SegmentReport]  # a tuple, or a SegmentLog (equal to one)
     rate_error_estimate: FloatArray | None = None
     attitude_error_estimate: FloatArray | None = None
     # forecast uncertainty (attitude_predictor.core.covariance): (N, 3, 3) covariances of
@@ -316,7 +317,7 @@ class Propagator:
         if status != chain.DONE or done > work.MAX_SEGMENTS:
             return None
         paper, omega, q_body, acceleration, estimate = chain.block_views(block, n)
-        segments, eps = _perturbation_segments(log[:done].tolist())
+        segments, eps = _perturbation_segments(log[:done])
         on = self.error_estimate
         # the dataclass's fields set directly (its frozen constructor is a large part of
         # a short forecast's Python)
@@ -572,26 +573,75 @@ def _plain_arrays(omega0: object, q0: object, torque: object, times: object
     return None
 
 
-def _perturbation_segments(log: list[list[float]]) -> tuple[tuple[SegmentReport, ...], float]:
-    """Perturbation :class:`SegmentReport` s of log rows (start, end, eps, axial), and the
-    largest eps (NaN skipped, as ``max``). The dataclass's fields are set in the new
-    object's own ``__dict__``: its frozen constructor was a large part of a long chained
-    forecast."""
-    reports: list[SegmentReport] = []
-    append = reports.append
+class SegmentLog(Sequence[SegmentReport]):
+    """The :class:`SegmentReport` s of a one-call propagation's perturbation segments,
+    made from its segment log (rows start, end, eps, axial spin change) when first read:
+    a long chained forecast logs hundreds of segments and most callers read only their
+    number. A sequence equal to the tuple of its reports (and hashed as it)."""
+
+    __slots__ = ("_log", "_reports")
+
+    def __init__(self, log: FloatArray) -> None:
+        self._log = log
+        self._reports: tuple[SegmentReport, ...] | None = None
+
+    def _made(self) -> tuple[SegmentReport, ...]:
+        reports = self._reports
+        if reports is None:
+            reports = self._reports = tuple(_report(*row) for row in self._log.tolist())
+        return reports
+
+    def __len__(self) -> int:
+        return len(self._log)
+
+    @overload
+    def __getitem__(self, index: int) -> SegmentReport: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> tuple[SegmentReport, ...]: ...
+
+    def __getitem__(self, index: int | slice) -> SegmentReport | tuple[SegmentReport, ...]:
+        return self._made()[index]
+
+    def __iter__(self) -> Iterator[SegmentReport]:
+        return iter(self._made())
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, (SegmentLog, tuple)):
+            return self._made() == tuple(other)
+        return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(self._made())
+
+    def __add__(self, other: Sequence[SegmentReport]) -> tuple[SegmentReport, ...]:
+        return self._made() + tuple(other)
+
+    def __repr__(self) -> str:
+        return repr(self._made())
+
+
+def _report(start: float, end: float, eps: float, axial: float) -> SegmentReport:
+    """A perturbation segment's report; the dataclass's fields set in the new object's own
+    ``__dict__`` (its frozen constructor was a large part of a long chained forecast)."""
+    report = _new_object(SegmentReport)
+    fields = report.__dict__
+    fields["start"] = start
+    fields["end"] = end
+    fields["method"] = "perturbation"
+    fields["eps"] = eps
+    fields["axial_spin_change"] = axial
+    return report
+
+
+def _perturbation_segments(log: FloatArray) -> tuple[SegmentLog, float]:
+    """The segments of log rows ``(S, 4)`` (start, end, eps, axial) and the largest eps
+    (NaN skipped, as ``max``)."""
     largest = -math.inf
-    for start, end, eps, axial in log:
-        report = _new_object(SegmentReport)
-        fields = report.__dict__
-        fields["start"] = start
-        fields["end"] = end
-        fields["method"] = "perturbation"
-        fields["eps"] = eps
-        fields["axial_spin_change"] = axial
-        append(report)
+    for eps in log[:, 2].tolist():
         if eps > largest:
             largest = eps
-    return tuple(reports), largest
+    return SegmentLog(log), largest
 
 
 def propagate(

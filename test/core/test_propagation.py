@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -331,3 +332,26 @@ def test_the_frames_matrices_are_row_major() -> None:
     for w0 in (W0, -W0, np.array([1.0, 0.01, -0.02])):
         entry = propagator._frame(np.asarray(w0, dtype=np.float64))
         assert entry.to_paper.flags.c_contiguous and entry.packed.flags.c_contiguous
+
+
+def test_segment_log_reads_as_the_tuple_of_its_reports() -> None:
+    """A one-call propagation's segments are made from its log when read: the same
+    reports the general path builds (test_forecast_path), and every sequence operation
+    a tuple of them has."""
+    from attitude_predictor.core.propagation import SegmentLog, SegmentReport
+
+    r = ap.propagate(INERTIA, W0, Q0, TORQUE, np.linspace(0.0, 12 * PERIOD, 7))
+    segments = r.segments
+    assert isinstance(segments, SegmentLog) and len(segments) >= 12
+    reports = tuple(segments)
+    assert all(isinstance(s, SegmentReport) and s.method == "perturbation" for s in reports)
+    assert reports[0].start == 0.0 and reports[-1].end == pytest.approx(12 * PERIOD)
+    assert all(a.end == b.start for a, b in itertools.pairwise(reports))
+    assert segments == reports and reports == tuple(segments) and segments == SegmentLog(
+        segments._log.copy())
+    assert segments != reports[1:] and segments != list(reports)
+    assert segments[1] is reports[1] and segments[-2:] == reports[-2:]
+    assert hash(segments) == hash(reports) and repr(segments) == repr(reports)
+    assert segments + reports[:1] == reports + reports[:1]
+    assert segments.index(reports[3]) == 3 and segments.count(reports[0]) == 1
+    assert r.eps == max(s.eps for s in reports)

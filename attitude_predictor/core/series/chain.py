@@ -182,6 +182,9 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
     between, offsets, inverse = np.empty(7), np.empty(4), np.empty(4)
     stencil = np.empty(4, dtype=np.int64)
     pick_space = np.empty(n + 1 if estimate_on else 0, dtype=np.int64)
+    # a segment with no output row (long chains) is evaluated at its end alone
+    point_work = np.empty(max(kernels.point_work_size(ints),
+                              kernels.point_work_size(h_ints) if estimate_on else 0))
     for j in range(3):
         t3[0, j] = torque[j]
     count = 0
@@ -220,7 +223,11 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
             times[0, i] = t[lower + i]
         times[0, count_rows] = stop
         out = out_space[: 8 * (count_rows + 1)].reshape(1, count_rows + 1, 8)
-        kernels.evaluate(times, start, state[7], big_k, row, ints, floats, out)
+        if count_rows == 0:
+            kernels.evaluate_point(stop, start, state[7], big_k, row, 0, ints, floats,
+                                   out[0, 0], point_work)
+        else:
+            kernels.evaluate(times, start, state[7], big_k, row, ints, floats, out)
         for i in range(count_rows):
             for j in range(8):
                 paper[lower + i, j] = out[0, i, j]
@@ -252,7 +259,11 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
             for k in range(picks):
                 h_times[0, k] = times[0, pick_space[k]]
             high = high_space[: 8 * picks].reshape(1, picks, 8)
-            kernels.evaluate(h_times, start, 0.0, 1.0, h_row, h_ints, h_floats, high)
+            if picks == 1:
+                kernels.evaluate_point(h_times[0, 0], start, 0.0, 1.0, h_row, 0, h_ints,
+                                       h_floats, high[0, 0], point_work)
+            else:
+                kernels.evaluate(h_times, start, 0.0, 1.0, h_row, h_ints, h_floats, high)
             # at each point the rates' difference (3) and the attitude's, p^-1 (x) q (4, the
             # sign of the first point's scalar part >= 0 and each next one's nearer its
             # predecessor: continuous through a half turn): the distances at the points,

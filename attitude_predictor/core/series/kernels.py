@@ -298,8 +298,196 @@ def evaluate(times: FloatArray, time_offset: float, angle_offset: float, angle_d
 
     ``times`` is ``(1, N)`` (shared) or ``(M, N)``. Columns of ``out``: rates (3), unit
     quaternion (4; x, y, z, w), and ``angle_offset + tau / angle_divisor``. Points go in
-    blocks of :data:`_BLOCK`, each step a loop over the block's points (vectorised).
+    blocks of :data:`_BLOCK`, each step a loop over the block's points (vectorised); one
+    point alone (a chained segment's end) goes through :func:`_evaluate_point`, the same
+    operations without the block's loops (their set-up is most of a one-point block).
     """
+    if times.shape[1] == 1:
+        work = np.empty(point_work_size(ints))
+        for m in range(rows.shape[0]):
+            evaluate_point(times[0 if times.shape[0] == 1 else m, 0], time_offset,
+                           angle_offset, angle_divisor, rows, m, ints, floats, out[m, 0], work)
+        return
+    _evaluate_blocks(times, time_offset, angle_offset, angle_divisor, rows, ints, floats, out)
+
+
+@_inline
+def _point_sizes(ints: IntArray) -> tuple[int, int, int, int, int, int]:
+    """``(t_low, a_low, b_low, n_powers, n_e, n_f)`` of a plan: the lowest exponents of
+    ``exp(i tau)`` in the time and state bases and of ``exp(i w tau)``, and the rows of
+    tau powers and of the two exponentials' powers a point needs."""
+    n_time, n_state = ints[0], ints[1]
+    time_table = ints[_HEADER: _HEADER + 3 * n_time].reshape(3, n_time)
+    state_table = ints[_HEADER + 3 * n_time: _HEADER + 3 * (n_time + n_state)].reshape(
+        3, n_state)
+    t_low, t_high = _span(time_table[1])
+    a_low, a_high = _span(state_table[1])
+    b_low, b_high = _span(state_table[2])
+    n_powers = max(time_table[0].max(), state_table[0].max()) + 1
+    return (t_low, a_low, b_low, n_powers, max(t_high - t_low, a_high - a_low) + 1,
+            b_high - b_low + 1)
+
+
+@_inline
+def point_work_size(ints: IntArray) -> int:
+    """Floats of scratch :func:`evaluate_point` needs for a plan (numba only)."""
+    _, _, _, n_powers, n_e, n_f = _point_sizes(ints)
+    n_state: int = ints[1]
+    return n_powers + 2 * n_e + 2 * n_f + 2 * n_state + 7
+
+
+@_jit
+def evaluate_point(time: float, time_offset: float, angle_offset: float,
+                   angle_divisor: float, rows: ComplexArray, m: int, ints: IntArray,
+                   floats: FloatArray, out: FloatArray, work: FloatArray) -> None:
+    """:func:`evaluate` of row ``m`` at one time into ``out`` ``(8,)``: the operations of
+    a block of one point in :func:`_evaluate_blocks`, in the same order (the same
+    numbers, tested), without the block's loops. ``work``: scratch of at least
+    :func:`point_work_size` floats."""
+    _, state_table, counts, support, _, _, _ = _unpack(ints)
+    time_table = ints[_HEADER: _HEADER + 3 * ints[0]].reshape(3, ints[0])
+    n_time, n_state, newton_iterations = ints[0], ints[1], ints[5]
+    big_k, sqrt_k, w = floats[_K], math.sqrt(floats[_ASYMMETRY]), floats[_W]
+    t_low, a_low, b_low, n_powers, n_e, n_f = _point_sizes(ints)
+    powers = work[:n_powers]
+    row = n_powers
+    e_re, e_im = work[row: row + n_e], work[row + n_e: row + 2 * n_e]
+    row += 2 * n_e
+    f_re, f_im = work[row: row + n_f], work[row + n_f: row + 2 * n_f]
+    row += 2 * n_f
+    basis_re, basis_im = work[row: row + n_state], work[row + n_state: row + 2 * n_state]
+    sums = work[row + 2 * n_state:]
+    time_start = ROW_STATE + 4 * n_state
+    spin = rows[m, ROW_SPIN].real
+    invert = False
+    for k in range(n_time):
+        invert = invert or rows[m, time_start + k] != 0.0
+    target = big_k * spin * (time - time_offset)
+    x = target
+    tolerance = NEWTON_TOLERANCE * max(1.0, abs(target))
+    er, ei = _sincos_scalar(x)
+    curvature = 0.0
+    for iteration in range(newton_iterations + 1 if invert else 0):
+        _point_powers(t_low, er, ei, e_re, e_im)
+        _point_tau_powers(x, powers)
+        big_t = 0.0
+        slope = 0.0
+        for k in range(n_time):
+            n, a = time_table[0, k], time_table[1, k] - t_low
+            c0 = rows[m, time_start + k]
+            c1 = rows[m, time_start + n_time + k]
+            vr = powers[n] * e_re[a]
+            vi = powers[n] * e_im[a]
+            big_t += c0.real * vr - c0.imag * vi
+            slope += c1.real * vr - c1.imag * vi
+        if iteration > 0:
+            curvature = 0.0
+            for k in range(n_time):
+                n, f = time_table[0, k], time_table[1, k]
+                lower, a = max(n - 1, 0), f - t_low
+                c1 = rows[m, time_start + n_time + k]
+                gr = n * powers[lower] * e_re[a] - f * powers[n] * e_im[a]
+                gi = n * powers[lower] * e_im[a] + f * powers[n] * e_re[a]
+                curvature += c1.real * gr - c1.imag * gi
+        excess = big_t - target
+        if iteration == 0:
+            step = excess - (slope - 1.0) * excess
+        else:
+            step = excess / slope
+        previous = x
+        x = previous - step
+        d = x - previous
+        d2 = d * d
+        rr = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0)))
+        ri = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 / 5040.0)))
+        cos_x = er
+        er = cos_x * rr - ei * ri
+        ei = cos_x * ri + ei * rr
+        following = 0.5 * curvature / slope * step * step
+        unconverged = not (abs(step) <= tolerance or abs(following) <= tolerance)
+        if abs(d) > _TAYLOR_LIMIT:
+            er, ei = math.cos(x), math.sin(x)
+        if iteration > 0 and not unconverged:
+            break
+    fr, fi = _sincos_scalar(w * x)
+    _point_powers(a_low, er, ei, e_re, e_im)
+    _point_powers(b_low, fr, fi, f_re, f_im)
+    _point_tau_powers(x, powers)
+    for k in range(n_state):
+        n, a, b = state_table[0, k], state_table[1, k] - a_low, state_table[2, k] - b_low
+        pr = powers[n] * e_re[a]
+        pi = powers[n] * e_im[a]
+        basis_re[k] = pr * f_re[b] - pi * f_im[b]
+        basis_im[k] = pr * f_im[b] + pi * f_re[b]
+    for j in range(7):
+        sums[j] = 0.0
+    for o in range(4):  # u, z, rho, sigma over their own terms
+        column = 2 * o - (1 if o > 1 else 0)  # 0, 2, 3, 5
+        for j in range(counts[o]):
+            k = support[o, j]
+            c = rows[m, ROW_STATE + o * n_state + k]
+            sums[column] += c.real * basis_re[k] - c.imag * basis_im[k]
+            if o != 1:
+                sums[column + 1] += c.real * basis_im[k] + c.imag * basis_re[k]
+    _write_state(sums[0], sums[1], sums[2], sums[3], sums[4], sums[5], sums[6], spin, sqrt_k,
+                 angle_offset + x / angle_divisor, out)
+
+
+@_inline
+def _sincos_scalar(x: float) -> tuple[float, float]:
+    """:func:`_sincos_block` of one value (libm beyond :data:`_SINCOS_LIMIT`)."""
+    if abs(x) >= _SINCOS_LIMIT:
+        return math.cos(x), math.sin(x)
+    return _sincos(x)
+
+
+@_inline
+def _point_powers(low: int, er: float, ei: float, out_re: FloatArray,
+                  out_im: FloatArray) -> None:
+    """:func:`_block_powers` of one point: ``out[j] = (er + i ei)**(low + j)``."""
+    zero = -low
+    out_re[zero] = 1.0
+    out_im[zero] = 0.0
+    for j in range(zero + 1, out_re.shape[0]):
+        pr, pi = out_re[j - 1], out_im[j - 1]
+        out_re[j] = pr * er - pi * ei
+        out_im[j] = pr * ei + pi * er
+    for j in range(zero - 1, -1, -1):
+        pr, pi = out_re[j + 1], out_im[j + 1]
+        out_re[j] = pr * er + pi * ei
+        out_im[j] = pi * er - pr * ei
+
+
+@_inline
+def _point_tau_powers(x: float, out: FloatArray) -> None:
+    out[0] = 1.0
+    for n in range(1, out.shape[0]):
+        out[n] = out[n - 1] * x
+
+
+@_inline
+def _write_state(u_re: float, u_im: float, z: float, alpha: float, beta: float, gamma: float,
+                 delta: float, spin: float, sqrt_k: float, angle: float,
+                 out: FloatArray) -> None:
+    """The paper variables of a point to ``out`` ``(8,)``: rates (eq. 5), the unit
+    quaternion (x, y, z, w) = (beta, gamma, delta, alpha) (rho = alpha + i beta, sigma =
+    gamma + i delta, eq. 30) and the angle."""
+    out[0] = spin * sqrt_k * u_re  # eq. (5)
+    out[1] = spin * u_im / sqrt_k
+    out[2] = spin * z
+    scale = 1.0 / math.sqrt(beta**2 + gamma**2 + delta**2 + alpha**2)
+    out[3] = beta * scale
+    out[4] = gamma * scale
+    out[5] = delta * scale
+    out[6] = alpha * scale
+    out[7] = angle
+
+
+@_jit
+def _evaluate_blocks(times: FloatArray, time_offset: float, angle_offset: float,
+                     angle_divisor: float, rows: ComplexArray, ints: IntArray,
+                     floats: FloatArray, out: FloatArray) -> None:
+    """:func:`evaluate` in blocks of points (its docstring)."""
     time_table, state_table, counts, support, _, _, _ = _unpack(ints)
     n_time, n_state, newton_iterations = ints[0], ints[1], ints[5]
     big_k, sqrt_k, w = floats[_K], math.sqrt(floats[_ASYMMETRY]), floats[_W]
@@ -427,20 +615,9 @@ def evaluate(times: FloatArray, time_offset: float, angle_offset: float, angle_d
                             sums[column + 1, i] += (c.real * basis_im[k, i]
                                                     + c.imag * basis_re[k, i])
             for i in range(count):
-                point = first + i
-                u_re, u_im, z = sums[0, i], sums[1, i], sums[2, i]
-                alpha, beta, gamma, delta = sums[3, i], sums[4, i], sums[5, i], sums[6, i]
-                out[m, point, 0] = spin * sqrt_k * u_re  # eq. (5)
-                out[m, point, 1] = spin * u_im / sqrt_k
-                out[m, point, 2] = spin * z
-                # (x, y, z, w) = (beta, gamma, delta, alpha): rho = alpha + i beta,
-                # sigma = gamma + i delta
-                scale = 1.0 / math.sqrt(beta**2 + gamma**2 + delta**2 + alpha**2)
-                out[m, point, 3] = beta * scale
-                out[m, point, 4] = gamma * scale
-                out[m, point, 5] = delta * scale
-                out[m, point, 6] = alpha * scale
-                out[m, point, 7] = angle_offset + x[i] / angle_divisor
+                _write_state(sums[0, i], sums[1, i], sums[2, i], sums[3, i], sums[4, i],
+                             sums[5, i], sums[6, i], spin, sqrt_k,
+                             angle_offset + x[i] / angle_divisor, out[m, first + i])
 
 
 @_jit

@@ -112,3 +112,26 @@ def test_vectorised_sincos_equals_numpy() -> None:
     kernels._sincos_block(x, 1.0, cos_out, sin_out, len(x))
     np.testing.assert_allclose(cos_out, np.cos(x), rtol=0, atol=4.5e-16)
     np.testing.assert_allclose(sin_out, np.sin(x), rtol=0, atol=4.5e-16)
+
+
+@pytest.mark.parametrize("order", ORDERS, ids=str)
+@pytest.mark.parametrize("body", list(BODIES))
+def test_one_point_equals_a_block_of_one(body: str, order: tuple[int, int]) -> None:
+    """``evaluate`` of one time takes the point path (a chained segment's end): the same
+    numbers, bit for bit, as the block loops give for a block of that one point, at
+    times from 0 to ~100 nutation periods and beyond the sincos reduction's limit, with
+    and without the spin-angle offset; rows of several segments at once."""
+    solution = compile_solution(*BODIES[body], *order)
+    plan = solution.plan
+    rows = np.vstack([solution.rectify(*_state(2.0))._row() for _ in range(3)])
+    times = np.concatenate([[0.0, 1e-9, 0.003], RNG.uniform(0.0, 300.0, 40), [1e9]])
+    for t in times:
+        for offset, angle, divisor in ((0.0, 0.0, 1.0), (0.25 * t, 3.5, solution.constants.big_k)):
+            for shared in (True, False):
+                at = np.full((1 if shared else 3, 1), t)
+                point, block = np.empty((3, 1, 8)), np.empty((3, 1, 8))
+                kernels.evaluate(at, offset, angle, divisor, rows, plan.ints, plan.floats,
+                                 point)
+                kernels._evaluate_blocks(at, offset, angle, divisor, rows, plan.ints,
+                                         plan.floats, block)
+                np.testing.assert_array_equal(point, block)
