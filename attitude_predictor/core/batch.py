@@ -253,7 +253,7 @@ def _perturbation_samples(
     one: the spin index and sign (``_frame_keys``), the paper frame, the body constants
     and the series' values (:func:`structure.fill_many`), all as array operations over
     the samples' distinct (body, spin axis) pairs; then one compiled chain per group of
-    samples sharing the structures, and one compiled map back to the body frames."""
+    samples sharing the structures, which also maps each sample back to its body frame."""
     count, n_times = len(w0), len(t)
     sample_axes = axes[body_index]
     principal = np.einsum("ni,nij->nj", w0, sample_axes)
@@ -312,21 +312,19 @@ def _perturbation_samples(
         group_eps, ok = np.empty(len(members)), np.empty(len(members), dtype=np.bool_)
         sample_starts = np.ascontiguousarray(starts[covered[members]])
         body_floats = np.ascontiguousarray(floats[used])  # (both orders: the same body)
-        _run_samples(t, sample_starts, torques_p[members], interval, settings.eps_max,
-                     prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES, low[g_low].ints,
-                     body_floats, values_low, high[g_high].ints, body_floats,
-                     values_high, estimate_on,
-                     np.ascontiguousarray(local.ravel(), dtype=np.int64),
-                     np.ascontiguousarray(states[members]), paper, group_estimate, group_eps,
-                     ok)
         if span is not None:
             o, q, a = omega[span], quaternion[span], acceleration[span]
         else:
             o, q, a = (np.empty((len(members), n_times, 3)),
                        np.empty((len(members), n_times, 4)),
                        np.empty((len(members), n_times, 3)))
-        _body_frames(paper, t, sample_starts, torques_p[members],
-                     np.ascontiguousarray(packed[members]), o, q, a)
+        _run_samples(t, sample_starts, torques_p[members], interval, settings.eps_max,
+                     prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES, low[g_low].ints,
+                     body_floats, values_low, high[g_high].ints, body_floats,
+                     values_high, estimate_on,
+                     np.ascontiguousarray(local.ravel(), dtype=np.int64),
+                     np.ascontiguousarray(states[members]), paper, group_estimate, group_eps,
+                     ok, np.ascontiguousarray(packed[members]), o, q, a)
         if span is None:
             omega[samples], quaternion[samples], acceleration[samples] = o, q, a
             if estimate_on:
@@ -346,17 +344,6 @@ def _rows_of(assigned: NDArray[np.int64], structure_index: int, bodies: NDArray[
     if len(members) == len(bodies):
         return values
     return np.ascontiguousarray(values[np.searchsorted(members, bodies)])
-
-
-@numba.njit(parallel=True, cache=True, nogil=True)
-def _body_frames(paper: FloatArray, t: FloatArray, starts: FloatArray, torques: FloatArray,
-                 packed: FloatArray, omega: FloatArray, quaternion: FloatArray,
-                 acceleration: FloatArray) -> None:  # pragma: no cover (compiled)
-    """:func:`kernels.body_frame` of every sample ``(S, M, 8)``, each its own frame
-    ``packed[s]`` and paper-frame schedule ``starts[s]``, ``torques[s]``, in parallel."""
-    for s in numba.prange(paper.shape[0]):
-        kernels.body_frame(paper[s], t, starts[s], torques[s], packed[s], omega[s],
-                           quaternion[s], acceleration[s])
 
 
 def _orders(settings: dict[str, Any]) -> list[tuple[int, int]]:
@@ -389,13 +376,17 @@ def _run_samples(t: FloatArray, starts: FloatArray, torques: FloatArray, interva
                  body: Any,
                  states: FloatArray,
                  paper: FloatArray, estimate: FloatArray, eps: FloatArray,
-                 ok: Any) -> None:  # pragma: no cover (compiled)
+                 ok: Any, packed: FloatArray, omega: FloatArray, quaternion: FloatArray,
+                 acceleration: FloatArray) -> None:  # pragma: no cover (compiled)
     """The chain of every sample (:func:`chain.run` per torque piece of its schedule
     ``starts[s]``, ``torques[s]``), in parallel; ``floats``, ``values`` (and the higher
     order's) hold one row per body, ``body[s]`` that of sample ``s``; ``ok[s]``: every
     segment of sample ``s`` was a valid perturbation segment; ``estimate[s]``: the error
     estimate as :func:`chain.run` makes it (the companion chain at its points, the rows
-    between interpolated); ``estimate_on`` False: none (``estimate`` unused)."""
+    between interpolated); ``estimate_on`` False: none (``estimate`` unused). Each
+    sample's paper-frame states ``paper[s]`` then go to its body frame ``packed[s]``
+    (:func:`kernels.body_frame`, into ``omega[s]``, ``quaternion[s]``,
+    ``acceleration[s]``) while they are in the cache: one pass over the samples."""
     # one companion chain per sample, allocated before the parallel loop: allocated inside
     # it, numba 0.68's parallel lowering wrote out of bounds (seen with NUMBA_BOUNDSCHECK=1)
     companions = np.zeros((states.shape[0], chain.COMPANION_SIZE))
@@ -410,3 +401,5 @@ def _run_samples(t: FloatArray, starts: FloatArray, torques: FloatArray, interva
             estimate_on, state, paper[s], estimate[s], companion, log)
         eps[s] = largest
         ok[s] = good
+        kernels.body_frame(paper[s], t, starts[s], torques[s], packed[s], omega[s],
+                           quaternion[s], acceleration[s])
