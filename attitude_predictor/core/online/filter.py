@@ -50,6 +50,7 @@ from numpy.typing import NDArray
 from scipy import stats
 
 from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core.checks import all_finite
 from attitude_predictor.core.online.config import PredictorConfig
 from attitude_predictor.core.online.intake import INNOVATION_OUTLIER
 from attitude_predictor.core.online.update import MeasurementRefused, Predict, Rectification
@@ -155,7 +156,7 @@ class FilterUpdate:
             p[3:6, 3:6] = r_att
             known = True
         w, q, bias, p = self.correct(w1, q1, bias, p, omega, measured_q, r_rate, r_att)
-        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(q)) and np.all(np.isfinite(p))):
+        if not all_finite((w, q, p)):
             return None
         return self._entry(stamp_ns, w, q, bias, p, omega, measured_q, rate_noise,
                            attitude_noise, known=known)
