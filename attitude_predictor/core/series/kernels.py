@@ -263,6 +263,59 @@ def rectify(omega: FloatArray, quaternion: FloatArray, torque: FloatArray, ints:
 
 
 @_inline
+def _power_up(pr: float, pi: float, er: float, ei: float) -> tuple[float, float]:
+    """``(pr + i pi) (er + i ei)``: the next power of a unit exponential."""
+    return pr * er - pi * ei, pr * ei + pi * er
+
+
+@_inline
+def _power_down(pr: float, pi: float, er: float, ei: float) -> tuple[float, float]:
+    """``(pr + i pi) / (er + i ei)`` for ``|er + i ei| = 1``: the power below."""
+    return pr * er + pi * ei, pi * er - pr * ei
+
+
+@_inline
+def _basis_term(power: float, er: float, ei: float, fr: float,
+                fi: float) -> tuple[float, float]:
+    """``tau**n exp(i a tau) exp(i b w tau)`` from ``tau**n``, ``exp(i a tau)`` and
+    ``exp(i b w tau)``."""
+    pr = power * er
+    pi = power * ei
+    return pr * fr - pi * fi, pr * fi + pi * fr
+
+
+@_inline
+def _curvature_term(n: int, f: int, lower_power: float, power: float, er: float,
+                    ei: float) -> tuple[float, float]:
+    """d/dtau ``tau**n e^(i f tau)`` = ``(n tau**(n-1) + i f tau**n) e^(i f tau)``."""
+    return (n * lower_power * er - f * power * ei, n * lower_power * ei + f * power * er)
+
+
+@_inline
+def _newton_update(excess: float, slope: float, curvature: float, iteration: int,
+                   previous: float, cos_x: float, sin_x: float,
+                   tolerance: float) -> tuple[float, float, float, float, bool]:
+    """One step of the time inversion (eq. 29 in iteration 0, then Newton on the
+    truncated t(tau), eq. 28) from tau ``previous`` with ``exp(i previous)``: the new
+    tau, its ``exp(i tau)`` (the old one turned by the step's Taylor series: error
+    below 1e-28 where the step is at most 2**-10), the step and whether it has not
+    converged (Newton's next step would be (T''/2T') step**2: converged when that, or
+    this step, is below the tolerance; NaN is not converged)."""
+    if iteration == 0:
+        step = excess - (slope - 1.0) * excess
+    else:
+        step = excess / slope
+    x = previous - step
+    d = x - previous
+    d2 = d * d
+    rr = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0)))
+    ri = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 / 5040.0)))
+    following = 0.5 * curvature / slope * step * step
+    unconverged = not (abs(step) <= tolerance or abs(following) <= tolerance)
+    return x, cos_x * rr - sin_x * ri, cos_x * ri + sin_x * rr, d, unconverged
+
+
+@_inline
 def _block_powers(low: int, er: FloatArray, ei: FloatArray, out_re: FloatArray,
                   out_im: FloatArray, count: int) -> None:
     """Rows ``j`` of ``out``: ``(er + i ei)**(low + j)`` over ``count`` points (``|e| = 1``)."""
@@ -272,14 +325,12 @@ def _block_powers(low: int, er: FloatArray, ei: FloatArray, out_re: FloatArray,
         out_im[zero, i] = 0.0
     for j in range(zero + 1, out_re.shape[0]):
         for i in range(count):
-            pr, pi = out_re[j - 1, i], out_im[j - 1, i]
-            out_re[j, i] = pr * er[i] - pi * ei[i]
-            out_im[j, i] = pr * ei[i] + pi * er[i]
+            out_re[j, i], out_im[j, i] = _power_up(out_re[j - 1, i], out_im[j - 1, i],
+                                                   er[i], ei[i])
     for j in range(zero - 1, -1, -1):
         for i in range(count):
-            pr, pi = out_re[j + 1, i], out_im[j + 1, i]
-            out_re[j, i] = pr * er[i] + pi * ei[i]
-            out_im[j, i] = pi * er[i] - pr * ei[i]
+            out_re[j, i], out_im[j, i] = _power_down(out_re[j + 1, i], out_im[j + 1, i],
+                                                     er[i], ei[i])
 
 
 @_inline
@@ -386,25 +437,10 @@ def evaluate_point(time: float, time_offset: float, angle_offset: float,
                 n, f = time_table[0, k], time_table[1, k]
                 lower, a = max(n - 1, 0), f - t_low
                 c1 = rows[m, time_start + n_time + k]
-                gr = n * powers[lower] * e_re[a] - f * powers[n] * e_im[a]
-                gi = n * powers[lower] * e_im[a] + f * powers[n] * e_re[a]
+                gr, gi = _curvature_term(n, f, powers[lower], powers[n], e_re[a], e_im[a])
                 curvature += c1.real * gr - c1.imag * gi
-        excess = big_t - target
-        if iteration == 0:
-            step = excess - (slope - 1.0) * excess
-        else:
-            step = excess / slope
-        previous = x
-        x = previous - step
-        d = x - previous
-        d2 = d * d
-        rr = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0)))
-        ri = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 / 5040.0)))
-        cos_x = er
-        er = cos_x * rr - ei * ri
-        ei = cos_x * ri + ei * rr
-        following = 0.5 * curvature / slope * step * step
-        unconverged = not (abs(step) <= tolerance or abs(following) <= tolerance)
+        x, er, ei, d, unconverged = _newton_update(big_t - target, slope, curvature,
+                                                   iteration, x, er, ei, tolerance)
         if abs(d) > _TAYLOR_LIMIT:
             er, ei = math.cos(x), math.sin(x)
         if iteration > 0 and not unconverged:
@@ -415,10 +451,7 @@ def evaluate_point(time: float, time_offset: float, angle_offset: float,
     _point_tau_powers(x, powers)
     for k in range(n_state):
         n, a, b = state_table[0, k], state_table[1, k] - a_low, state_table[2, k] - b_low
-        pr = powers[n] * e_re[a]
-        pi = powers[n] * e_im[a]
-        basis_re[k] = pr * f_re[b] - pi * f_im[b]
-        basis_im[k] = pr * f_im[b] + pi * f_re[b]
+        basis_re[k], basis_im[k] = _basis_term(powers[n], e_re[a], e_im[a], f_re[b], f_im[b])
     for j in range(7):
         sums[j] = 0.0
     for o in range(4):  # u, z, rho, sigma over their own terms
@@ -449,13 +482,9 @@ def _point_powers(low: int, er: float, ei: float, out_re: FloatArray,
     out_re[zero] = 1.0
     out_im[zero] = 0.0
     for j in range(zero + 1, out_re.shape[0]):
-        pr, pi = out_re[j - 1], out_im[j - 1]
-        out_re[j] = pr * er - pi * ei
-        out_im[j] = pr * ei + pi * er
+        out_re[j], out_im[j] = _power_up(out_re[j - 1], out_im[j - 1], er, ei)
     for j in range(zero - 1, -1, -1):
-        pr, pi = out_re[j + 1], out_im[j + 1]
-        out_re[j] = pr * er + pi * ei
-        out_im[j] = pi * er - pr * ei
+        out_re[j], out_im[j] = _power_down(out_re[j + 1], out_im[j + 1], er, ei)
 
 
 @_inline
@@ -555,33 +584,17 @@ def _evaluate_blocks(times: FloatArray, time_offset: float, angle_offset: float,
                         lower, a = max(n - 1, 0), f - t_low
                         c1 = rows[m, time_start + n_time + k]
                         for i in range(count):
-                            # d/dtau tau**n e^(i f tau) = (n tau**(n-1) + i f tau**n) e^(i f tau)
-                            gr = n * powers[lower, i] * e_re[a, i] - f * powers[n, i] * e_im[a, i]
-                            gi = n * powers[lower, i] * e_im[a, i] + f * powers[n, i] * e_re[a, i]
+                            gr, gi = _curvature_term(n, f, powers[lower, i], powers[n, i],
+                                                     e_re[a, i], e_im[a, i])
                             curvature[i] += c1.real * gr - c1.imag * gi
                 unconverged = 0
                 far = 0
                 for i in range(count):  # (no branches, no float reductions: vectorised)
-                    excess = big_t[i] - target[i]
-                    if iteration == 0:
-                        step = excess - (slope[i] - 1.0) * excess
-                    else:
-                        step = excess / slope[i]
-                    previous = x[i]
-                    x[i] = previous - step
-                    d = x[i] - previous
-                    # exp(i d) by its Taylor series (error below 1e-28 where |d| <= 2**-10)
-                    d2 = d * d
-                    rr = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0)))
-                    ri = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 / 5040.0)))
-                    cos_x = er[i]
-                    er[i] = cos_x * rr - ei[i] * ri
-                    ei[i] = cos_x * ri + ei[i] * rr
+                    x[i], er[i], ei[i], d, open_step = _newton_update(
+                        big_t[i] - target[i], slope[i], curvature[i], iteration, x[i], er[i],
+                        ei[i], tolerance)
                     big_t[i] = d  # kept for the large steps below
-                    # Newton's next step would be (T''/2T') step**2: converged when that (or
-                    # this one) is below the tolerance; NaN is not converged
-                    following = 0.5 * curvature[i] / slope[i] * step * step
-                    unconverged += not (abs(step) <= tolerance or abs(following) <= tolerance)
+                    unconverged += open_step
                     far += abs(d) > _TAYLOR_LIMIT
                 if far:  # eq. (29) can move tau by more: exp(i x) afresh there
                     for i in range(count):
@@ -596,10 +609,8 @@ def _evaluate_blocks(times: FloatArray, time_offset: float, angle_offset: float,
             for k in range(n_state):
                 n, a, b = state_table[0, k], state_table[1, k] - a_low, state_table[2, k] - b_low
                 for i in range(count):
-                    pr = powers[n, i] * e_re[a, i]
-                    pi = powers[n, i] * e_im[a, i]
-                    basis_re[k, i] = pr * f_re[b, i] - pi * f_im[b, i]
-                    basis_im[k, i] = pr * f_im[b, i] + pi * f_re[b, i]
+                    basis_re[k, i], basis_im[k, i] = _basis_term(
+                        powers[n, i], e_re[a, i], e_im[a, i], f_re[b, i], f_im[b, i])
             for j in range(7):
                 for i in range(count):
                     sums[j, i] = 0.0
