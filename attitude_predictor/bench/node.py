@@ -14,6 +14,9 @@ transport included). Lost = published (the feeder's count) - rectified; the node
 loss counters (sequence numbers, QoS events, stamp gaps) are reported too. The first
 ``warm_up_s`` are left out of the latency statistics (not of the losses).
 
+Floor (:func:`transport_floor`): the same feeder, executor and process set-up with a
+subscriber that only reads the header stamp: what any node's latency here stands on.
+
 Start-up (:func:`node_startup`): the real ``predictor_node`` executable started with
 ``--params-file config/predictor.yaml``; from just before the process is started to the
 first ``~/forecast`` received here after the first IMU message (published every 20 ms
