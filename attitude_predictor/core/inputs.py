@@ -31,7 +31,9 @@ def _vector(value: ArrayLike, name: str) -> FloatArray:
     x, y, z = arr.tolist()
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    return arr
+    # contiguous (a column of a matrix is not): the compiled kernels then have one
+    # specialisation for every caller, loaded once from the cache
+    return np.ascontiguousarray(arr)
 
 
 def _unit_quaternion(q: ArrayLike, name: str) -> FloatArray:

@@ -355,3 +355,21 @@ def test_segment_log_reads_as_the_tuple_of_its_reports() -> None:
     assert segments + reports[:1] == reports + reports[:1]
     assert segments.index(reports[3]) == 3 and segments.count(reports[0]) == 1
     assert r.eps == max(s.eps for s in reports)
+
+
+def test_a_strided_vector_takes_the_kernels_one_specialisation() -> None:
+    """A rate or torque that is a column of a matrix (not contiguous) is taken as its
+    contiguous copy: the same numbers, and no second specialisation of the one-call
+    kernel (each is compiled or loaded from the cache once, about 55 ms at start-up)."""
+    from attitude_predictor.core.series import chain
+
+    columns = np.column_stack([W0, TORQUE])
+    assert not columns[:, 0].flags.c_contiguous
+    t = np.linspace(0.0, PERIOD, 9)
+    strided = ap.propagate(INERTIA, columns[:, 0], Q0, columns[:, 1], t)
+    plain = ap.propagate(INERTIA, W0, Q0, TORQUE, t)
+    np.testing.assert_array_equal(strided.quaternion, plain.quaternion)
+    np.testing.assert_array_equal(strided.omega, plain.omega)
+    for kernel in (chain.forecast, chain.checked_forecast):
+        assert all(arg.layout == "C" for sig in kernel.signatures for arg in sig
+                   if hasattr(arg, "layout")), kernel.signatures
