@@ -635,13 +635,14 @@ def _report(start: float, end: float, eps: float, axial: float) -> SegmentReport
 
 
 def _perturbation_segments(log: FloatArray) -> tuple[SegmentLog, float]:
-    """The segments of log rows ``(S, 4)`` (start, end, eps, axial) and the largest eps
-    (NaN skipped, as ``max``)."""
+    """The segments of log rows ``(S, 4)`` (start, end, eps, axial; copied: the log keeps
+    only its rows, not the call's whole buffer) and the largest eps (NaN skipped, as
+    ``max``)."""
     largest = -math.inf
     for eps in log[:, 2].tolist():
         if eps > largest:
             largest = eps
-    return SegmentLog(log), largest
+    return SegmentLog(log.copy()), largest
 
 
 def propagate(

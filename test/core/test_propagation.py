@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -355,6 +356,9 @@ def test_segment_log_reads_as_the_tuple_of_its_reports() -> None:
     assert segments + reports[:1] == reports + reports[:1]
     assert segments.index(reports[3]) == 3 and segments.count(reports[0]) == 1
     assert r.eps == max(s.eps for s in reports)
+    assert segments._log.base is None  # its own rows, not the call's whole log buffer
+    again = pickle.loads(pickle.dumps(r))  # (results go to other processes: Dask)
+    assert again.segments == reports
 
 
 def test_a_strided_vector_takes_the_kernels_one_specialisation() -> None:
