@@ -13,7 +13,9 @@ state is a batch of one, so there is one path):
   multiplication), the coefficients combined over each output's own terms, and the paper
   variables turned into rates and a unit quaternion (eqs. 5, 30). The points go in
   blocks, every step a loop over a block's points that the compiler vectorises (cos and
-  sin included: :func:`_sincos`);
+  sin included: :func:`_sincos`); one point alone (a chained segment's end) goes through
+  :func:`evaluate_point`, the same operations without the loops (each per-point formula
+  one inlined helper that both use);
 - :func:`max_zeroth_order_transverse`: the validity measure of eq. (17);
 - :func:`body_frame`: paper-frame states to the user's body frame, with Euler's
   equations for the angular acceleration.
@@ -61,9 +63,11 @@ __all__ = [
     "body_frame",
     "check_times",
     "evaluate",
+    "evaluate_point",
     "max_zeroth_order_transverse",
     "pack_frame",
     "pack_plan",
+    "point_work_size",
     "rectify",
 ]
 
@@ -350,7 +354,7 @@ def evaluate(times: FloatArray, time_offset: float, angle_offset: float, angle_d
     ``times`` is ``(1, N)`` (shared) or ``(M, N)``. Columns of ``out``: rates (3), unit
     quaternion (4; x, y, z, w), and ``angle_offset + tau / angle_divisor``. Points go in
     blocks of :data:`_BLOCK`, each step a loop over the block's points (vectorised); one
-    point alone (a chained segment's end) goes through :func:`_evaluate_point`, the same
+    point alone (a chained segment's end) goes through :func:`evaluate_point`, the same
     operations without the block's loops (their set-up is most of a one-point block).
     """
     if times.shape[1] == 1:
@@ -363,7 +367,7 @@ def evaluate(times: FloatArray, time_offset: float, angle_offset: float, angle_d
 
 
 @_inline
-def _point_sizes(ints: IntArray) -> tuple[int, int, int, int, int, int]:
+def _basis_sizes(ints: IntArray) -> tuple[int, int, int, int, int, int]:
     """``(t_low, a_low, b_low, n_powers, n_e, n_f)`` of a plan: the lowest exponents of
     ``exp(i tau)`` in the time and state bases and of ``exp(i w tau)``, and the rows of
     tau powers and of the two exponentials' powers a point needs."""
@@ -382,7 +386,7 @@ def _point_sizes(ints: IntArray) -> tuple[int, int, int, int, int, int]:
 @_inline
 def point_work_size(ints: IntArray) -> int:
     """Floats of scratch :func:`evaluate_point` needs for a plan (numba only)."""
-    _, _, _, n_powers, n_e, n_f = _point_sizes(ints)
+    _, _, _, n_powers, n_e, n_f = _basis_sizes(ints)
     n_state: int = ints[1]
     return n_powers + 2 * n_e + 2 * n_f + 2 * n_state + 7
 
@@ -395,11 +399,10 @@ def evaluate_point(time: float, time_offset: float, angle_offset: float,
     a block of one point in :func:`_evaluate_blocks`, in the same order (the same
     numbers, tested), without the block's loops. ``work``: scratch of at least
     :func:`point_work_size` floats."""
-    _, state_table, counts, support, _, _, _ = _unpack(ints)
-    time_table = ints[_HEADER: _HEADER + 3 * ints[0]].reshape(3, ints[0])
+    time_table, state_table, counts, support, _, _, _ = _unpack(ints)
     n_time, n_state, newton_iterations = ints[0], ints[1], ints[5]
     big_k, sqrt_k, w = floats[_K], math.sqrt(floats[_ASYMMETRY]), floats[_W]
-    t_low, a_low, b_low, n_powers, n_e, n_f = _point_sizes(ints)
+    t_low, a_low, b_low, n_powers, n_e, n_f = _basis_sizes(ints)
     powers = work[:n_powers]
     row = n_powers
     e_re, e_im = work[row: row + n_e], work[row + n_e: row + 2 * n_e]
@@ -520,13 +523,8 @@ def _evaluate_blocks(times: FloatArray, time_offset: float, angle_offset: float,
     time_table, state_table, counts, support, _, _, _ = _unpack(ints)
     n_time, n_state, newton_iterations = ints[0], ints[1], ints[5]
     big_k, sqrt_k, w = floats[_K], math.sqrt(floats[_ASYMMETRY]), floats[_W]
-    t_low, t_high = _span(time_table[1])
-    a_low, a_high = _span(state_table[1])
-    b_low, b_high = _span(state_table[2])
-    n_powers = max(time_table[0].max(), state_table[0].max()) + 1
+    t_low, a_low, b_low, n_powers, n_e, n_f = _basis_sizes(ints)
     block = max(1, min(_BLOCK, times.shape[1]))  # (scratch no larger than the points)
-    n_e = max(t_high - t_low, a_high - a_low) + 1
-    n_f = b_high - b_low + 1
     work = np.empty((16 + n_powers + 2 * n_e + 2 * n_f + 2 * n_state, block))  # one allocation
     target, x, big_t, slope, curvature = work[0], work[1], work[2], work[3], work[4]
     er, ei = work[5], work[6]  # exp(i x)
