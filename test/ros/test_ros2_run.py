@@ -36,6 +36,11 @@ VENV = Path(sys.prefix)
 # copy (a start loads it in seconds); the limit still covers a stale cache's full compile
 # (95 s measured on a loaded 2-core machine) with margin.
 WAIT = 300.0
+# The build compiles every kernel for the installed copy from scratch (numba keys its
+# cache on the source path): 280-330 s measured on this 2-core machine, idle. The
+# suite's default per-test limit (300 s) would cut the module fixture's build; the
+# build's own limit is 900 s (a safety limit: the build ends on its own).
+pytestmark = pytest.mark.timeout(1200)
 
 
 @pytest.fixture(scope="module")

@@ -224,7 +224,7 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
         times[0, count_rows] = stop
         out = out_space[: 8 * (count_rows + 1)].reshape(1, count_rows + 1, 8)
         if count_rows == 0:
-            kernels.evaluate_point(stop, start, state[7], big_k, row, 0, ints, floats,
+            kernels.evaluate_point(stop, start, state[7], big_k, row[0], ints, floats,
                                    out[0, 0], point_work)
         else:
             kernels.evaluate(times, start, state[7], big_k, row, ints, floats, out)
@@ -260,7 +260,7 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
                 h_times[0, k] = times[0, pick_space[k]]
             high = high_space[: 8 * picks].reshape(1, picks, 8)
             if picks == 1:
-                kernels.evaluate_point(h_times[0, 0], start, 0.0, 1.0, h_row, 0, h_ints,
+                kernels.evaluate_point(h_times[0, 0], start, 0.0, 1.0, h_row[0], h_ints,
                                        h_floats, high[0, 0], point_work)
             else:
                 kernels.evaluate(h_times, start, 0.0, 1.0, h_row, h_ints, h_floats, high)

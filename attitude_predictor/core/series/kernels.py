@@ -361,7 +361,7 @@ def evaluate(times: FloatArray, time_offset: float, angle_offset: float, angle_d
         work = np.empty(point_work_size(ints))
         for m in range(rows.shape[0]):
             evaluate_point(times[0 if times.shape[0] == 1 else m, 0], time_offset,
-                           angle_offset, angle_divisor, rows, m, ints, floats, out[m, 0], work)
+                           angle_offset, angle_divisor, rows[m], ints, floats, out[m, 0], work)
         return
     _evaluate_blocks(times, time_offset, angle_offset, angle_divisor, rows, ints, floats, out)
 
@@ -393,29 +393,30 @@ def point_work_size(ints: IntArray) -> int:
 
 @_jit
 def evaluate_point(time: float, time_offset: float, angle_offset: float,
-                   angle_divisor: float, rows: ComplexArray, m: int, ints: IntArray,
+                   angle_divisor: float, row: ComplexArray, ints: IntArray,
                    floats: FloatArray, out: FloatArray, work: FloatArray) -> None:
-    """:func:`evaluate` of row ``m`` at one time into ``out`` ``(8,)``: the operations of
-    a block of one point in :func:`_evaluate_blocks`, in the same order (the same
-    numbers, tested), without the block's loops. ``work``: scratch of at least
-    :func:`point_work_size` floats."""
+    """:func:`evaluate` of one segment's ``row`` ``(L,)`` at one time into ``out``
+    ``(8,)``: the operations of a block of one point in :func:`_evaluate_blocks`, in the
+    same order (the same numbers, tested), without the block's loops. ``work``: scratch
+    of at least :func:`point_work_size` floats. (The row, not the rows and an index: one
+    specialisation for every caller; each costs seconds to compile.)"""
     time_table, state_table, counts, support, _, _, _ = _unpack(ints)
     n_time, n_state, newton_iterations = ints[0], ints[1], ints[5]
     big_k, sqrt_k, w = floats[_K], math.sqrt(floats[_ASYMMETRY]), floats[_W]
     t_low, a_low, b_low, n_powers, n_e, n_f = _basis_sizes(ints)
     powers = work[:n_powers]
-    row = n_powers
-    e_re, e_im = work[row: row + n_e], work[row + n_e: row + 2 * n_e]
-    row += 2 * n_e
-    f_re, f_im = work[row: row + n_f], work[row + n_f: row + 2 * n_f]
-    row += 2 * n_f
-    basis_re, basis_im = work[row: row + n_state], work[row + n_state: row + 2 * n_state]
-    sums = work[row + 2 * n_state:]
+    at = n_powers
+    e_re, e_im = work[at: at + n_e], work[at + n_e: at + 2 * n_e]
+    at += 2 * n_e
+    f_re, f_im = work[at: at + n_f], work[at + n_f: at + 2 * n_f]
+    at += 2 * n_f
+    basis_re, basis_im = work[at: at + n_state], work[at + n_state: at + 2 * n_state]
+    sums = work[at + 2 * n_state:]
     time_start = ROW_STATE + 4 * n_state
-    spin = rows[m, ROW_SPIN].real
+    spin = row[ROW_SPIN].real
     invert = False
     for k in range(n_time):
-        invert = invert or rows[m, time_start + k] != 0.0
+        invert = invert or row[time_start + k] != 0.0
     target = big_k * spin * (time - time_offset)
     x = target
     tolerance = NEWTON_TOLERANCE * max(1.0, abs(target))
@@ -428,8 +429,8 @@ def evaluate_point(time: float, time_offset: float, angle_offset: float,
         slope = 0.0
         for k in range(n_time):
             n, a = time_table[0, k], time_table[1, k] - t_low
-            c0 = rows[m, time_start + k]
-            c1 = rows[m, time_start + n_time + k]
+            c0 = row[time_start + k]
+            c1 = row[time_start + n_time + k]
             vr = powers[n] * e_re[a]
             vi = powers[n] * e_im[a]
             big_t += c0.real * vr - c0.imag * vi
@@ -439,7 +440,7 @@ def evaluate_point(time: float, time_offset: float, angle_offset: float,
             for k in range(n_time):
                 n, f = time_table[0, k], time_table[1, k]
                 lower, a = max(n - 1, 0), f - t_low
-                c1 = rows[m, time_start + n_time + k]
+                c1 = row[time_start + n_time + k]
                 gr, gi = _curvature_term(n, f, powers[lower], powers[n], e_re[a], e_im[a])
                 curvature += c1.real * gr - c1.imag * gi
         x, er, ei, d, unconverged = _newton_update(big_t - target, slope, curvature,
@@ -461,7 +462,7 @@ def evaluate_point(time: float, time_offset: float, angle_offset: float,
         column = 2 * o - (1 if o > 1 else 0)  # 0, 2, 3, 5
         for j in range(counts[o]):
             k = support[o, j]
-            c = rows[m, ROW_STATE + o * n_state + k]
+            c = row[ROW_STATE + o * n_state + k]
             sums[column] += c.real * basis_re[k] - c.imag * basis_im[k]
             if o != 1:
                 sums[column + 1] += c.real * basis_im[k] + c.imag * basis_re[k]
