@@ -2,7 +2,9 @@
 
 Run at set-up (``make venv``; ``colcon build`` runs it against the installed copy through
 ``setup.py``'s install step), so the first node start loads machine code instead of
-compiling it (15-95 s on a loaded 2-core machine).
+compiling it. The build itself, every kernel from nothing: 280-330 s measured on an idle
+2-core machine (the covariance's linear response about 80 s of it, the chained solution
+and its callers most of the rest).
 
 Two caches:
 
