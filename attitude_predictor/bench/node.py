@@ -61,23 +61,70 @@ def _ros_env() -> dict[str, str]:
     return env
 
 
+class _Spin:
+    """An executor as the node's own ``main`` makes it (``make_executor``, after
+    ``configure_process``), spun in a thread of this process by ``spin_once`` loops (the
+    thread that spins also stops spinning). :meth:`start` settles the heap as ``main``
+    does, adds the node and spins; :meth:`close` stops the spin (an ``EventsExecutor``'s
+    shutdown from another thread waits for its spin to end), shuts the executor down,
+    destroys the node, shuts the context down and restores the switch interval and the
+    heap. ``cpu_s``: the spinning thread's CPU time, once stopped."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.context import Context
+
+        from attitude_predictor.ros.predictor_node import configure_process, make_executor
+
+        self._switch = sys.getswitchinterval()
+        configure_process()
+        self.switch_interval = sys.getswitchinterval()
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.executor = make_executor(self.context)
+        self.node: Any = None
+        self.cpu_s = float("nan")
+        self._spinning = threading.Event()
+        self._spinning.set()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+
+    def _spin(self) -> None:
+        started = time.thread_time()
+        while self._spinning.is_set() and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+        self.cpu_s = time.thread_time() - started
+
+    def start(self, node: Any) -> None:
+        from attitude_predictor.ros.predictor_node import settle_start_up_heap
+
+        self.node = node
+        settle_start_up_heap()  # as the node's main does once the node is built
+        self.executor.add_node(node)
+        self._thread.start()
+
+    def close(self) -> None:
+        from rclpy.utilities import try_shutdown
+
+        self._spinning.clear()
+        if self._thread.is_alive():
+            self._thread.join(timeout=10.0)
+        self.executor.shutdown()
+        if self.node is not None:
+            self.node.destroy_node()
+        try_shutdown(context=self.context)
+        sys.setswitchinterval(self._switch)
+        gc.unfreeze()
+
+
 def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbation",
                  case: common.Case = common.CASES[0], warm_up_s: float = 0.3,
                  parameters: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run the node for ``duration_s`` at ``rate_hz``; latency statistics (JSON-ready).
     ``parameters``: further node parameters (e.g. ``{"rectification": "filter"}``)."""
-    import rclpy  # ROS only here: the other sections run without it
-    from rclpy.context import Context
-    from rclpy.parameter import Parameter
-    from rclpy.utilities import try_shutdown
+    from rclpy.parameter import Parameter  # ROS only here: the other sections run without
 
     from attitude_predictor.core.propagation import Propagator
-    from attitude_predictor.ros.predictor_node import (
-        PredictorNode,
-        configure_process,
-        make_executor,
-        settle_start_up_heap,
-    )
+    from attitude_predictor.ros.predictor_node import PredictorNode
 
     count = round(rate_hz * duration_s)
     period = 1.0 / rate_hz
@@ -91,25 +138,7 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
         if stamp is not None:
             (rectified if event == "rectified" else forecast)[stamp] = clock()
 
-    switch = sys.getswitchinterval()
-    configure_process()  # as the node's main sets it
-    used_switch = sys.getswitchinterval()
-    context = Context()
-    rclpy.init(context=context)
-    executor = make_executor(context)
-    spinning = threading.Event()
-    spinning.set()
-
-    spin_cpu: list[float] = []
-
-    def spin() -> None:  # spin_once loops: the thread that spins also stops spinning
-        started = time.thread_time()
-        while spinning.is_set() and context.ok():
-            executor.spin_once(timeout_sec=0.05)
-        spin_cpu.append(time.thread_time() - started)
-
-    spinner = threading.Thread(target=spin, daemon=True)
-    node: Any = None
+    spin = _Spin()
     with tempfile.TemporaryDirectory(prefix="attitude_predictor_bench_") as folder:
         rates = Path(folder) / "rates.npy"
         np.save(rates, np.asarray(truth.omega, dtype=np.float64))
@@ -117,13 +146,12 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
             overrides = {"inertia": [float(v) for v in case.inertia], "method": method,
                          "initial_attitude": [float(v) for v in case.q0],
                          **(parameters or {})}
-            node = PredictorNode(context=context, parameter_overrides=[
+            node = PredictorNode(context=spin.context, parameter_overrides=[
                 Parameter(name, value=value)  # type: ignore[no-untyped-call, unused-ignore]
                 for name, value in overrides.items()])
+            spin.node = node
             node.latency_probe = probe
-            settle_start_up_heap()  # as the node's main does once the node is built
-            executor.add_node(node)
-            spinner.start()
+            spin.start(node)
             cpu_start = time.process_time()
             wall_start = time.perf_counter()
             fed = _feed(rate_hz, rates, duration_s)
@@ -134,15 +162,7 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
             cpu_total = time.process_time() - cpu_start
             counters = node.predictor.counters()
         finally:
-            spinning.clear()  # (an EventsExecutor's shutdown or wake from another
-            if spinner.is_alive():  # thread waits for its spin to end)
-                spinner.join(timeout=10.0)
-            executor.shutdown()
-            if node is not None:
-                node.destroy_node()
-            try_shutdown(context=context)
-            sys.setswitchinterval(switch)
-            gc.unfreeze()
+            spin.close()
     first = fed["first_stamp_ns"]
     kept = {s: t for s, t in rectified.items() if s - first >= warm_up_s * 1e9}
     rectify_ms = [(t - s) * 1e-6 for s, t in sorted(kept.items())]
@@ -156,7 +176,7 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
     return {
         "method": method,
         "imu_rate_hz": rate_hz,
-        "executor": type(executor).__name__,
+        "executor": type(spin.executor).__name__,
         "published": published,
         "received": len(rectified),
         "lost": lost,
@@ -170,8 +190,7 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
         "process_cpu_us_per_message": cpu_total / max(published, 1) * 1e6,
         # CPU time of the executor thread (its whole spin: rectifications, forecasts,
         # states, the executor's own work) per published message
-        "executor_thread_cpu_us_per_message": (spin_cpu[0] / max(published, 1) * 1e6
-                                               if spin_cpu else float("nan")),
+        "executor_thread_cpu_us_per_message": spin.cpu_s / max(published, 1) * 1e6,
         "forecasts_dropped": int(node.forecasts_dropped),
         "wall_s": wall,
         # last quarter's median latency minus the first quarter's: a backlog grows it
@@ -180,7 +199,7 @@ def node_latency(*, rate_hz: float, duration_s: float, method: str = "perturbati
         "accepted_imu": int(counters.inputs["imu"].accepted),
         "forecasts": len(forecast),
         "qos_depth": int(node.config.qos_depth),
-        "switch_interval_s": used_switch,
+        "switch_interval_s": spin.switch_interval,
         "definition": "feeder publish time (the header stamp, wall clock, written by a "
                       "feeder in a separate process) to the rectified state / to ~/forecast "
                       "handed to the middleware; the node in its own main's executor",
@@ -210,17 +229,10 @@ def transport_floor(*, rate_hz: float, duration_s: float, warm_up_s: float = 0.3
     middleware, the executor and this machine's scheduling cost before any node work:
     the floor under ``node_latency``'s figures (JSON-ready)."""
     import rclpy
-    from rclpy.context import Context
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from rclpy.utilities import try_shutdown
     from sensor_msgs.msg import Imu  # type: ignore[import-untyped, unused-ignore]
 
     from attitude_predictor.ros.codec import header_stamp_ns
-    from attitude_predictor.ros.predictor_node import (
-        configure_process,
-        make_executor,
-        settle_start_up_heap,
-    )
 
     received: list[int] = []
     clock = time.time_ns
@@ -231,49 +243,26 @@ def transport_floor(*, rate_hz: float, duration_s: float, warm_up_s: float = 0.3
         if stamp is not None:
             received.append(clock() - stamp)
 
-    switch = sys.getswitchinterval()
-    configure_process()
-    context = Context()
-    rclpy.init(context=context)
-    executor = make_executor(context)
-    spinning = threading.Event()
-    spinning.set()
-
-    def spin() -> None:
-        while spinning.is_set() and context.ok():
-            executor.spin_once(timeout_sec=0.05)
-
-    spinner = threading.Thread(target=spin, daemon=True)
-    node: Any = None
     load = list(os.getloadavg())
+    spin = _Spin()
     with tempfile.TemporaryDirectory(prefix="attitude_predictor_bench_") as folder:
         rates = Path(folder) / "rates.npy"
         np.save(rates, np.tile([[0.02, -0.01, 1.15]], (round(rate_hz * duration_s), 1)))
         try:
-            node = rclpy.create_node("bench_transport_floor", context=context)
+            node = spin.node = rclpy.create_node("bench_transport_floor", context=spin.context)
             qos = QoSProfile(  # type: ignore[no-untyped-call, unused-ignore]
                 depth=qos_depth, history=HistoryPolicy.KEEP_LAST,
                 reliability=ReliabilityPolicy.BEST_EFFORT)
             node.create_subscription(Imu, "imu", on_imu, qos, raw=True)
-            settle_start_up_heap()
-            executor.add_node(node)
-            spinner.start()
+            spin.start(node)
             fed = _feed(rate_hz, rates, duration_s)
             deadline = time.monotonic() + 2.0
             while len(received) < fed["published"] and time.monotonic() < deadline:
                 time.sleep(0.05)
         finally:
-            spinning.clear()
-            if spinner.is_alive():
-                spinner.join(timeout=10.0)
-            executor.shutdown()
-            if node is not None:
-                node.destroy_node()  # type: ignore[no-untyped-call, unused-ignore]
-            try_shutdown(context=context)
-            sys.setswitchinterval(switch)
-            gc.unfreeze()
+            spin.close()
     skip = round(warm_up_s * rate_hz)
-    return {"imu_rate_hz": rate_hz, "executor": type(executor).__name__,
+    return {"imu_rate_hz": rate_hz, "executor": type(spin.executor).__name__,
             "published": int(fed["published"]), "received": len(received),
             "latency": _summary([v * 1e-6 for v in received[skip:]]),
             "feeder_late_p99_ms": float(fed["late_p99_ms"]),
