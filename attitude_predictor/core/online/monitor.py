@@ -7,12 +7,22 @@ same missing messages its own way), so ``lost`` is the largest of them:
   :data:`PERIOD_WINDOW` intervals between successive in-order stamps in the body or IMU
   frame, accepted or rejected for their values: those arrived). Once
   :data:`PERIOD_MIN_INTERVALS` intervals are known, an interval longer than
-  :data:`GAP_FACTOR` times the median counts ``round(interval / median) - 1`` (at least
-  1) messages lost, unless it is longer than ``stale_warn_after``: that is a dropout
-  (``dropouts``, one per pause, reported by the staleness status), not a loss. A time
-  jump (reset) forgets the spacing (a restarted sender may run at another rate). The
-  median is the spacing of what arrives: a receiver so far behind that it never takes
-  two consecutive messages undercounts. Stamps are integer ns.
+  :data:`GAP_FACTOR` times the median is a gap, unless it is longer than
+  ``stale_warn_after``: that is a dropout (``dropouts``, one per pause, reported by the
+  staleness status), not a loss. A gap is counted once the stamps are back on the
+  sender's grid: from the gap on, the intervals are summed until their sum is within
+  :data:`GRID_TOLERANCE` of a whole number of median periods at an interval longer
+  than half a period (at least one interval after the gap, at most :data:`GAP_WINDOW`
+  intervals), and ``round(sum / median)`` slots less the intervals summed are lost (none
+  below 0). A late message (a sender that stamps when it sends, as many drivers do:
+  late by more than half a period now and then, and then its queued messages in a
+  burst) makes a long interval and then short ones, its slots all taken: no loss; a
+  message really missing leaves a slot empty, ``round(gap / median) - 1`` of them for a
+  gap followed by regular intervals, as alone. A gap not yet counted at a dropout or a
+  reset is counted as it stands (a single gap: at least 1). A time jump (reset)
+  forgets the spacing (a restarted sender may run at another
+  rate). The median is the spacing of what arrives: a receiver so far behind that it
+  never takes two consecutive messages undercounts. Stamps are integer ns.
 * ``lost_sequence``: jumps in the publisher's sequence numbers (the node's message info;
   exact while one publisher sends), given with :meth:`Monitor.note_lost`;
 * ``lost_qos``: the middleware's message-lost events, given the same way.
@@ -34,14 +44,20 @@ import numpy as np
 
 from attitude_predictor.core.online.intake import IMU, INPUTS, REASONS, seconds_to_ns
 
-__all__ = ["GAP_FACTOR", "PERIOD_MIN_INTERVALS", "PERIOD_WINDOW", "RESET_GAP",
-           "RESET_REASONS", "RESET_TIME_JUMP", "Counters", "InputCounters", "Monitor"]
+__all__ = ["GAP_FACTOR", "GAP_WINDOW", "GRID_TOLERANCE", "PERIOD_MIN_INTERVALS",
+           "PERIOD_WINDOW", "RESET_GAP", "RESET_REASONS", "RESET_TIME_JUMP", "Counters",
+           "InputCounters", "Monitor"]
 
 # Stamp-gap loss counting: an IMU interval above GAP_FACTOR x the running median of the
 # last PERIOD_WINDOW intervals is a gap (once PERIOD_MIN_INTERVALS are known). 1.5 sits
 # halfway between one period (nothing lost) and two (one lost): jitter up to +-50 % of a
 # period is not a loss.
 GAP_FACTOR = 1.5
+# A gap is counted when the stamps summed from it are within GRID_TOLERANCE periods of a
+# whole number of periods (the sender's grid) at an interval longer than half a period
+# (not within a late sender's burst of catch-up messages), or after GAP_WINDOW intervals.
+GRID_TOLERANCE = 0.25
+GAP_WINDOW = 16
 PERIOD_WINDOW = 32
 PERIOD_MIN_INTERVALS = 8
 RESET_TIME_JUMP = "time_jump"
@@ -155,6 +171,8 @@ class Monitor:
         self._intervals: deque[int] = deque(maxlen=PERIOD_WINDOW)
         self._period_ns: float | None = None
         self._seen_ns: int | None = None
+        # a gap not yet counted: (intervals summed from it, their number, the median then)
+        self._gap: tuple[int, int, float] | None = None
         # the counters a forecaster in another thread (the node's) adds to as well
         self._shared = threading.Lock()
 
@@ -179,7 +197,9 @@ class Monitor:
         return None if self._period_ns is None else self._period_ns / 1e9
 
     def forget_spacing(self, restart_ns: int | None = None) -> None:
-        """Forget the IMU spacing; the new stream starts at ``restart_ns`` if given."""
+        """Forget the IMU spacing (a gap not yet counted is counted alone); the new
+        stream starts at ``restart_ns`` if given."""
+        self._count_gap()
         self._intervals.clear()
         self._period_ns = None
         self._seen_ns = restart_ns
@@ -194,14 +214,34 @@ class Monitor:
             return
         interval = stamp_ns - last
         period = self._period_ns
-        if period is not None and interval > GAP_FACTOR * period:
-            if interval > seconds_to_ns(stale_warn_after):
-                self._dropouts[IMU] += 1
-                return  # a pause is not the sender's period
-            self._lost_gaps[IMU] += max(1, round(interval / period) - 1)
+        gap = self._gap
+        if period is not None and interval > seconds_to_ns(stale_warn_after) and (
+                interval > GAP_FACTOR * period):
+            self._count_gap()
+            self._dropouts[IMU] += 1
+            return  # a pause is not the sender's period
+        if gap is not None:
+            total, count, median = gap[0] + interval, gap[1] + 1, gap[2]
+            self._gap = (total, count, median)
+            slots = total / median
+            on_grid = abs(slots - round(slots)) <= GRID_TOLERANCE
+            if (interval > 0.5 * median and on_grid) or count >= GAP_WINDOW:
+                self._count_gap()  # back on the sender's grid
+        elif period is not None and interval > GAP_FACTOR * period:
+            self._gap = (interval, 1, period)  # counted once back on the grid
         self._intervals.append(interval)
         if len(self._intervals) >= PERIOD_MIN_INTERVALS:
             self._period_ns = float(statistics.median(self._intervals))
+
+    def _count_gap(self) -> None:
+        """Count the gap waiting, if any (module doc)."""
+        gap = self._gap
+        if gap is None:
+            return
+        self._gap = None
+        total, count, median = gap
+        missing = round(total / median) - count
+        self._lost_gaps[IMU] += max(1, missing) if count == 1 else max(0, missing)
 
     def note_lost(self, count: int, *, source: str = IMU,
                   kind: Literal["qos", "sequence"] = "qos") -> None:

@@ -525,6 +525,42 @@ def test_losses_are_counted_from_gaps_in_the_stamps() -> None:
     assert c.lost_qos == 0 and c.dropouts == 0
 
 
+def test_a_late_message_is_not_a_loss_and_a_gap_counts_with_the_interval_after_it() -> None:
+    # A sender that stamps when it sends: now and then a message goes out 0.6-0.9 of a
+    # period late (a long interval, then a short one). Each arrived: none is lost.
+    p = make()
+    period = 0.01
+    late = {15: 0.6, 23: 0.9, 31: 0.75, 32: 0.7}  # 31 and 32 both late: the same one slot
+    for k in range(60):
+        assert imu(p, period * (k + late.get(k, 0.0))).accepted
+    assert p.counters().lost == 0
+    # one message missing right before a late one: gap 2.6 periods, then 0.4, then 1
+    q = make()
+    for k in range(20):
+        imu(q, period * k)
+    imu(q, period * 21.6)  # 20 never sent, 21 late
+    imu(q, period * 22)
+    assert q.counters().lost_gaps == 0  # a short interval: not back on the grid yet
+    imu(q, period * 23)
+    assert q.counters().lost_gaps == 1  # on the grid again: one slot was empty
+    # three missing, then regular: counted at the next message, as alone (3)
+    imu(q, period * 27)
+    imu(q, period * 28)
+    assert q.counters().lost_gaps == 4
+    # a gap followed by a gap: on the grid at the second, both counted there
+    imu(q, period * 30)
+    assert q.counters().lost_gaps == 4
+    imu(q, period * 33)
+    assert q.counters().lost_gaps == 7
+    imu(q, period * 34)
+    assert q.counters().lost_gaps == 7
+    # the sender's phase moves by 0.6 of a period (1.6 periods, then regular): off the
+    # old grid for GAP_WINDOW intervals, then counted as it stands (one slot)
+    for k in range(17):
+        imu(q, period * (35.6 + k))
+    assert q.counters().lost_gaps == 8
+
+
 def test_rejected_and_foreign_messages_are_not_losses() -> None:
     p = make()
     for k in range(20):
@@ -549,10 +585,11 @@ def test_a_pause_is_a_dropout_not_a_loss_and_a_reset_forgets_the_spacing() -> No
     c = p.counters()
     assert c.dropouts == 1 and c.lost == 0
     assert p.imu_period == pytest.approx(0.01, rel=1e-9)  # the pause is not the period
-    imu(p, 3.05)  # 0.05 s: four missing at 100 Hz
-    assert p.counters().lost_gaps == 4
-    out = imu(p, 0.5)  # simulator restarted: reset, spacing forgotten, nothing lost
+    imu(p, 3.05)  # 0.05 s: four missing at 100 Hz, counted with the next interval
+    assert p.counters().lost_gaps == 0
+    out = imu(p, 0.5)  # simulator restarted: reset (the gap counts alone), spacing forgotten
     assert out.reset and p.imu_period is None
+    assert p.counters().lost_gaps == 4
     for k in range(1, 12):
         imu(p, 0.5 + 0.1 * k)  # restarted at 10 Hz: learnt afresh, no loss
     assert p.counters().lost_gaps == 4 and p.imu_period == pytest.approx(0.1, rel=1e-9)
