@@ -14,17 +14,20 @@ of :data:`common.DOP853_RTOLS`.
 from __future__ import annotations
 
 import math
+import os
 import statistics
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numba
 import numpy as np
 
 from attitude_predictor.bench import common
+from attitude_predictor.core import propagation as prop
 from attitude_predictor.core.batch import propagate_batch
 from attitude_predictor.core.propagation import Propagator, propagate
-from attitude_predictor.core.series import structure
+from attitude_predictor.core.series import chain, kernels, structure
 
 __all__ = ["compiled_rk4", "compiled_rk4_batch", "speed_section"]
 
@@ -90,6 +93,106 @@ def compiled_rk4_batch(inertia: FloatArray, torque: FloatArray, y0: FloatArray,
     return out
 
 
+@numba.njit(cache=True)
+def _rk4_loop(count: int, inertia: FloatArray, torque: FloatArray, y0: FloatArray,
+              t: FloatArray, substeps: int, out: FloatArray) -> None:
+    """:func:`compiled_rk4` ``count`` times into ``out``, in machine code."""
+    for _ in range(count):
+        _rk4_one(inertia, torque, y0, t, substeps, out)
+
+
+@numba.njit(cache=True)
+def _forecast_loop(count: int, t: FloatArray, omega0: FloatArray, q0: FloatArray,
+                   torque: FloatArray, inputs: FloatArray, ints: Any, floats: FloatArray,
+                   values: Any, frame: FloatArray, block: FloatArray, log: FloatArray,
+                   progress: FloatArray) -> int:
+    """:func:`chain.forecast` (bare: no error estimate) ``count`` times, in machine code."""
+    done = 0
+    for _ in range(count):
+        done += chain.forecast(t, omega0, q0, torque, inputs, ints, floats, values, ints,
+                               floats, values, frame, block, log, progress)
+    return done
+
+
+@numba.njit(cache=True)
+def _evaluate_loop(count: int, times: FloatArray, rows: Any, ints: Any, floats: FloatArray,
+                   out: FloatArray) -> None:
+    """:func:`kernels.evaluate` of one segment ``count`` times, in machine code."""
+    for _ in range(count):
+        kernels.evaluate(times, 0.0, 0.0, floats[0], rows, ints, floats, out)
+
+
+@numba.njit(cache=True)
+def _rectify_loop(count: int, omega: FloatArray, quaternion: FloatArray, torque: FloatArray,
+                  ints: Any, floats: FloatArray, values: Any, rows: Any, finite: Any) -> None:
+    """:func:`kernels.rectify` of one state ``count`` times, in machine code."""
+    for _ in range(count):
+        kernels.rectify(omega, quaternion, torque, ints, floats, values, rows, finite)
+
+
+def _kernel_parts(case: common.Case, t: FloatArray, substeps: int, *, rounds: int = 7,
+                  calls: int = 1000) -> dict[str, Any]:
+    """The bare forecast against the compiled RK4 part by part, in machine code and
+    through Python, interleaved round by round (median us per call): what the Python
+    API adds, what the one compiled call costs, and one series point against one RK4
+    step."""
+    w0, q0, torque = np.array(case.omega0), np.array(case.q0), np.array(case.torque)
+    bare = Propagator(case.inertia, error_estimate=False)
+    frame = bare.frame_for(w0)
+    compiled = bare.compiled(frame)
+    assert compiled is not None
+    plan = compiled.plan
+    inputs = np.array([math.nan, bare.eps_max, prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES,
+                       0.0])
+    packed = kernels.pack_frame(frame.matrix, frame.quaternion, frame.moments)
+    block = np.empty(chain.BLOCK_COLUMNS * len(t))
+    log, progress = np.empty((64, 4)), np.empty(5)
+    w = np.ascontiguousarray((w0 @ frame.matrix)[None])
+    q = np.ascontiguousarray(frame.quaternion_to_paper(q0)[None])
+    tq = np.ascontiguousarray((torque @ frame.matrix)[None])
+    rows = np.empty((1, plan.row_length), dtype=np.complex128)
+    finite = np.empty(1, dtype=np.bool_)
+    kernels.rectify(w, q, tq, plan.ints, plan.floats, plan.values, rows, finite)
+    states = np.empty((1, len(t), 8))
+    inertia, y0 = np.array(case.inertia), common.initial_vector(w0, q0)
+    rk_out = np.empty((len(t), 7))
+    times = np.ascontiguousarray(t[None])
+    parts: dict[str, Callable[[int], object]] = {
+        "propagate_bare": lambda n: [bare.propagate(w0, q0, torque, t) for _ in range(n)],
+        "one_call_in_machine_code": lambda n: _forecast_loop(
+            n, t, w0, q0, torque, inputs, plan.ints, plan.floats, plan.values, packed, block,
+            log, progress),
+        "evaluate_in_machine_code": lambda n: _evaluate_loop(n, times, rows, plan.ints,
+                                                             plan.floats, states),
+        "rectify_in_machine_code": lambda n: _rectify_loop(n, w, q, tq, plan.ints,
+                                                           plan.floats, plan.values, rows,
+                                                           finite),
+        "compiled_rk4": lambda n: [compiled_rk4(inertia, torque, y0, t, substeps)
+                                   for _ in range(n)],
+        "compiled_rk4_in_machine_code": lambda n: _rk4_loop(n, inertia, torque, y0, t,
+                                                            substeps, rk_out),
+    }
+    samples: dict[str, list[float]] = {name: [] for name in parts}
+    for run in parts.values():
+        run(10)
+    for _ in range(rounds):
+        for name, run in parts.items():
+            start = time.perf_counter()
+            run(calls)
+            samples[name].append((time.perf_counter() - start) / calls * 1e6)
+    median = {name: statistics.median(values) for name, values in samples.items()}
+    steps = substeps * (len(t) - 1)
+    return {"us": median, "points": len(t), "rk4_steps": steps,
+            "series_point_ns": median["evaluate_in_machine_code"] / len(t) * 1e3,
+            "rk4_step_ns": median["compiled_rk4_in_machine_code"] / steps * 1e3,
+            "load_average": list(os.getloadavg()),
+            "definition": "median us per call of 7 interleaved rounds of 1000 calls: the "
+                          "bare Propagator.propagate, chain.forecast (the one compiled "
+                          "call: frames, chain, body frame) and its evaluation and "
+                          "rectification in compiled loops, the compiled RK4 through its "
+                          "dispatcher (as timed for the speedups) and in a compiled loop"}
+
+
 def _matched_substeps(run: Any, q_true: FloatArray, target: float, limit: int = 1 << 16
                       ) -> tuple[int, float]:
     """The fewest substeps per output interval whose attitude error is <= target
@@ -141,6 +244,7 @@ def _forecast_case(case: common.Case, periods: float, points: int, repeats: int,
                                             "attitude_error_rad": rk_error},
                            "time_s": timing}
     if periods <= 1.0:
+        out["kernel_parts"] = _kernel_parts(case, t, substeps)
         dop = common.matched_dop853(rhs, y0, t, q_true, error)
         timing["dop853"] = common.measure(lambda: common.dop853(rhs, y0, t, dop["rtol"]),
                                           repeats=repeats, min_time=min_time).median

@@ -92,6 +92,15 @@ def _distances(difference: FloatArray) -> tuple[float, float]:
 
 
 @kernels._inline
+def _estimate_row(difference: FloatArray, companion: FloatArray, out: FloatArray) -> None:
+    """``out`` ``(2,)``: the estimate at a row, its difference's distances
+    (:func:`_distances`) plus what the companion carries from earlier restarts."""
+    dr, da = _distances(difference)
+    out[0] = dr + companion[_OFFSET]
+    out[1] = da + companion[_OFFSET + 1]
+
+
+@kernels._inline
 def _stencil(nodes_x: FloatArray, k: int, count: int, stencil: IntArray,
              inverse: FloatArray) -> int:
     """The nodes of the cubic between points ``k - 1`` and ``k`` of ``count`` (ascending
@@ -114,21 +123,26 @@ def _stencil(nodes_x: FloatArray, k: int, count: int, stencil: IntArray,
 
 
 @kernels._inline
-def _interpolate(x: float, nodes_x: FloatArray, values: FloatArray, stencil: IntArray,
-                 inverse: FloatArray, nodes: int, offsets: FloatArray,
-                 out: FloatArray) -> None:
+def _cubic(x: float, nodes_x: FloatArray, values: FloatArray, stencil: IntArray,
+           inverse: FloatArray, out: FloatArray) -> None:
+    """``out``: the cubic through the rows ``stencil[:4]`` of ``values`` (at ``nodes_x``;
+    ``inverse``: :func:`_stencil`'s), at ``x`` (the usual stencil, written out)."""
+    s0, s1, s2, s3 = stencil[0], stencil[1], stencil[2], stencil[3]
+    d0, d1 = x - nodes_x[s0], x - nodes_x[s1]
+    d2, d3 = x - nodes_x[s2], x - nodes_x[s3]
+    w0, w1 = inverse[0] * (d1 * d2 * d3), inverse[1] * (d0 * d2 * d3)
+    w2, w3 = inverse[2] * (d0 * d1 * d3), inverse[3] * (d0 * d1 * d2)
+    for j in range(7):
+        out[j] = (w0 * values[s0, j] + w1 * values[s1, j] + w2 * values[s2, j]
+                  + w3 * values[s3, j])
+
+
+@kernels._inline
+def _lagrange(x: float, nodes_x: FloatArray, values: FloatArray, stencil: IntArray,
+              inverse: FloatArray, nodes: int, offsets: FloatArray,
+              out: FloatArray) -> None:
     """``out``: the Lagrange polynomial through the rows ``stencil[:nodes]`` of ``values``
     (at ``nodes_x``; ``inverse``: :func:`_stencil`'s), at ``x``."""
-    if nodes == 4:  # (the usual stencil, written out)
-        s0, s1, s2, s3 = stencil[0], stencil[1], stencil[2], stencil[3]
-        d0, d1 = x - nodes_x[s0], x - nodes_x[s1]
-        d2, d3 = x - nodes_x[s2], x - nodes_x[s3]
-        w0, w1 = inverse[0] * (d1 * d2 * d3), inverse[1] * (d0 * d2 * d3)
-        w2, w3 = inverse[2] * (d0 * d1 * d3), inverse[3] * (d0 * d1 * d2)
-        for j in range(7):
-            out[j] = (w0 * values[s0, j] + w1 * values[s1, j] + w2 * values[s2, j]
-                      + w3 * values[s3, j])
-        return
     for p in range(nodes):
         offsets[p] = x - nodes_x[stencil[p]]
     for j in range(7):
@@ -297,12 +311,18 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
                 a, b = pick_space[k - 1], pick_space[k]
                 if b - a >= 2:
                     nodes = _stencil(h_times[0], k, picks, stencil, inverse)
-                    for i in range(a + 1, b):
-                        _interpolate(times[0, i], h_times[0], difference, stencil, inverse,
-                                     nodes, offsets, between)
-                        dr, da = _distances(between)
-                        estimate[lower + i, 0] = dr + companion[_OFFSET]
-                        estimate[lower + i, 1] = da + companion[_OFFSET + 1]
+                    # (one loop per form: a loop with both forms in it took three times
+                    # as long, measured)
+                    if nodes == 4:
+                        for i in range(a + 1, b):
+                            _cubic(times[0, i], h_times[0], difference, stencil, inverse,
+                                   between)
+                            _estimate_row(between, companion, estimate[lower + i])
+                    else:
+                        for i in range(a + 1, b):
+                            _lagrange(times[0, i], h_times[0], difference, stencil,
+                                      inverse, nodes, offsets, between)
+                            _estimate_row(between, companion, estimate[lower + i])
             for j in range(7):
                 companion[j] = high[0, picks - 1, j]
         log[count, 0], log[count, 1], log[count, 2], log[count, 3] = start, stop, eps, axial
