@@ -13,7 +13,7 @@ import inspect
 import math
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
@@ -44,6 +44,7 @@ __all__ = [
     "matched_dop853",
     "matched_rk4",
     "measure",
+    "measure_together",
     "nutation_period",
     "reference",
     "rk4",
@@ -147,6 +148,34 @@ def measure(fn: Callable[[], object], *, repeats: int = 7, min_time: float = 0.0
     return Timing(median=statistics.median(samples), minimum=min(samples),
                   maximum=max(samples), q25=quartiles[0], q75=quartiles[2], repeats=repeats,
                   number=number)
+
+
+def measure_together(fns: Mapping[str, Callable[[], object]], *, repeats: int = 7,
+                     min_time: float = 0.05) -> dict[str, Timing]:
+    """:func:`measure` of several functions interleaved: each repeat times every one in
+    turn (as many calls each as last about ``min_time``, set after a warm-up call), so a
+    change of the machine's speed during the run reaches all of them alike; the ratios
+    of their medians are what this machine gives at one time."""
+    numbers: dict[str, int] = {}
+    for name, fn in fns.items():
+        fn()
+        start = time.perf_counter()
+        fn()
+        numbers[name] = max(1, int(min_time / max(time.perf_counter() - start, 1e-9)))
+    samples: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            for _ in range(numbers[name]):
+                fn()
+            samples[name].append((time.perf_counter() - start) / numbers[name])
+    out: dict[str, Timing] = {}
+    for name, values in samples.items():
+        quartiles = statistics.quantiles(values, n=4) if len(values) > 1 else values * 3
+        out[name] = Timing(median=statistics.median(values), minimum=min(values),
+                           maximum=max(values), q25=quartiles[0], q75=quartiles[2],
+                           repeats=repeats, number=numbers[name])
+    return out
 
 
 def user_rhs(case: Case) -> Rhs:

@@ -40,12 +40,13 @@ def single_forecast(case: common.Case, *, points: int = POINTS, repeats: int = 7
     truth = common.reference(rhs, y0, t)
     q_true = truth[:, 3:]
     error = common.attitude_error(q_true, result.quaternion)
-    perturbation = common.measure(lambda: propagator.propagate(omega0, q0, torque, t),
-                                  repeats=repeats, min_time=min_time)
-
     dop = common.matched_dop853(rhs, y0, t, q_true, error)
-    dop_time = common.measure(lambda: common.dop853(rhs, y0, t, dop["rtol"]),
-                              repeats=repeats, min_time=min_time)
+    # interleaved, so that the ratio is of one moment of this machine
+    timed = common.measure_together(
+        {"perturbation": lambda: propagator.propagate(omega0, q0, torque, t),
+         "dop853": lambda: common.dop853(rhs, y0, t, dop["rtol"])},
+        repeats=repeats, min_time=min_time)
+    perturbation, dop_time = timed["perturbation"], timed["dop853"]
     rk = common.matched_rk4(lambda n: common.rk4(rhs, y0, t, n), q_true, error, points - 1,
                             repeats=max(3, repeats // 2))
     return {

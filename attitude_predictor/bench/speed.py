@@ -225,29 +225,27 @@ def _forecast_case(case: common.Case, periods: float, points: int, repeats: int,
     inertia, torque_a = np.array(case.inertia), np.array(case.torque)
     substeps, rk_error = _matched_substeps(
         lambda m: compiled_rk4(inertia, torque_a, y0, t, m), q_true, error)
-    timing = {
-        "bare": common.measure(lambda: bare.propagate(w0, q0, torque, t), repeats=repeats,
-                               min_time=min_time).median,
-        "default": common.measure(lambda: default.propagate(w0, q0, torque, t),
-                                  repeats=repeats, min_time=min_time).median,
-        "propagate_call": common.measure(lambda: propagate(case.inertia, w0, q0, torque, t),
-                                         repeats=repeats, min_time=min_time).median,
-        "compiled_rk4": common.measure(lambda: compiled_rk4(inertia, torque_a, y0, t,
-                                                            substeps),
-                                       repeats=repeats, min_time=min_time).median,
+    candidates: dict[str, Callable[[], object]] = {
+        "bare": lambda: bare.propagate(w0, q0, torque, t),
+        "default": lambda: default.propagate(w0, q0, torque, t),
+        "propagate_call": lambda: propagate(case.inertia, w0, q0, torque, t),
+        "compiled_rk4": lambda: compiled_rk4(inertia, torque_a, y0, t, substeps),
     }
+    dop = common.matched_dop853(rhs, y0, t, q_true, error) if periods <= 1.0 else None
+    if dop is not None:
+        candidates["dop853"] = lambda: common.dop853(rhs, y0, t, dop["rtol"])
+    # interleaved, so that the ratios are of one moment of this machine
+    timed = common.measure_together(candidates, repeats=repeats, min_time=min_time)
+    timing = {name: found.median for name, found in timed.items()}
     out: dict[str, Any] = {"nutation_periods": periods, "points": points,
                            "perturbation_attitude_error_rad": error,
                            "segments": len(result.segments),
                            "compiled_rk4": {"steps_per_interval": substeps,
                                             "steps": substeps * (points - 1),
                                             "attitude_error_rad": rk_error},
-                           "time_s": timing}
-    if periods <= 1.0:
+                           "time_s": timing, "timed": "interleaved (measure_together)"}
+    if dop is not None:
         out["kernel_parts"] = _kernel_parts(case, t, substeps)
-        dop = common.matched_dop853(rhs, y0, t, q_true, error)
-        timing["dop853"] = common.measure(lambda: common.dop853(rhs, y0, t, dop["rtol"]),
-                                          repeats=repeats, min_time=min_time).median
         out["dop853"] = dop
     return out
 
@@ -298,19 +296,6 @@ def _batch(states: int, repeats: int) -> dict[str, Any]:
     q0 /= np.linalg.norm(q0, axis=1, keepdims=True)
     torque = np.array(case.torque)
     threads = numba.get_num_threads()
-    propagate_batch(case.inertia, w0, q0, torque, t)  # warm
-    timing: dict[str, float] = {}
-    for label, count in (("one_core", 1), ("all_cores", threads)):
-        numba.set_num_threads(count)
-        timing[label] = common.measure(
-            lambda: propagate_batch(case.inertia, w0, q0, torque, t), repeats=repeats,
-            number=1, warm=False).median
-    numba.set_num_threads(1)
-    propagate_batch(case.inertia, w0, q0, torque, t, error_estimate=False)  # warm
-    timing["one_core_no_estimate"] = common.measure(
-        lambda: propagate_batch(case.inertia, w0, q0, torque, t, error_estimate=False),
-        repeats=repeats, number=1, warm=False).median
-    numba.set_num_threads(threads)
     result = propagate_batch(case.inertia, w0, q0, torque, t)
     picks = np.linspace(0, states - 1, 10).astype(int)
     y0 = np.column_stack([w0, q0])
@@ -320,8 +305,27 @@ def _batch(states: int, repeats: int) -> dict[str, Any]:
     inertia = np.array(case.inertia)
     substeps, rk_error = _matched_substeps(
         lambda m: compiled_rk4_batch(inertia, torque, y0[picks], t, m), q_true, error)
-    rk = common.measure(lambda: compiled_rk4_batch(inertia, torque, y0, t, substeps),
-                        repeats=repeats, number=1).median
+
+    def on(count: int, **settings: Any) -> Callable[[], object]:
+        def run() -> object:
+            numba.set_num_threads(count)
+            return propagate_batch(case.inertia, w0, q0, torque, t, **settings)
+        return run
+
+    def rk4_all_cores() -> object:
+        numba.set_num_threads(threads)
+        return compiled_rk4_batch(inertia, torque, y0, t, substeps)
+
+    # interleaved (one call each in turn), so that the ratios are of one moment of this VM
+    try:
+        timed = common.measure_together(
+            {"one_core": on(1), "all_cores": on(threads),
+             "one_core_no_estimate": on(1, error_estimate=False),
+             "compiled_rk4_all_cores": rk4_all_cores}, repeats=repeats, min_time=0.0)
+    finally:
+        numba.set_num_threads(threads)
+    timing = {name: found.median for name, found in timed.items()}
+    rk = timing.pop("compiled_rk4_all_cores")
     # new bodies: every sample its own inertia, minus the shared-inertia time
     # (twice: a new resonance class met in the first is derived once per machine)
     runs = []
@@ -379,7 +383,7 @@ def speed_section(*, quick: bool, states: int = 10_000, repeats: int = 7,
     long = {case.name: _forecast_case(case, 100.0, 10, max(1, repeats // 2), min_time)
             for case in common.CASES}
     new_body = _new_body_ms(20 if not quick or states >= 1000 else 4)
-    batch = _batch(states, 2 if quick else 3)
+    batch = _batch(states, 5)
     fallback = _fallback(repeats)
 
     def ratio(cases: dict[str, Any], num: str, den: str) -> float:
