@@ -5,22 +5,24 @@ same missing messages its own way), so ``lost`` is the largest of them:
 
 * ``lost_gaps`` (IMU): the running median of the spacing of IMU stamps (the last
   :data:`PERIOD_WINDOW` intervals between successive in-order stamps in the body or IMU
-  frame, accepted or rejected for their values: those arrived). Once
-  :data:`PERIOD_MIN_INTERVALS` intervals are known, an interval longer than
-  :data:`GAP_FACTOR` times the median is a gap, unless it is longer than
+  frame, accepted or rejected for their values: those arrived; intervals below half the
+  median, or before it is known below half the mean interval, are a late sender's
+  catch-up burst: summed until they reach half of it, so that a burst does not shrink
+  the median). Once :data:`PERIOD_MIN_INTERVALS` intervals are known, an interval
+  longer than :data:`GAP_FACTOR` times the median is a gap, unless it is longer than
   ``stale_warn_after``: that is a dropout (``dropouts``, one per pause, reported by the
   staleness status), not a loss. A gap is counted once the stamps are back on the
   sender's grid: from the gap on, the intervals are summed until their sum is within
-  :data:`GRID_TOLERANCE` of a whole number of median periods at an interval longer
-  than half a period (at least one interval after the gap, at most :data:`GAP_WINDOW`
-  intervals), and ``round(sum / median)`` slots less the intervals summed are lost (none
-  below 0). A late message (a sender that stamps when it sends, as many drivers do:
-  late by more than half a period now and then, and then its queued messages in a
-  burst) makes a long interval and then short ones, its slots all taken: no loss; a
-  message really missing leaves a slot empty, ``round(gap / median) - 1`` of them for a
-  gap followed by regular intervals, as alone. A gap not yet counted at a dropout or a
-  reset is counted as it stands (a single gap: at least 1). A time jump (reset)
-  forgets the spacing (a restarted sender may run at another
+  :data:`GRID_TOLERANCE` of a whole number of median periods at a regular interval
+  (within :data:`GRID_TOLERANCE` of one period; at least one interval after the gap, at
+  most :data:`GAP_WINDOW` intervals), and ``round(sum / median)`` slots less the
+  intervals summed are lost (none below 0). A late message (a sender that stamps when
+  it sends, as many drivers do: late by more than half a period now and then, and then
+  its queued messages in a burst) makes a long interval and then short ones, its slots
+  all taken: no loss; a message really missing leaves a slot empty, ``round(gap /
+  median) - 1`` of them for a gap followed by regular intervals, as alone. A gap not
+  yet counted at a dropout or a reset is counted as it stands (a single gap: at least
+  1). A time jump (reset) forgets the spacing (a restarted sender may run at another
   rate). The median is the spacing of what arrives: a receiver so far behind that it
   never takes two consecutive messages undercounts. Stamps are integer ns.
 * ``lost_sequence``: jumps in the publisher's sequence numbers (the node's message info;
@@ -54,10 +56,11 @@ __all__ = ["GAP_FACTOR", "GAP_WINDOW", "GRID_TOLERANCE", "PERIOD_MIN_INTERVALS",
 # period is not a loss.
 GAP_FACTOR = 1.5
 # A gap is counted when the stamps summed from it are within GRID_TOLERANCE periods of a
-# whole number of periods (the sender's grid) at an interval longer than half a period
-# (not within a late sender's burst of catch-up messages), or after GAP_WINDOW intervals.
+# whole number of periods (the sender's grid) at a regular interval (within
+# GRID_TOLERANCE of one period: not within a late sender's burst of catch-up messages),
+# or after GAP_WINDOW intervals.
 GRID_TOLERANCE = 0.25
-GAP_WINDOW = 16
+GAP_WINDOW = 128
 PERIOD_WINDOW = 32
 PERIOD_MIN_INTERVALS = 8
 RESET_TIME_JUMP = "time_jump"
@@ -173,6 +176,9 @@ class Monitor:
         self._seen_ns: int | None = None
         # a gap not yet counted: (intervals summed from it, their number, the median then)
         self._gap: tuple[int, int, float] | None = None
+        self._short = 0  # ns of short intervals not yet in the spacing (module doc)
+        self._total_ns = 0  # the stream's intervals since it started: their sum and number
+        self._total_count = 0
         # the counters a forecaster in another thread (the node's) adds to as well
         self._shared = threading.Lock()
 
@@ -201,6 +207,7 @@ class Monitor:
         stream starts at ``restart_ns`` if given."""
         self._count_gap()
         self._intervals.clear()
+        self._short = self._total_ns = self._total_count = 0
         self._period_ns = None
         self._seen_ns = restart_ns
 
@@ -219,17 +226,30 @@ class Monitor:
                 interval > GAP_FACTOR * period):
             self._count_gap()
             self._dropouts[IMU] += 1
+            self._short = 0
             return  # a pause is not the sender's period
         if gap is not None:
             total, count, median = gap[0] + interval, gap[1] + 1, gap[2]
             self._gap = (total, count, median)
             slots = total / median
+            regular = abs(interval / median - 1.0) <= GRID_TOLERANCE
             on_grid = abs(slots - round(slots)) <= GRID_TOLERANCE
-            if (interval > 0.5 * median and on_grid) or count >= GAP_WINDOW:
+            if (regular and on_grid) or count >= GAP_WINDOW:
                 self._count_gap()  # back on the sender's grid
         elif period is not None and interval > GAP_FACTOR * period:
             self._gap = (interval, 1, period)  # counted once back on the grid
-        self._intervals.append(interval)
+        # the spacing: an interval below half the period (a catch-up burst) is summed
+        # with the ones after it until they reach half a period (before the period is
+        # known: half the mean interval so far, which a burst does not shrink)
+        self._total_ns += interval
+        self._total_count += 1
+        spacing = self._short + interval
+        reference = period if period is not None else self._total_ns / self._total_count
+        if spacing < 0.5 * reference:
+            self._short = spacing
+            return
+        self._short = 0
+        self._intervals.append(spacing)
         if len(self._intervals) >= PERIOD_MIN_INTERVALS:
             self._period_ns = float(statistics.median(self._intervals))
 

@@ -187,9 +187,11 @@ class OnlinePredictor:
         cfg, m = self._config, measurement
         tolerance_ns = intake.seconds_to_ns(cfg.future_tolerance)
         stamp = m.stamp_ns
-        # (a message in another frame may be another sensor: not part of this stream)
+        # (a message in another frame may be another sensor: not part of this stream; one
+        # ahead of now by less than a time jump arrived, rejected or not: a clock behind)
         if (intake.in_imu_stream(m, cfg) and isinstance(stamp, int)
-                and abs(stamp) < 2**63 and stamp <= now_ns + tolerance_ns):
+                and abs(stamp) < 2**63
+                and stamp <= now_ns + intake.seconds_to_ns(cfg.time_jump_threshold)):
             self._monitor.track_spacing(stamp, stale_warn_after=cfg.stale_warn_after)
         checked = intake.check_imu(m, cfg)
         if isinstance(checked, Rejection):

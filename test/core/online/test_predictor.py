@@ -22,6 +22,7 @@ import attitude_predictor as ap
 from attitude_predictor.core import online as pr
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.online import OnlinePredictor, PredictorConfig
+from attitude_predictor.core.online.monitor import GAP_WINDOW
 
 CONFIG_FILE = Path(__file__).resolve().parents[3] / "config" / "predictor.yaml"
 INERTIA = (100.0, 150.0, 185.42)  # GEOS-1, major-axis spin about z
@@ -547,18 +548,45 @@ def test_a_late_message_is_not_a_loss_and_a_gap_counts_with_the_interval_after_i
     imu(q, period * 27)
     imu(q, period * 28)
     assert q.counters().lost_gaps == 4
-    # a gap followed by a gap: on the grid at the second, both counted there
+    # a gap followed by a gap: both counted at the regular interval after them
     imu(q, period * 30)
-    assert q.counters().lost_gaps == 4
     imu(q, period * 33)
-    assert q.counters().lost_gaps == 7
+    assert q.counters().lost_gaps == 4
     imu(q, period * 34)
     assert q.counters().lost_gaps == 7
+    # a late sender's catch-up burst: stalled, messages 35-42 sent at once at 42.3-42.65
+    # periods, then on schedule again (43, 44): every slot taken
+    for stamp in [42.3 + 0.05 * k for k in range(8)] + [43.0, 44.0]:
+        imu(q, period * stamp)
+    assert q.counters().lost_gaps == 7
+    # bursts do not shrink the spacing: stalls of 6 periods, each followed by its 6
+    # queued messages at once (0.05 apart), for longer than the median's window
+    r = make()
+    for k in range(10):
+        imu(r, period * k)
+    for burst in range(8):
+        base = 10 + 7 * burst
+        for m in range(6):
+            imu(r, period * (base + 5.2 + 0.05 * m))
+        imu(r, period * (base + 6))
+    assert r.imu_period == pytest.approx(period, rel=0.3) and r.counters().lost_gaps == 0
     # the sender's phase moves by 0.6 of a period (1.6 periods, then regular): off the
     # old grid for GAP_WINDOW intervals, then counted as it stands (one slot)
-    for k in range(17):
-        imu(q, period * (35.6 + k))
+    for k in range(GAP_WINDOW + 1):
+        imu(q, period * (45.6 + k))
     assert q.counters().lost_gaps == 8
+
+
+def test_messages_refused_for_a_clock_behind_are_not_losses() -> None:
+    # the node's clock 0.7 s behind the stamps for a while (sim time lagging): those
+    # messages are beyond future_tolerance and refused, but each arrived
+    p = make()
+    for k in range(60):
+        t = 0.01 * k
+        lag = 0.7 if 20 <= k < 30 else 0.0
+        imu(p, t, now=t - lag)
+    c = p.counters()
+    assert c.rejected[pr.FUTURE_STAMP] == 10 and c.lost == 0
 
 
 def test_rejected_and_foreign_messages_are_not_losses() -> None:
