@@ -11,9 +11,9 @@ dispersions (``config/scenarios/hipparcos_dispersion.yaml``), the same samples t
 "As accurate": for every outcome except the crossing time, the largest difference over
 the samples to a DOP853 reference at rtol 1e-13 is no larger than the perturbation
 solution's (or than 1e-9 of the outcome's spread, when that is larger). Times are one
-process, in-process (no cluster), the best of ``repeats`` (the perturbation side
-with the per-body compile cache cleared before each repeat: every sample is a new
-body). ``dispersion_samples_per_s``: the CLI's path on a
+process, in-process (no cluster), the best of ``repeats`` of the three in turn once
+each is matched (the perturbation side with the per-body compile cache cleared before
+each repeat: every sample is a new body). ``dispersion_samples_per_s``: the CLI's path on a
 local cluster of 2 worker processes, and its ratio to 1 worker.
 """
 
@@ -218,6 +218,24 @@ def dispersion_bench(*, samples: int = 400, cluster_samples: int = 800, repeats:
             rk4 = {"substeps": substeps, "steps": substeps * (len(task.times) - 1),
                    "seconds": seconds, "errors": errors}
             break
+    # the matched candidates timed again in turn, so that the ratios are of one moment
+    # of this machine (its speed moves between blocks timed one after the other)
+    candidates: dict[str, Callable[[], dict[str, FloatArray]]] = {"perturbation": perturbation}
+    if dop["rtol"]:
+        candidates["dop853"] = partial(_dop853, task, inputs, dop["rtol"])
+    if rk4["substeps"]:
+        candidates["rk4"] = partial(_rk4, task, inputs, rk4["substeps"])
+    best = dict.fromkeys(candidates, float("inf"))
+    for _ in range(repeats):
+        for name, fn in candidates.items():
+            start = time.perf_counter()
+            fn()
+            best[name] = min(best[name], time.perf_counter() - start)
+    pert_s = best["perturbation"]
+    if dop["rtol"]:
+        dop["seconds"] = best["dop853"]
+    if rk4["substeps"]:
+        rk4["seconds"] = best["rk4"]
     say("bench: GEOS-1 dispersion (fallbacks)")
     geos1 = _geos1(samples)
     say("bench: dispersion on local clusters of 1 and 2 worker processes")
