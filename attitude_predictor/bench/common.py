@@ -127,6 +127,21 @@ class Timing:
                 "calls_per_repeat": self.number}
 
 
+def _calls_lasting(fn: Callable[[], object], min_time: float) -> int:
+    """How many calls of ``fn`` last about ``min_time`` (at least 1), from one call."""
+    start = time.perf_counter()
+    fn()
+    return max(1, int(min_time / max(time.perf_counter() - start, 1e-9)))
+
+
+def _timing(samples: list[float], number: int) -> Timing:
+    """The :class:`Timing` of repeats' seconds per call ``samples``."""
+    quartiles = statistics.quantiles(samples, n=4) if len(samples) > 1 else samples * 3
+    return Timing(median=statistics.median(samples), minimum=min(samples),
+                  maximum=max(samples), q25=quartiles[0], q75=quartiles[2],
+                  repeats=len(samples), number=number)
+
+
 def measure(fn: Callable[[], object], *, repeats: int = 7, min_time: float = 0.05,
             number: int | None = None, warm: bool = True) -> Timing:
     """Time ``fn``: median of ``repeats`` repeats of ``number`` calls (default: as many as
@@ -135,19 +150,14 @@ def measure(fn: Callable[[], object], *, repeats: int = 7, min_time: float = 0.0
     if warm:
         fn()
     if number is None:
-        start = time.perf_counter()
-        fn()
-        number = max(1, int(min_time / max(time.perf_counter() - start, 1e-9)))
+        number = _calls_lasting(fn, min_time)
     samples = []
     for _ in range(repeats):
         start = time.perf_counter()
         for _ in range(number):
             fn()
         samples.append((time.perf_counter() - start) / number)
-    quartiles = statistics.quantiles(samples, n=4) if len(samples) > 1 else samples * 3
-    return Timing(median=statistics.median(samples), minimum=min(samples),
-                  maximum=max(samples), q25=quartiles[0], q75=quartiles[2], repeats=repeats,
-                  number=number)
+    return _timing(samples, number)
 
 
 def measure_together(fns: Mapping[str, Callable[[], object]], *, repeats: int = 7,
@@ -159,9 +169,7 @@ def measure_together(fns: Mapping[str, Callable[[], object]], *, repeats: int = 
     numbers: dict[str, int] = {}
     for name, fn in fns.items():
         fn()
-        start = time.perf_counter()
-        fn()
-        numbers[name] = max(1, int(min_time / max(time.perf_counter() - start, 1e-9)))
+        numbers[name] = _calls_lasting(fn, min_time)
     samples: dict[str, list[float]] = {name: [] for name in fns}
     for _ in range(repeats):
         for name, fn in fns.items():
@@ -169,13 +177,7 @@ def measure_together(fns: Mapping[str, Callable[[], object]], *, repeats: int = 
             for _ in range(numbers[name]):
                 fn()
             samples[name].append((time.perf_counter() - start) / numbers[name])
-    out: dict[str, Timing] = {}
-    for name, values in samples.items():
-        quartiles = statistics.quantiles(values, n=4) if len(values) > 1 else values * 3
-        out[name] = Timing(median=statistics.median(values), minimum=min(values),
-                           maximum=max(values), q25=quartiles[0], q75=quartiles[2],
-                           repeats=repeats, number=numbers[name])
-    return out
+    return {name: _timing(values, numbers[name]) for name, values in samples.items()}
 
 
 def user_rhs(case: Case) -> Rhs:

@@ -12,9 +12,10 @@ dispersions (``config/scenarios/hipparcos_dispersion.yaml``), the same samples t
 the samples to a DOP853 reference at rtol 1e-13 is no larger than the perturbation
 solution's (or than 1e-9 of the outcome's spread, when that is larger). Times are one
 process, in-process (no cluster), the best of ``repeats`` of the three in turn once
-each is matched (the perturbation side with the per-body compile cache cleared before
-each repeat: every sample is a new body). ``dispersion_samples_per_s``: the CLI's path on a
-local cluster of 2 worker processes, and its ratio to 1 worker.
+each is matched, after a warm-up call each (the perturbation side with the per-body
+compile cache cleared before each call: every sample is a new body).
+``dispersion_samples_per_s``: the CLI's path on a local cluster of 2 worker processes,
+and its ratio to 1 worker.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from attitude_predictor.bench import common
 from attitude_predictor.core import reference
 from attitude_predictor.core.scenario import load_scenario
 from attitude_predictor.core.series.perturbation import clear_solution_cache
@@ -225,12 +227,8 @@ def dispersion_bench(*, samples: int = 400, cluster_samples: int = 800, repeats:
         candidates["dop853"] = partial(_dop853, task, inputs, dop["rtol"])
     if rk4["substeps"]:
         candidates["rk4"] = partial(_rk4, task, inputs, rk4["substeps"])
-    best = dict.fromkeys(candidates, float("inf"))
-    for _ in range(repeats):
-        for name, fn in candidates.items():
-            start = time.perf_counter()
-            fn()
-            best[name] = min(best[name], time.perf_counter() - start)
+    best = {name: found.minimum for name, found in common.measure_together(
+        candidates, repeats=repeats, min_time=0.0).items()}
     pert_s = best["perturbation"]
     if dop["rtol"]:
         dop["seconds"] = best["dop853"]

@@ -13,6 +13,7 @@ of :data:`common.DOP853_RTOLS`.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import statistics
@@ -172,15 +173,11 @@ def _kernel_parts(case: common.Case, t: FloatArray, substeps: int, *, rounds: in
         "compiled_rk4_in_machine_code": lambda n: _rk4_loop(n, inertia, torque, y0, t,
                                                             substeps, rk_out),
     }
-    samples: dict[str, list[float]] = {name: [] for name in parts}
-    for run in parts.values():
-        run(10)
-    for _ in range(rounds):
-        for name, run in parts.items():
-            start = time.perf_counter()
-            run(calls)
-            samples[name].append((time.perf_counter() - start) / calls * 1e6)
-    median = {name: statistics.median(values) for name, values in samples.items()}
+    # each part `calls` times per repeat (a compiled loop counts its own calls)
+    timed = common.measure_together(
+        {name: functools.partial(run, calls) for name, run in parts.items()},
+        repeats=rounds, min_time=0.0)
+    median = {name: found.median / calls * 1e6 for name, found in timed.items()}
     steps = substeps * (len(t) - 1)
     return {"us": median, "points": len(t), "rk4_steps": steps,
             "series_point_ns": median["evaluate_in_machine_code"] / len(t) * 1e3,

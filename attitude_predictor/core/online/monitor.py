@@ -177,7 +177,8 @@ class Monitor:
         # a gap not yet counted: (intervals summed from it, their number, the median then)
         self._gap: tuple[int, int, float] | None = None
         self._short = 0  # ns of short intervals not yet in the spacing (module doc)
-        self._total_ns = 0  # the stream's intervals since it started: their sum and number
+        # the stream's intervals until its period is known: their sum and number
+        self._total_ns = 0
         self._total_count = 0
         # the counters a forecaster in another thread (the node's) adds to as well
         self._shared = threading.Lock()
@@ -241,8 +242,9 @@ class Monitor:
         # the spacing: an interval below half the period (a catch-up burst) is summed
         # with the ones after it until they reach half a period (before the period is
         # known: half the mean interval so far, which a burst does not shrink)
-        self._total_ns += interval
-        self._total_count += 1
+        if period is None:
+            self._total_ns += interval
+            self._total_count += 1
         spacing = self._short + interval
         reference = period if period is not None else self._total_ns / self._total_count
         if spacing < 0.5 * reference:
