@@ -140,6 +140,7 @@ from attitude_predictor.ros.executor import (
     settle_start_up_heap,
 )
 from attitude_predictor.ros.runner import log_line, run
+from attitude_predictor.ros.timers import PeriodicTimer
 
 __all__ = [
     "LATE_JOINER_QOS",
@@ -283,10 +284,10 @@ class PredictorNode(Node):
             self._log().info("the middleware gives no message-lost events: losses are "
                              "counted from sequence numbers and imu stamp gaps only "
                              "(lost.qos stays 0)")
-        self._publish_timer = self.create_timer(
-            1.0 / config.publish_rate, lambda: self._guarded(self._on_publish))
-        self._diagnostics_timer = self.create_timer(
-            settings.diagnostics_period, lambda: self._guarded(self._on_diagnostics))
+        self._publish_timer = PeriodicTimer(
+            self, 1.0 / config.publish_rate, lambda: self._guarded(self._on_publish))
+        self._diagnostics_timer = PeriodicTimer(
+            self, settings.diagnostics_period, lambda: self._guarded(self._on_diagnostics))
         # (the node publishes a forecast's covariance at its horizon alone: diagnostics)
         self._forecasts = DeferredPublication(
             self._predictor.forecaster(horizon_covariance_only=True), depth, guarded=self._guarded,
@@ -574,14 +575,14 @@ class PredictorNode(Node):
             self._log().info(
                 f"parameters {', '.join(sorted(changed))} changed: predictor re-initialised")
         if config.publish_rate != old.publish_rate:
-            timer = self.create_timer(1.0 / config.publish_rate,
-                                      lambda: self._guarded(self._on_publish))
-            self.destroy_timer(self._publish_timer)
+            timer = PeriodicTimer(self, 1.0 / config.publish_rate,
+                                  lambda: self._guarded(self._on_publish))
+            self._publish_timer.destroy()
             self._publish_timer = timer
         if "diagnostics_period" in changed:
-            timer = self.create_timer(settings.diagnostics_period,
-                                      lambda: self._guarded(self._on_diagnostics))
-            self.destroy_timer(self._diagnostics_timer)
+            timer = PeriodicTimer(self, settings.diagnostics_period,
+                                  lambda: self._guarded(self._on_diagnostics))
+            self._diagnostics_timer.destroy()
             self._diagnostics_timer = timer
 
 

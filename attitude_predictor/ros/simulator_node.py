@@ -80,6 +80,7 @@ from attitude_predictor.ros.conversions import (
     stamp_to_seconds,
 )
 from attitude_predictor.ros.runner import run
+from attitude_predictor.ros.timers import PeriodicTimer
 
 __all__ = [
     "NODE_NAME",
@@ -219,7 +220,8 @@ class SimulatorNode(Node):
             self._timer = self.create_timer(_WALL_TICK, self._on_wall_tick,
                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
-            self._timer = self.create_timer(self._follow_period(), self._on_clock_tick)
+            # on the node clock (sim time too): once per period in any executor
+            self._timer = PeriodicTimer(self, self._follow_period(), self._on_clock_tick).timer
 
     # --- public state --------------------------------------------------------------------
 
