@@ -156,6 +156,7 @@ __all__ = [
     "main",
     "make_executor",
     "preview_topic",
+    "previews_out_of_reach",
     "settle_start_up_heap",
     "status_prefix",
 ]
@@ -217,6 +218,14 @@ def status_prefix(node: Node) -> str:
     when that is not ``/`` (``sat_a/attitude_predictor``)."""
     namespace = node.get_namespace().strip("/")
     return f"{namespace}/{node.get_name()}" if namespace else node.get_name()
+
+
+def previews_out_of_reach(horizons: tuple[float, ...], forecast_horizon: float
+                         ) -> tuple[float, ...]:
+    """The entries of ``horizons`` (s) at or beyond ``forecast_horizon`` (s): a preview
+    for now + H is published while now + H is within the forecast horizon of the last
+    measurement, which for H >= forecast_horizon needs a clock at or behind its stamp."""
+    return tuple(h for h in horizons if h >= forecast_horizon)
 
 
 def preview_topic(horizon: float) -> str:
@@ -308,6 +317,7 @@ class PredictorNode(Node):
                 "python -m attitude_predictor.compile_cache rebuilds it")
         log_line(self._log(), f"ready: rectifying {self._subscriptions_by_input[IMU].topic_name}"
                  f" (kernels loaded in {time.perf_counter() - started:.2f} s)", warn=False)
+        self._warn_previews_out_of_reach()
 
     def destroy_node(self) -> None:
         """Stop the forecast thread (after the job it runs), then destroy the node."""
@@ -325,6 +335,25 @@ class PredictorNode(Node):
         """Forecasts dropped unpublished: more than ``qos_depth`` were waiting (the oldest
         waiting one goes; only with ``forecast_rate`` 0 and a backlog)."""
         return self._forecasts.dropped
+
+    @property
+    def previews_out_of_reach(self) -> tuple[float, ...]:
+        """The preview horizons H (s) at or beyond ``forecast_horizon``: now + H lies within
+        the forecast horizon of the last rectification only while the node clock is at or
+        behind that measurement's stamp, so their topics stay (nearly) silent."""
+        return previews_out_of_reach(self._settings.preview_horizons,
+                                    self._config.forecast_horizon)
+
+    def _warn_previews_out_of_reach(self) -> None:
+        out = self.previews_out_of_reach
+        if out:  # (the defaults do this: a 10 s preview, a 10 s horizon)
+            log_line(self._log(), (
+                f"preview_horizons {list(out)} s >= forecast_horizon "
+                f"{self._config.forecast_horizon:g} s: "
+                f"{', '.join(preview_topic(h)[2:] for h in out)} published only while "
+                "now + H lies within forecast_horizon of the last measurement, not once "
+                "the clock is past its stamp; raise forecast_horizon to see them"),
+                warn=False)
 
     # --- access for tests and tools --------------------------------------------------------
 
@@ -579,6 +608,8 @@ class PredictorNode(Node):
                                   lambda: self._guarded(self._on_publish))
             self._publish_timer.destroy()
             self._publish_timer = timer
+        if config.forecast_horizon != old.forecast_horizon:
+            self._warn_previews_out_of_reach()
         if "diagnostics_period" in changed:
             timer = PeriodicTimer(self, settings.diagnostics_period,
                                   lambda: self._guarded(self._on_diagnostics))

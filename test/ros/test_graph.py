@@ -28,7 +28,11 @@ from rosutil import parameters, process_env, spin_until, stop
 from sensor_msgs.msg import Imu
 
 from attitude_predictor.ros.conversions import seconds_to_stamp, stamp_to_seconds
-from attitude_predictor.ros.predictor_node import PredictorNode, preview_topic
+from attitude_predictor.ros.predictor_node import (
+    PredictorNode,
+    preview_topic,
+    previews_out_of_reach,
+)
 from attitude_predictor.ros.torque_profile_node import TorqueProfileNode
 
 LEAD = 200.0  # s: torque_profile publishes both GEOS-1 commands (t = 0 and t = 181) at once
@@ -332,6 +336,22 @@ def test_previews_predict_now_plus_h_within_the_forecast_horizon(
     assert all(stamp_to_seconds(m.header.stamp) <= t0 + 10.0 + 1e-9 for m in previews[10.0])
     for x in (tester, node):
         x.destroy_node()
+
+
+def test_previews_at_or_beyond_the_forecast_horizon_are_named(context: Context) -> None:
+    """The defaults (a 10 s preview, a 10 s forecast horizon) give a preview that is
+    published only while the clock is at or behind the last measurement's stamp: the
+    node names it (and logs it at start-up)."""
+    assert previews_out_of_reach((1.0, 10.0), 10.0) == (10.0,)
+    assert previews_out_of_reach((1.0, 9.999), 10.0) == ()
+    node = PredictorNode(context=context)
+    assert node.config.forecast_horizon == 10.0
+    assert node.previews_out_of_reach == (10.0,)
+    node.destroy_node()
+    node = PredictorNode(context=context, parameter_overrides=parameters(
+        {"forecast_horizon": 12.0}))
+    assert node.previews_out_of_reach == ()
+    node.destroy_node()
 
 
 _unused: tuple[Callable[..., Any], ...] = (KeyValue,)
