@@ -9,7 +9,12 @@ timer's states, wait here. Two ways to serve them:
   kernels release the GIL, so the forecast's heavy part runs beside the measurements;
 * **inline**: :meth:`DeferredPublication.run`, from the executor thread, computes and
   publishes them once the measurement queue is empty, taking the queue again before each
-  further job.
+  further job and between a job's steps.
+
+A job is steps: its publish callbacks may be generators, each ``yield`` a point where
+the measurements queued meanwhile are taken (inline) before the job goes on. The
+forecast's steps are its computation, then each message; a measurement then waits
+behind one step, not a whole job (README "The node at 1 kHz").
 
 The class knows no rclpy: the node hands it its guard, its publishers and its input drain.
 """
@@ -18,7 +23,7 @@ from __future__ import annotations
 
 import collections
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 from attitude_predictor.core.online import (
     Forecast,
@@ -28,7 +33,17 @@ from attitude_predictor.core.online import (
     State,
 )
 
-__all__ = ["DeferredPublication"]
+__all__ = ["STEP_INPUTS", "DeferredPublication", "Steps"]
+
+#: Measurements taken between two steps of a job, at most (inline; more wait for the
+#: next round): at 1 kHz about one arrives during a step (a 1 kHz run: steps of 95-142 us
+#: median, 1.7 ms at most); under an overload the steps add at most this many
+#: measurements per step to a callback's work.
+STEP_INPUTS = 4
+
+#: What a publish callback returns: None (done), or a generator of its steps.
+Steps = Iterator[None] | None
+_ENDED = object()
 
 
 class DeferredPublication:
@@ -47,13 +62,15 @@ class DeferredPublication:
 
     def __init__(self, forecaster: Forecaster, depth: int, *,
                  guarded: Callable[..., None],
-                 publish_forecast: Callable[[Forecast, int | None], None],
-                 publish_states: Callable[[ForecastRequest, int], None],
-                 take_inputs: Callable[[], None], threaded: bool = False) -> None:
-        """``guarded(fn, *args)`` runs a job as the node runs a callback (errors counted
-        and survived); ``publish_forecast(forecast, stamp_ns)`` and
-        ``publish_states(request, now_ns)`` publish; ``take_inputs()`` takes what is
-        queued on the measurement input (inline only)."""
+                 publish_forecast: Callable[[Forecast, int | None], Steps],
+                 publish_states: Callable[[ForecastRequest, int], Steps],
+                 take_inputs: Callable[[int | None], None], threaded: bool = False) -> None:
+        """``guarded(fn, *args)`` runs a job's step as the node runs a callback (errors
+        counted and survived; a step that fails ends its job);
+        ``publish_forecast(forecast, stamp_ns)`` and ``publish_states(request, now_ns)``
+        publish, in steps if they are generators (module doc); ``take_inputs(limit)``
+        takes what is queued on the measurement input, at most ``limit`` messages (None:
+        the input's own bound; inline only)."""
         self._forecaster = forecaster
         self._guarded = guarded
         self._publish_forecast = publish_forecast
@@ -135,7 +152,9 @@ class DeferredPublication:
     def run(self, *, take_inputs: bool = True) -> None:
         """Serve what waits: threaded, wake the thread; inline, run it here, one job at a
         time, each after the measurements queued by then (``take_inputs``; not
-        re-entered from those measurements' callbacks)."""
+        re-entered from those measurements' callbacks). Inline it serves the jobs that
+        wait when it is called; those the measurements taken meanwhile make due wait for
+        the next call."""
         if self._thread is not None:
             with self._changed:
                 if self._pending:
@@ -144,16 +163,21 @@ class DeferredPublication:
         if self._running or self._stopping:  # (closed: nothing is served)
             return
         self._running = True
+        # the jobs waiting now, not those the measurements taken meanwhile make due: a
+        # stream that keeps them coming must not keep the caller from its executor (its
+        # timers, its clock)
+        budget = len(self._pending)
         try:
-            while self._pending:
+            while self._pending and budget > 0:
+                budget -= 1
                 job = self._pending.popleft()
                 self._active = 1
                 try:
-                    self._run_job(job)
+                    self._run_job(job, take_inputs=take_inputs)
                 finally:
                     self._active = 0
-                if self._pending and take_inputs:
-                    self._take_inputs()
+                if budget > 0 and self._pending and take_inputs:
+                    self._take_inputs(None)
         finally:
             self._running = False
 
@@ -172,19 +196,59 @@ class DeferredPublication:
                     job = self._pending.popleft()
                     self._active = 1
                 try:
-                    self._run_job(job)
+                    self._run_job(job, take_inputs=False)
                 finally:
                     with self._changed:
                         self._active = 0
 
-    def _run_job(self, job: tuple[ForecastRequest, int | None, int | None]) -> None:
+    def _run_job(self, job: tuple[ForecastRequest, int | None, int | None], *,
+                 take_inputs: bool) -> None:
+        """The job's steps, the measurements queued meanwhile taken between them
+        (``take_inputs``)."""
         request, stamp_ns, now_ns = job
+        steps: Steps
         if now_ns is None:
-            self._guarded(self._forecast, request, stamp_ns)
+            name, steps = "forecast", self._forecast(request, stamp_ns)
         else:
-            self._guarded(self._publish_states, request, now_ns)
+            name = getattr(self._publish_states, "__name__", "publish_states")
+            steps = _started(self._guarded, self._publish_states, request, now_ns)
+        while self._step(steps, name):
+            if take_inputs:
+                self._take_inputs(STEP_INPUTS)
 
-    def _forecast(self, request: ForecastRequest, stamp_ns: int | None) -> None:
+    def _step(self, steps: Steps, name: str) -> bool:
+        """One step of the job ``name``, guarded (a failure is reported under that
+        name); False once the job has ended (or failed)."""
+        if steps is None:
+            return False
+        going = [False]
+
+        def step() -> None:
+            going[0] = next(steps, _ENDED) is not _ENDED
+
+        step.__name__ = name
+        self._guarded(step)
+        return going[0]
+
+    def _forecast(self, request: ForecastRequest, stamp_ns: int | None) -> Iterator[None]:
+        """Compute, then (a step on) publish."""
         forecast = self._forecaster.compute(request)
         if forecast is not None:
-            self._publish_forecast(forecast, stamp_ns)
+            yield
+            steps = self._publish_forecast(forecast, stamp_ns)
+            if steps is not None:
+                yield from steps
+
+
+def _started(guarded: Callable[..., None], publish: Callable[[ForecastRequest, int], Steps],
+             request: ForecastRequest, now_ns: int) -> Steps:
+    """``publish(request, now_ns)`` called through ``guarded``: its steps, or None (it
+    was a plain function, or it failed)."""
+    made: list[Steps] = [None]
+
+    def call() -> None:
+        made[0] = publish(request, now_ns)
+
+    call.__name__ = getattr(publish, "__name__", "publish_states")
+    guarded(call)
+    return made[0]

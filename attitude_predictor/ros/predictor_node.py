@@ -79,7 +79,8 @@ so a backlog costs one executor round. Forecasts and the published states
 (:mod:`attitude_predictor.ros.deferred`) are computed and published one at a time, each
 from the state fixed when it became due (the forecast of the measurement that made it
 due): on the executor thread once nothing is queued on ``imu``, taking the queue again
-before each, or (``forecast_thread``) on a thread of the node's while the executor
+before each and between its steps (the computation, each message), or
+(``forecast_thread``) on a thread of the node's while the executor
 thread goes on rectifying (:meth:`PredictorNode.destroy_node` stops it). At most
 ``qos_depth`` forecasts wait (more: the oldest is dropped,
 :attr:`PredictorNode.forecasts_dropped`); :attr:`PredictorNode.publications_pending`
@@ -101,7 +102,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -301,7 +302,7 @@ class PredictorNode(Node):
         self._forecasts = DeferredPublication(
             self._predictor.forecaster(horizon_covariance_only=True), depth, guarded=self._guarded,
             publish_forecast=self._publish_forecast, publish_states=self._on_publish_states,
-            take_inputs=lambda: self._drain(IMU, self._on_imu_message),
+            take_inputs=lambda limit: self._drain(IMU, self._on_imu_message, limit=limit),
             threaded=settings.forecast_thread)
         # last: the endpoints above are being discovered (in the middleware's threads)
         # while the compiled kernels load (about a second at start-up)
@@ -416,8 +417,10 @@ class PredictorNode(Node):
         self._subscriptions_by_input[source] = self.create_subscription(
             msg_type, topic, handler, qos, raw=True)
 
-    def _drain(self, source: str, callback: Callable[[Any, Any], None]) -> None:
-        """Take what else is queued on this input now (at most ``qos_depth`` messages) in
+    def _drain(self, source: str, callback: Callable[[Any, Any], None], *,
+               limit: int | None = None) -> None:
+        """Take what else is queued on this input now (at most ``qos_depth`` messages, or
+        ``limit``) in
         the same callback, in order: a node that fell behind catches up without paying an
         executor round per message (rclpy's ``SingleThreadedExecutor`` costs a few hundred
         microseconds of CPU per callback, more than the rectification itself). Each
@@ -425,7 +428,7 @@ class PredictorNode(Node):
         subscription = self._subscriptions_by_input.get(source)
         if subscription is None:
             return
-        for _ in range(self._config.qos_depth):
+        for _ in range(self._config.qos_depth if limit is None else limit):
             try:
                 with subscription.handle:
                     taken = subscription.handle.take_message(subscription.msg_type, True)
@@ -480,16 +483,18 @@ class PredictorNode(Node):
                 self._forecasts.submit(request, measurement.stamp_ns)
         self._report_failures()
 
-    def _publish_forecast(self, forecast: Forecast, stamp_ns: int | None) -> None:
-        """Publish one forecast: the one of the IMU message of header stamp ``stamp_ns``."""
+    def _publish_forecast(self, forecast: Forecast, stamp_ns: int | None) -> Iterator[None]:
+        """Publish one forecast: the one of the IMU message of header stamp ``stamp_ns``
+        (in steps: :mod:`attitude_predictor.ros.deferred`)."""
         self._last_forecast = forecast
         multi, spin = self._encoder.encode(forecast)  # bytes: no message objects
         if forecast.attitude_known:  # its rotations would be placeholders
             self._forecast_pub.publish(multi)
-        self._spin_pub.publish(spin)
         probe = self.latency_probe
         if probe is not None:
             probe("forecast", stamp_ns)
+        yield
+        self._spin_pub.publish(spin)
 
     def _on_torque(self, msg: WrenchStamped | bytes, *, late_joiner: bool = False) -> None:
         """A torque command; ``late_joiner``: delivered by transient-local durability
@@ -538,14 +543,18 @@ class PredictorNode(Node):
         request = self._predictor.forecast_request()
         if request is not None:
             self._forecasts.submit_states(request, self.now_ns())
-        # (no input is taken here: a timer does not know whether the clock messages that
-        # precede the queued measurements have been taken; the imu callbacks do that)
-        self._forecasts.run(take_inputs=False)
+        # on sim time no input is taken here: a timer does not know whether the clock
+        # messages that precede the queued measurements have been taken (the imu
+        # callbacks do that); on the system clock the measurements queued meanwhile are
+        # taken between the jobs' steps
+        clock = self.get_clock()
+        self._forecasts.run(take_inputs=not getattr(clock, "ros_time_is_active", True))
 
-    def _on_publish_states(self, request: ForecastRequest, now_ns: int) -> None:
+    def _on_publish_states(self, request: ForecastRequest, now_ns: int) -> Iterator[None]:
         """~/attitude, ~/odometry at ``now_ns`` and the previews, the prediction for now + H
         on each preview topic while now + H lies within the forecast horizon of the last
-        rectification (all from one propagation)."""
+        rectification (all from one propagation); in steps, the computation and then each
+        message (:mod:`attitude_predictor.ros.deferred`)."""
         publishers = list(self._preview_pubs.items())
         states = self._forecasts.states_at_ns(
             request, [now_ns] + [now_ns + round(h * 1e9) for h, _ in publishers])
@@ -558,10 +567,13 @@ class PredictorNode(Node):
                                 "until a measurement carries an orientation", warn=False)
             return
         encoder = self._state_encoder  # bytes: no message objects
+        yield
         self._attitude_pub.publish(encoder.attitude(state))
+        yield
         self._odometry_pub.publish(encoder.odometry(state))
         for (_, publisher), preview in zip(publishers, states[1:], strict=True):
             if preview is not None:  # None beyond the horizon
+                yield
                 publisher.publish(encoder.odometry(preview))
 
     def _on_diagnostics(self) -> None:

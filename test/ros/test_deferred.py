@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterator
 
 from attitude_predictor.core.online import (
     Forecast,
@@ -11,7 +12,7 @@ from attitude_predictor.core.online import (
     OnlinePredictor,
     PredictorConfig,
 )
-from attitude_predictor.ros.deferred import DeferredPublication
+from attitude_predictor.ros.deferred import STEP_INPUTS, DeferredPublication
 
 T0 = 1_765_000_000_000_000_000
 
@@ -42,7 +43,7 @@ def _deferred(predictor: OnlinePredictor, *, threaded: bool,
 
     return DeferredPublication(predictor.forecaster(), 10, guarded=guarded,
                                publish_forecast=forecast, publish_states=states,
-                               take_inputs=lambda: None, threaded=threaded)
+                               take_inputs=lambda _limit: None, threaded=threaded)
 
 
 def test_the_thread_publishes_each_job_in_order_and_stops() -> None:
@@ -113,3 +114,58 @@ def test_inline_jobs_run_on_the_callers_thread() -> None:
     deferred.run()
     assert published == [("forecast", 7, threading.current_thread().name)]
     assert errors == []
+
+
+def test_inline_jobs_take_the_inputs_between_their_steps() -> None:
+    """A job's steps (its callbacks' ``yield``s): inline, the measurements queued
+    meanwhile are taken between them (and between jobs); a failing step ends its job,
+    counted, and the next job runs."""
+    predictor = OnlinePredictor(PredictorConfig())
+    events: list[str] = []
+    errors: list[BaseException] = []
+
+    def guarded(fn: object, *args: object) -> None:
+        try:
+            fn(*args)  # type: ignore[operator]
+        except Exception as exc:
+            errors.append(exc)
+
+    def forecast(f: Forecast, stamp: int | None) -> Iterator[None]:
+        events.append(f"forecast {stamp}")
+        yield
+        events.append(f"spin {stamp}")
+
+    def states(request: ForecastRequest, now_ns: int) -> Iterator[None]:
+        events.append(f"states computed {now_ns}")
+        yield
+        events.append(f"attitude {now_ns}")
+        if now_ns == 13:
+            raise RuntimeError("a failing publish")
+        yield
+        events.append(f"odometry {now_ns}")
+
+    deferred = DeferredPublication(predictor.forecaster(), 10, guarded=guarded,
+                                   publish_forecast=forecast, publish_states=states,
+                                   take_inputs=lambda limit: events.append(f"inputs {limit}"))
+    request = _request(predictor, 0)
+    deferred.submit(request, 7)
+    deferred.submit_states(request, 11)
+    deferred.run()
+    # the forecast: computed, inputs, published, inputs, spin; inputs before the next job
+    # (between steps a few messages at most, STEP_INPUTS; between jobs the input's bound)
+    step, between = f"inputs {STEP_INPUTS}", "inputs None"
+    assert events == [step, "forecast 7", step, "spin 7", between,
+                      "states computed 11", step, "attitude 11", step, "odometry 11"]
+    events.clear()
+    deferred.submit_states(request, 13)
+    deferred.submit_states(_request(predictor, 1), 17)  # replaces the older states
+    deferred.submit(request, 19)
+    deferred.run(take_inputs=False)  # (a timer on sim time: no input taken)
+    assert events == ["states computed 17", "attitude 17", "odometry 17", "forecast 19",
+                      "spin 19"]
+    events.clear()
+    deferred.submit_states(request, 13)
+    deferred.submit(request, 23)
+    deferred.run(take_inputs=False)
+    assert events == ["states computed 13", "attitude 13", "forecast 23", "spin 23"]
+    assert [str(e) for e in errors] == ["a failing publish"]
