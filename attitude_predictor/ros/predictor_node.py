@@ -318,7 +318,7 @@ class PredictorNode(Node):
                 "python -m attitude_predictor.compile_cache rebuilds it")
         log_line(self._log(), f"ready: rectifying {self._subscriptions_by_input[IMU].topic_name}"
                  f" (kernels loaded in {time.perf_counter() - started:.2f} s)", warn=False)
-        self._warn_previews_out_of_reach()
+        self._report_previews_out_of_reach()
 
     def destroy_node(self) -> None:
         """Stop the forecast thread (after the job it runs), then destroy the node."""
@@ -345,7 +345,7 @@ class PredictorNode(Node):
         return previews_out_of_reach(self._settings.preview_horizons,
                                     self._config.forecast_horizon)
 
-    def _warn_previews_out_of_reach(self) -> None:
+    def _report_previews_out_of_reach(self) -> None:
         out = self.previews_out_of_reach
         if out:  # (the defaults do this: a 10 s preview, a 10 s horizon)
             log_line(self._log(), (
@@ -420,11 +420,11 @@ class PredictorNode(Node):
     def _drain(self, source: str, callback: Callable[[Any, Any], None], *,
                limit: int | None = None) -> None:
         """Take what else is queued on this input now (at most ``qos_depth`` messages, or
-        ``limit``) in
-        the same callback, in order: a node that fell behind catches up without paying an
-        executor round per message (rclpy's ``SingleThreadedExecutor`` costs a few hundred
-        microseconds of CPU per callback, more than the rectification itself). Each
-        message gets its own guard, sequence check and outcome, as from the executor."""
+        ``limit``) in the same callback, in order: a node that fell behind catches up
+        without paying an executor round per message (rclpy's ``SingleThreadedExecutor``
+        costs a few hundred microseconds of CPU per callback, more than the rectification
+        itself). Each message gets its own guard, sequence check and outcome, as from the
+        executor."""
         subscription = self._subscriptions_by_input.get(source)
         if subscription is None:
             return
@@ -621,7 +621,7 @@ class PredictorNode(Node):
             self._publish_timer.destroy()
             self._publish_timer = timer
         if config.forecast_horizon != old.forecast_horizon:
-            self._warn_previews_out_of_reach()
+            self._report_previews_out_of_reach()
         if "diagnostics_period" in changed:
             timer = PeriodicTimer(self, settings.diagnostics_period,
                                   lambda: self._guarded(self._on_diagnostics))

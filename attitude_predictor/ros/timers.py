@@ -16,8 +16,8 @@ same timer once a second throughout.
 :class:`PeriodicTimer` tells such a repeated call from a due one by the timer's own
 schedule (a due call leaves the next call at most one period ahead; a repeated one,
 more), skips it, and puts the next call back where it was before the repeat. Timers on
-the steady or system clock are not affected, and a due call costs one read of the
-timer.
+the steady or system clock are not affected, and a due call costs two reads of the
+timer (its next call and its period).
 """
 
 from __future__ import annotations
