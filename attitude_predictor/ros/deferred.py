@@ -152,9 +152,7 @@ class DeferredPublication:
     def run(self, *, take_inputs: bool = True) -> None:
         """Serve what waits: threaded, wake the thread; inline, run it here, one job at a
         time, each after the measurements queued by then (``take_inputs``; not
-        re-entered from those measurements' callbacks). Inline it serves the jobs that
-        wait when it is called; those the measurements taken meanwhile make due wait for
-        the next call."""
+        re-entered from those measurements' callbacks)."""
         if self._thread is not None:
             with self._changed:
                 if self._pending:
@@ -163,20 +161,15 @@ class DeferredPublication:
         if self._running or self._stopping:  # (closed: nothing is served)
             return
         self._running = True
-        # the jobs waiting now, not those the measurements taken meanwhile make due: a
-        # stream that keeps them coming must not keep the caller from its executor (its
-        # timers, its clock)
-        budget = len(self._pending)
         try:
-            while self._pending and budget > 0:
-                budget -= 1
+            while self._pending:
                 job = self._pending.popleft()
                 self._active = 1
                 try:
                     self._run_job(job, take_inputs=take_inputs)
                 finally:
                     self._active = 0
-                if budget > 0 and self._pending and take_inputs:
+                if self._pending and take_inputs:
                     self._take_inputs(None)
         finally:
             self._running = False
