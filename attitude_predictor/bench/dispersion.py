@@ -118,16 +118,6 @@ def _matches(errors: dict[str, float], bound: dict[str, float]) -> bool:
     return all(errors[k] <= bound[k] for k in _COMPARED)
 
 
-def _timed(fn: Callable[[], dict[str, FloatArray]], repeats: int
-           ) -> tuple[float, dict[str, FloatArray]]:
-    best, result = float("inf"), {}
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, result
-
-
 def _cluster_rate(scenario: Any, samples: int, workers: int) -> dict[str, Any]:
     from distributed import Client
 
@@ -198,30 +188,26 @@ def dispersion_bench(*, samples: int = 400, cluster_samples: int = 800, repeats:
         return _outcomes(task, inputs, result.omega, result.quaternion)
 
     say("bench: dispersion perturbation")
-    pert_s, pert = _timed(perturbation, repeats)
+    pert = perturbation()
     spread = {k: float(np.std(truth[k])) for k in _COMPARED}
     bound = {k: max(v, 1e-9 * spread[k]) for k, v in _errors(pert, truth).items()}
     say("bench: dispersion DOP853 sweep")
     dop: dict[str, Any] = {"rtol": None}
     for rtol in _RTOLS:
-        seconds, result = _timed(partial(_dop853, task, inputs, rtol), 1)
-        errors = _errors(result, truth)
+        errors = _errors(_dop853(task, inputs, rtol), truth)
         if _matches(errors, bound):
-            seconds, _ = _timed(partial(_dop853, task, inputs, rtol), repeats)
-            dop = {"rtol": rtol, "seconds": seconds, "errors": errors}
+            dop = {"rtol": rtol, "errors": errors}  # (its seconds: timed below)
             break
     say("bench: dispersion RK4 sweep")
     rk4: dict[str, Any] = {"substeps": None}
     for substeps in (1, 2, 4, 8, 16, 32):
-        seconds, result = _timed(partial(_rk4, task, inputs, substeps), 1)
-        errors = _errors(result, truth)
+        errors = _errors(_rk4(task, inputs, substeps), truth)
         if _matches(errors, bound):
-            seconds, _ = _timed(partial(_rk4, task, inputs, substeps), repeats)
             rk4 = {"substeps": substeps, "steps": substeps * (len(task.times) - 1),
-                   "seconds": seconds, "errors": errors}
+                   "errors": errors}
             break
-    # the matched candidates timed again in turn, so that the ratios are of one moment
-    # of this machine (its speed moves between blocks timed one after the other)
+    # the matched candidates timed in turn, so that the ratios are of one moment of this
+    # machine (its speed moves between blocks timed one after the other)
     candidates: dict[str, Callable[[], dict[str, FloatArray]]] = {"perturbation": perturbation}
     if dop["rtol"]:
         candidates["dop853"] = partial(_dop853, task, inputs, dop["rtol"])
