@@ -13,8 +13,11 @@ Two caches:
   set, instead). numba keys them on the source file's path and modification time, so
   the editable checkout (``make venv``) and a colcon install (its own copy of the
   sources, ``install/attitude_predictor/lib/python3.*/site-packages``) each have their
-  own, built by their own set-up step. Stale (a source edited since, or a different
-  numba): numba compiles the kernel again on first use and rewrites the entry, once.
+  own, built by their own set-up step. Each entry is also stamped with a digest of all
+  of ``attitude_predictor/core`` (:mod:`attitude_predictor.core.machine_code`: a kernel
+  holds what it inlines from other files). Stale (a core source edited since, or a
+  different numba): numba compiles the kernel again on first use and rewrites the
+  entry, once.
   Unwritable folder: numba falls back to its user-wide cache
   (``$NUMBA_CACHE_DIR`` / ``~/.cache/numba`` style locators) and compiles once per process
   where none is writable.

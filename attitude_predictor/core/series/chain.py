@@ -199,6 +199,9 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
     # a segment with no output row (long chains) is evaluated at its end alone
     point_work = np.empty(max(kernels.point_work_size(ints),
                               kernels.point_work_size(h_ints) if estimate_on else 0))
+    monomials = np.empty(max(kernels.rectify_scratch_size(ints),
+                             kernels.rectify_scratch_size(h_ints) if estimate_on else 0),
+                         dtype=np.complex128)
     for j in range(3):
         t3[0, j] = torque[j]
     count = 0
@@ -213,7 +216,7 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
             w3[0, j] = state[j]
         for j in range(4):
             q4[0, j] = state[3 + j]
-        kernels.rectify(w3, q4, t3, ints, floats, values, row, finite)
+        kernels.rectify_using(w3, q4, t3, ints, floats, values, row, finite, monomials)
         spin = row[0, kernels.ROW_SPIN].real
         step = nutation_period(big_k, spin) if math.isnan(interval) else interval
         stop = min(start + step, limit)
@@ -256,7 +259,8 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
                     hw3[0, j] = companion[j]
                 for j in range(4):
                     hq4[0, j] = companion[3 + j]
-                kernels.rectify(hw3, hq4, t3, h_ints, h_floats, h_values, h_row, finite)
+                kernels.rectify_using(hw3, hq4, t3, h_ints, h_floats, h_values, h_row, finite,
+                                      monomials)
                 if finite[0] or attempt == 1:
                     break
                 _restart(companion, state)

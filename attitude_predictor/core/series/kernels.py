@@ -26,12 +26,16 @@ one :class:`Plan` (three arrays), and every segment's numbers into one complex r
 grows with their number and is a large part of a 100-point forecast.
 
 Plan layout. ``ints``: a header of :data:`_HEADER` entries ``(n_time, n_state, n_mono,
-n_symbols, nnz, newton_iterations, 0, 0)``, then the time basis table ``(3, n_time)``
+n_symbols, nnz, newton_iterations, t_low, a_low, b_low, n_powers, n_e, n_f, 0, 0, 0, 0)``
+(the last six as :func:`_basis_sizes` names them), then the time basis table ``(3, n_time)``
 and the state basis table ``(3, n_state)`` (rows ``n, a, b``), the number of terms of
 each of the 4 state outputs ``(4,)`` and their basis indices ``(4, n_state)``, the
 monomial exponents ``(n_mono, n_symbols)``, and the CSR index arrays (``n_rows + 1``,
-``nnz``) of the matrix from monomials to a row's coefficients. ``floats``: ``(K, k, w,
-sign, Ix, Iy, Iz)``. ``values``: the CSR values.
+``nnz``) of the matrix from monomials to a row's coefficients. The loops read these
+tables by their offsets (:func:`_offsets`), not through array views of them: a view
+costs a reference count taken and dropped, and at one point or one rectification those
+were most of the time (measured: a one-point evaluation 2.6x faster without them).
+``floats``: ``(K, k, w, sign, Ix, Iy, Iz)``. ``values``: the CSR values.
 
 Row layout (complex, one per segment): ``spin`` (real part), ``R``, ``s i c``, then the
 state coefficients ``(4, n_state)`` (u, z, rho, sigma) and the time coefficients
@@ -79,7 +83,7 @@ BoolArray = NDArray[np.bool_]
 _F = TypeVar("_F", bound=Callable[..., Any])
 
 ROW_SPIN, ROW_RADIUS, ROW_CENTRE, ROW_STATE = 0, 1, 2, 3
-_HEADER = 8
+_HEADER = 16
 _K, _ASYMMETRY, _W, _SIGN, _IX, _IY, _IZ = range(7)
 # The Newton iteration stops when every step is below this fraction of max(1, |tau|).
 NEWTON_TOLERANCE = 1e-15
@@ -132,7 +136,13 @@ def pack_plan(*, time_table: IntArray, state_table: IntArray, time_matrix: Compl
     matrix = np.vstack([state_matrix, time_matrix])
     rows, columns = np.nonzero(matrix)
     indptr = np.searchsorted(rows, np.arange(matrix.shape[0] + 1))
-    header = [n_time, n_state, n_mono, n_symbols, len(columns), newton_iterations, 0, 0]
+    t_low, t_high = min(0, int(time_table[1].min())), max(0, int(time_table[1].max()))
+    a_low, a_high = min(0, int(state_table[1].min())), max(0, int(state_table[1].max()))
+    b_low, b_high = min(0, int(state_table[2].min())), max(0, int(state_table[2].max()))
+    n_powers = max(int(time_table[0].max()), int(state_table[0].max())) + 1
+    header = [n_time, n_state, n_mono, n_symbols, len(columns), newton_iterations, t_low,
+              a_low, b_low, n_powers, max(t_high - t_low, a_high - a_low) + 1,
+              b_high - b_low + 1, 0, 0, 0, 0]
     ints = np.concatenate([np.array(header), time_table.ravel(), state_table.ravel(), counts,
                            support.ravel(), exponents.ravel(), indptr, columns])
     return Plan(ints=np.ascontiguousarray(ints, dtype=np.int64),
@@ -142,26 +152,20 @@ def pack_plan(*, time_table: IntArray, state_table: IntArray, time_matrix: Compl
 
 
 @_inline
-def _unpack(ints: IntArray) -> tuple[IntArray, IntArray, IntArray, IntArray, IntArray, IntArray,
-                                     IntArray]:
-    """Views of the plan's int arrays (layout: module docstring)."""
-    n_time, n_state, n_mono, n_symbols, nnz = ints[0], ints[1], ints[2], ints[3], ints[4]
-    i = _HEADER
-    time_table = ints[i: i + 3 * n_time].reshape(3, n_time)
-    i += 3 * n_time
-    state_table = ints[i: i + 3 * n_state].reshape(3, n_state)
-    i += 3 * n_state
-    counts = ints[i: i + 4]
-    i += 4
-    support = ints[i: i + 4 * n_state].reshape(4, n_state)
-    i += 4 * n_state
-    exponents = ints[i: i + n_mono * n_symbols].reshape(n_mono, n_symbols)
-    i += n_mono * n_symbols
-    n_rows = 4 * n_state + 2 * n_time
-    indptr = ints[i: i + n_rows + 1]
-    i += n_rows + 1
-    columns = ints[i: i + nnz]
-    return time_table, state_table, counts, support, exponents, indptr, columns
+def _offsets(ints: IntArray) -> tuple[int, int, int, int, int, int, int]:
+    """Where the plan's tables start in ``ints`` (layout: module docstring): the time basis
+    table (rows ``n, a, b`` of ``n_time`` each), the state basis table (of ``n_state``),
+    the output term counts, their basis indices (rows of ``n_state``), the monomial
+    exponents (rows of ``n_symbols``), the CSR ``indptr`` and ``columns``."""
+    n_time, n_state, n_mono, n_symbols = ints[0], ints[1], ints[2], ints[3]
+    time_at = _HEADER
+    state_at = time_at + 3 * n_time
+    counts_at = state_at + 3 * n_state
+    support_at = counts_at + 4
+    exponents_at = support_at + 4 * n_state
+    indptr_at = exponents_at + n_mono * n_symbols
+    columns_at = indptr_at + 4 * n_state + 2 * n_time + 1
+    return time_at, state_at, counts_at, support_at, exponents_at, indptr_at, columns_at
 
 
 # cos and sin by Cody-Waite reduction modulo pi/4 and the Cephes polynomials (about 1 ulp
@@ -211,12 +215,6 @@ def _sincos_block(x: FloatArray, scale: float, cos_out: FloatArray, sin_out: Flo
                 cos_out[i], sin_out[i] = math.cos(scale * x[i]), math.sin(scale * x[i])
 
 
-@_inline
-def _span(row: IntArray) -> tuple[int, int]:
-    """``(low, high)`` of an exponent row, widened to include 0."""
-    return min(0, row.min()), max(0, row.max())
-
-
 @_jit
 def rectify(omega: FloatArray, quaternion: FloatArray, torque: FloatArray, ints: IntArray,
             floats: FloatArray, values: ComplexArray, rows: ComplexArray,
@@ -224,13 +222,30 @@ def rectify(omega: FloatArray, quaternion: FloatArray, torque: FloatArray, ints:
     """Rows of ``M`` states: ``omega (M, 3)`` (``omega[:, 2] > 0``), ``quaternion (M, 4)``
     (x, y, z, w) and ``torque (M, 3)``, paper frame. ``finite[m]``: every state
     coefficient of row ``m`` is finite."""
-    _, state_table, _, _, exponents, indptr, columns = _unpack(ints)
-    n_state_rows = 4 * state_table.shape[1]
-    n_mono, n_symbols = exponents.shape
+    scratch = np.empty(rectify_scratch_size(ints), dtype=np.complex128)
+    rectify_using(omega, quaternion, torque, ints, floats, values, rows, finite, scratch)
+
+
+@_inline
+def rectify_scratch_size(ints: IntArray) -> int:
+    """Complex scratch :func:`rectify_using` needs for a plan: the monomials and symbols
+    (numba only)."""
+    size: int = ints[2] + ints[3]
+    return size
+
+
+@_jit
+def rectify_using(omega: FloatArray, quaternion: FloatArray, torque: FloatArray,
+                  ints: IntArray, floats: FloatArray, values: ComplexArray,
+                  rows: ComplexArray, finite: BoolArray, scratch: ComplexArray) -> None:
+    """:func:`rectify` in the caller's ``scratch`` (at least :func:`rectify_scratch_size`
+    complex numbers): a chain rectifies every segment, without an allocation each."""
+    _, _, _, _, exponents_at, indptr_at, columns_at = _offsets(ints)
+    n_state, n_mono, n_symbols = ints[1], ints[2], ints[3]
+    n_rows = 4 * n_state + 2 * ints[0]
     big_k, sqrt_k, sign = floats[_K], math.sqrt(floats[_ASYMMETRY]), floats[_SIGN]
     ix, iy, iz = floats[_IX], floats[_IY], floats[_IZ]
-    symbols = np.empty(n_symbols, dtype=np.complex128)
-    monomials = np.empty(n_mono, dtype=np.complex128)
+    symbols = n_mono  # scratch: the monomials, then the symbols
     for m in range(omega.shape[0]):
         spin = omega[m, 2]
         scale = big_k * spin * spin
@@ -242,26 +257,26 @@ def rectify(omega: FloatArray, quaternion: FloatArray, torque: FloatArray, ints:
         rows[m, ROW_SPIN] = spin
         rows[m, ROW_RADIUS] = radius
         rows[m, ROW_CENTRE] = centre
-        symbols[0] = radius
-        symbols[1] = radius.conjugate()
-        symbols[2] = c
-        symbols[3] = c.conjugate()
-        symbols[4] = torque[m, 2] / (scale * iz)  # zeta, eqs. (10)-(12)
-        symbols[5] = complex(quaternion[m, 3], quaternion[m, 0])  # A = alpha + i beta
-        symbols[6] = complex(quaternion[m, 1], quaternion[m, 2])  # B = gamma + i delta
+        scratch[symbols] = radius
+        scratch[symbols + 1] = radius.conjugate()
+        scratch[symbols + 2] = c
+        scratch[symbols + 3] = c.conjugate()
+        scratch[symbols + 4] = torque[m, 2] / (scale * iz)  # zeta, eqs. (10)-(12)
+        scratch[symbols + 5] = complex(quaternion[m, 3], quaternion[m, 0])  # A = alpha + i beta
+        scratch[symbols + 6] = complex(quaternion[m, 1], quaternion[m, 2])  # B = gamma + i delta
         for j in range(n_mono):
             value = 1.0 + 0.0j
             for s in range(n_symbols):
-                for _ in range(exponents[j, s]):
-                    value = value * symbols[s]
-            monomials[j] = value
+                for _ in range(ints[exponents_at + j * n_symbols + s]):
+                    value = value * scratch[symbols + s]
+            scratch[j] = value
         ok = True
-        for r in range(indptr.shape[0] - 1):
+        for r in range(n_rows):
             total = 0.0j
-            for p in range(indptr[r], indptr[r + 1]):
-                total += values[p] * monomials[columns[p]]
+            for p in range(ints[indptr_at + r], ints[indptr_at + r + 1]):
+                total += values[p] * scratch[ints[columns_at + p]]
             rows[m, ROW_STATE + r] = total
-            if r < n_state_rows:
+            if r < 4 * n_state:
                 ok = ok and math.isfinite(total.real) and math.isfinite(total.imag)
         finite[m] = ok
 
@@ -370,17 +385,9 @@ def evaluate(times: FloatArray, time_offset: float, angle_offset: float, angle_d
 def _basis_sizes(ints: IntArray) -> tuple[int, int, int, int, int, int]:
     """``(t_low, a_low, b_low, n_powers, n_e, n_f)`` of a plan: the lowest exponents of
     ``exp(i tau)`` in the time and state bases and of ``exp(i w tau)``, and the rows of
-    tau powers and of the two exponentials' powers a point needs."""
-    n_time, n_state = ints[0], ints[1]
-    time_table = ints[_HEADER: _HEADER + 3 * n_time].reshape(3, n_time)
-    state_table = ints[_HEADER + 3 * n_time: _HEADER + 3 * (n_time + n_state)].reshape(
-        3, n_state)
-    t_low, t_high = _span(time_table[1])
-    a_low, a_high = _span(state_table[1])
-    b_low, b_high = _span(state_table[2])
-    n_powers = max(time_table[0].max(), state_table[0].max()) + 1
-    return (t_low, a_low, b_low, n_powers, max(t_high - t_low, a_high - a_low) + 1,
-            b_high - b_low + 1)
+    tau powers and of the two exponentials' powers a point needs (from the header, as
+    :func:`pack_plan` found them)."""
+    return ints[6], ints[7], ints[8], ints[9], ints[10], ints[11]
 
 
 @_inline
@@ -400,18 +407,19 @@ def evaluate_point(time: float, time_offset: float, angle_offset: float,
     same order (the same numbers, tested), without the block's loops. ``work``: scratch
     of at least :func:`point_work_size` floats. (The row, not the rows and an index: one
     specialisation for every caller; each costs seconds to compile.)"""
-    time_table, state_table, counts, support, _, _, _ = _unpack(ints)
+    time_at, state_at, counts_at, support_at, _, _, _ = _offsets(ints)
     n_time, n_state, newton_iterations = ints[0], ints[1], ints[5]
     big_k, sqrt_k, w = floats[_K], math.sqrt(floats[_ASYMMETRY]), floats[_W]
     t_low, a_low, b_low, n_powers, n_e, n_f = _basis_sizes(ints)
-    powers = work[:n_powers]
-    at = n_powers
-    e_re, e_im = work[at: at + n_e], work[at + n_e: at + 2 * n_e]
-    at += 2 * n_e
-    f_re, f_im = work[at: at + n_f], work[at + n_f: at + 2 * n_f]
-    at += 2 * n_f
-    basis_re, basis_im = work[at: at + n_state], work[at + n_state: at + 2 * n_state]
-    sums = work[at + 2 * n_state:]
+    # work: tau powers, exp(i tau) powers (re, im), exp(i w tau) powers (re, im), the basis
+    # (re, im), the sums
+    e_re = n_powers
+    e_im = e_re + n_e
+    f_re = e_im + n_e
+    f_im = f_re + n_f
+    basis_re = f_im + n_f
+    basis_im = basis_re + n_state
+    sums = basis_im + n_state
     time_start = ROW_STATE + 4 * n_state
     spin = row[ROW_SPIN].real
     invert = False
@@ -423,25 +431,26 @@ def evaluate_point(time: float, time_offset: float, angle_offset: float,
     er, ei = _sincos_scalar(x)
     curvature = 0.0
     for iteration in range(newton_iterations + 1 if invert else 0):
-        _point_powers(t_low, er, ei, e_re, e_im)
-        _point_tau_powers(x, powers)
+        _point_powers(t_low, er, ei, work, e_re, e_im, n_e)
+        _point_tau_powers(x, work, n_powers)
         big_t = 0.0
         slope = 0.0
         for k in range(n_time):
-            n, a = time_table[0, k], time_table[1, k] - t_low
+            n, a = ints[time_at + k], ints[time_at + n_time + k] - t_low
             c0 = row[time_start + k]
             c1 = row[time_start + n_time + k]
-            vr = powers[n] * e_re[a]
-            vi = powers[n] * e_im[a]
+            vr = work[n] * work[e_re + a]
+            vi = work[n] * work[e_im + a]
             big_t += c0.real * vr - c0.imag * vi
             slope += c1.real * vr - c1.imag * vi
         if iteration > 0:
             curvature = 0.0
             for k in range(n_time):
-                n, f = time_table[0, k], time_table[1, k]
+                n, f = ints[time_at + k], ints[time_at + n_time + k]
                 lower, a = max(n - 1, 0), f - t_low
                 c1 = row[time_start + n_time + k]
-                gr, gi = _curvature_term(n, f, powers[lower], powers[n], e_re[a], e_im[a])
+                gr, gi = _curvature_term(n, f, work[lower], work[n], work[e_re + a],
+                                         work[e_im + a])
                 curvature += c1.real * gr - c1.imag * gi
         x, er, ei, d, unconverged = _newton_update(big_t - target, slope, curvature,
                                                    iteration, x, er, ei, tolerance)
@@ -450,24 +459,28 @@ def evaluate_point(time: float, time_offset: float, angle_offset: float,
         if iteration > 0 and not unconverged:
             break
     fr, fi = _sincos_scalar(w * x)
-    _point_powers(a_low, er, ei, e_re, e_im)
-    _point_powers(b_low, fr, fi, f_re, f_im)
-    _point_tau_powers(x, powers)
+    _point_powers(a_low, er, ei, work, e_re, e_im, n_e)
+    _point_powers(b_low, fr, fi, work, f_re, f_im, n_f)
+    _point_tau_powers(x, work, n_powers)
     for k in range(n_state):
-        n, a, b = state_table[0, k], state_table[1, k] - a_low, state_table[2, k] - b_low
-        basis_re[k], basis_im[k] = _basis_term(powers[n], e_re[a], e_im[a], f_re[b], f_im[b])
+        n = ints[state_at + k]
+        a = ints[state_at + n_state + k] - a_low
+        b = ints[state_at + 2 * n_state + k] - b_low
+        work[basis_re + k], work[basis_im + k] = _basis_term(
+            work[n], work[e_re + a], work[e_im + a], work[f_re + b], work[f_im + b])
     for j in range(7):
-        sums[j] = 0.0
+        work[sums + j] = 0.0
     for o in range(4):  # u, z, rho, sigma over their own terms
-        column = 2 * o - (1 if o > 1 else 0)  # 0, 2, 3, 5
-        for j in range(counts[o]):
-            k = support[o, j]
+        column = sums + 2 * o - (1 if o > 1 else 0)  # 0, 2, 3, 5
+        for j in range(ints[counts_at + o]):
+            k = ints[support_at + o * n_state + j]
             c = row[ROW_STATE + o * n_state + k]
-            sums[column] += c.real * basis_re[k] - c.imag * basis_im[k]
+            work[column] += c.real * work[basis_re + k] - c.imag * work[basis_im + k]
             if o != 1:
-                sums[column + 1] += c.real * basis_im[k] + c.imag * basis_re[k]
-    _write_state(sums[0], sums[1], sums[2], sums[3], sums[4], sums[5], sums[6], spin, sqrt_k,
-                 angle_offset + x / angle_divisor, out)
+                work[column + 1] += c.real * work[basis_im + k] + c.imag * work[basis_re + k]
+    _write_state(work[sums], work[sums + 1], work[sums + 2], work[sums + 3], work[sums + 4],
+                 work[sums + 5], work[sums + 6], spin, sqrt_k, angle_offset + x / angle_divisor,
+                 out)
 
 
 @_inline
@@ -479,23 +492,27 @@ def _sincos_scalar(x: float) -> tuple[float, float]:
 
 
 @_inline
-def _point_powers(low: int, er: float, ei: float, out_re: FloatArray,
-                  out_im: FloatArray) -> None:
-    """:func:`_block_powers` of one point: ``out[j] = (er + i ei)**(low + j)``."""
+def _point_powers(low: int, er: float, ei: float, work: FloatArray, re_at: int, im_at: int,
+                  count: int) -> None:
+    """:func:`_block_powers` of one point: ``work[re_at + j] + i work[im_at + j] = (er + i
+    ei)**(low + j)`` for ``j < count``."""
     zero = -low
-    out_re[zero] = 1.0
-    out_im[zero] = 0.0
-    for j in range(zero + 1, out_re.shape[0]):
-        out_re[j], out_im[j] = _power_up(out_re[j - 1], out_im[j - 1], er, ei)
+    work[re_at + zero] = 1.0
+    work[im_at + zero] = 0.0
+    for j in range(zero + 1, count):
+        work[re_at + j], work[im_at + j] = _power_up(work[re_at + j - 1], work[im_at + j - 1],
+                                                     er, ei)
     for j in range(zero - 1, -1, -1):
-        out_re[j], out_im[j] = _power_down(out_re[j + 1], out_im[j + 1], er, ei)
+        work[re_at + j], work[im_at + j] = _power_down(work[re_at + j + 1],
+                                                       work[im_at + j + 1], er, ei)
 
 
 @_inline
-def _point_tau_powers(x: float, out: FloatArray) -> None:
-    out[0] = 1.0
-    for n in range(1, out.shape[0]):
-        out[n] = out[n - 1] * x
+def _point_tau_powers(x: float, work: FloatArray, count: int) -> None:
+    """``work[n] = x**n`` for ``n < count``."""
+    work[0] = 1.0
+    for n in range(1, count):
+        work[n] = work[n - 1] * x
 
 
 @_inline
@@ -521,7 +538,7 @@ def _evaluate_blocks(times: FloatArray, time_offset: float, angle_offset: float,
                      angle_divisor: float, rows: ComplexArray, ints: IntArray,
                      floats: FloatArray, out: FloatArray) -> None:
     """:func:`evaluate` in blocks of points (its docstring)."""
-    time_table, state_table, counts, support, _, _, _ = _unpack(ints)
+    time_at, state_at, counts_at, support_at, _, _, _ = _offsets(ints)
     n_time, n_state, newton_iterations = ints[0], ints[1], ints[5]
     big_k, sqrt_k, w = floats[_K], math.sqrt(floats[_ASYMMETRY]), floats[_W]
     t_low, a_low, b_low, n_powers, n_e, n_f = _basis_sizes(ints)
@@ -567,7 +584,7 @@ def _evaluate_blocks(times: FloatArray, time_offset: float, angle_offset: float,
                     big_t[i] = 0.0
                     slope[i] = 0.0
                 for k in range(n_time):
-                    n, a = time_table[0, k], time_table[1, k] - t_low
+                    n, a = ints[time_at + k], ints[time_at + n_time + k] - t_low
                     c0 = rows[m, time_start + k]
                     c1 = rows[m, time_start + n_time + k]
                     for i in range(count):
@@ -579,7 +596,7 @@ def _evaluate_blocks(times: FloatArray, time_offset: float, angle_offset: float,
                     for i in range(count):
                         curvature[i] = 0.0
                     for k in range(n_time):
-                        n, f = time_table[0, k], time_table[1, k]
+                        n, f = ints[time_at + k], ints[time_at + n_time + k]
                         lower, a = max(n - 1, 0), f - t_low
                         c1 = rows[m, time_start + n_time + k]
                         for i in range(count):
@@ -606,7 +623,9 @@ def _evaluate_blocks(times: FloatArray, time_offset: float, angle_offset: float,
             _block_powers(b_low, fr, fi, f_re, f_im, count)
             _tau_powers(x, powers, count)
             for k in range(n_state):
-                n, a, b = state_table[0, k], state_table[1, k] - a_low, state_table[2, k] - b_low
+                n = ints[state_at + k]
+                a = ints[state_at + n_state + k] - a_low
+                b = ints[state_at + 2 * n_state + k] - b_low
                 for i in range(count):
                     basis_re[k, i], basis_im[k, i] = _basis_term(
                         powers[n, i], e_re[a, i], e_im[a, i], f_re[b, i], f_im[b, i])
@@ -615,8 +634,8 @@ def _evaluate_blocks(times: FloatArray, time_offset: float, angle_offset: float,
                     sums[j, i] = 0.0
             for o in range(4):  # u, z, rho, sigma over their own terms
                 column = 2 * o - (1 if o > 1 else 0)  # 0, 2, 3, 5
-                for j in range(counts[o]):
-                    k = support[o, j]
+                for j in range(ints[counts_at + o]):
+                    k = ints[support_at + o * n_state + j]
                     c = rows[m, ROW_STATE + o * n_state + k]
                     for i in range(count):
                         sums[column, i] += c.real * basis_re[k, i] - c.imag * basis_im[k, i]
