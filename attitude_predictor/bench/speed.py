@@ -147,7 +147,7 @@ def _kernel_parts(case: common.Case, t: FloatArray, substeps: int, *, rounds: in
                        0.0])
     packed = kernels.pack_frame(frame.matrix, frame.quaternion, frame.moments)
     block = np.empty(chain.BLOCK_COLUMNS * len(t))
-    log, progress = np.empty((64, 4)), np.empty(5)
+    log, progress = np.empty((64, 4)), np.empty(chain.PROGRESS_SIZE)
     w = np.ascontiguousarray((w0 @ frame.matrix)[None])
     q = np.ascontiguousarray(frame.quaternion_to_paper(q0)[None])
     tq = np.ascontiguousarray((torque @ frame.matrix)[None])

@@ -303,7 +303,7 @@ class Propagator:
         kernel: Callable[..., int] = chain.forecast if checked else chain.checked_forecast
         n = len(t)
         block = np.empty(chain.BLOCK_COLUMNS * n)
-        progress = np.empty(5)
+        progress = np.empty(chain.PROGRESS_SIZE)
         rows = _LOG_ROWS
         while True:
             log = np.empty((rows, 4))
@@ -418,7 +418,7 @@ class Propagator:
         budget = self.max_steps
         state = np.empty(8)
         state[:3], state[3:7], state[7] = w, q, 0.0
-        progress = np.zeros(5)
+        progress = np.zeros(chain.PROGRESS_SIZE)
         interval = math.nan if self.rectify_interval is None else self.rectify_interval
         log = np.empty((_LOG_ROWS, 4))
         piece = 0
@@ -426,6 +426,7 @@ class Propagator:
             start = float(progress[0])
             while piece + 1 < len(schedule) and schedule[piece + 1][0] <= start:
                 piece += 1
+                progress[chain.PIECE_SEGMENTS] = 0.0  # a new piece
             torque = schedule[piece][1]
             piece_end = schedule[piece + 1][0] if piece + 1 < len(schedule) else math.inf
             limit = min(piece_end, t_end)

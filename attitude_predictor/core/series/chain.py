@@ -8,7 +8,9 @@ spin change of eqs. 11, 20) and rule (:func:`~attitude_predictor.core.validity.
 segment_is_valid`), the evaluation at the piece's output times and at the segment's
 end, and the truncation-error estimate. It stops at the piece's end, at the last output
 time, at a segment that is not valid (the caller integrates it numerically) or when its
-segment log is full.
+segment log is full. The torque is constant in a piece, so from its segment
+:data:`FULL_SEGMENTS` on the rectification goes through the matrices with that torque
+put in (:func:`kernels.contract`, :func:`kernels.rectify_contracted`).
 
 The estimate at a point is the distance between the propagated state and the state of
 a *companion chain*: the solution of higher order (rates two orders up, attitude one)
@@ -31,9 +33,13 @@ nearest points, and their distances are taken from them. On a grid no denser tha
 every row is such a point.
 
 ``state`` ``(8,)``: rates (3), quaternion (4; x, y, z, w) and spin angle at ``progress[0]``
-(the start time), paper frame; ``progress`` ``(5,)``: start time, first output row not
-yet written, status (:data:`STOPPED_AT_LIMIT`, ...), and the ``eps`` and axial measure
-of a segment found invalid. ``log`` ``(S, 4)``: start, end, eps, axial of each segment
+(the start time), paper frame; ``progress`` ``(PROGRESS_SIZE,)``: start time, first
+output row not yet written, status (:data:`STOPPED_AT_LIMIT`, ...), the ``eps`` and
+axial measure of a segment found invalid, and the segments of the piece done so far
+(by earlier calls too: a caller that resumes a piece after :data:`LOG_FULL` keeps it, a
+caller that starts a new piece sets it to 0), which decides the segments rectified
+through the contracted matrices, so that a piece gives the same numbers however its
+calls are cut. ``log`` ``(S, 4)``: start, end, eps, axial of each segment
 done. ``estimate`` ``(N, 2)`` (rates rad/s, attitude rad); ``companion``
 ``(COMPANION_SIZE,)``: the companion chain's rates (3) and quaternion (4) at the start
 time, the estimate it carries from earlier restarts (2) and the estimate reached at the
@@ -53,10 +59,10 @@ from attitude_predictor.core.quaternion import angle_of, product
 from attitude_predictor.core.series import kernels
 from attitude_predictor.core.validity import segment_is_valid
 
-__all__ = ["BLOCK_COLUMNS", "CHECKED_INPUTS_SIZE", "COMPANION_SIZE", "DONE", "INPUTS_SIZE",
-           "INVALID", "LOG_FULL", "NOT_NORMALISED", "OVER_BUDGET", "STOPPED_AT_LIMIT",
-           "UNCHECKED", "block_views", "checked_forecast", "forecast", "numerical_segment",
-           "run", "run_schedule"]
+__all__ = ["BLOCK_COLUMNS", "CHECKED_INPUTS_SIZE", "COMPANION_SIZE", "DONE", "FULL_SEGMENTS",
+           "INPUTS_SIZE", "INVALID", "LOG_FULL", "NOT_NORMALISED", "OVER_BUDGET",
+           "PIECE_SEGMENTS", "PROGRESS_SIZE", "STOPPED_AT_LIMIT", "UNCHECKED", "block_views",
+           "checked_forecast", "forecast", "numerical_segment", "run", "run_schedule"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -71,7 +77,19 @@ _K, _W, _IZ = 0, 2, 6
 # the body's turn, Omega t = 2 w tau; w = 1 / 2K); between them the differences are
 # interpolated (module docstring)
 COMPANION_NODES = 8
+# A segment whose tau reaches this is validated on the grid of a whole nutation period,
+# [0, 2 pi]: its end time's rounding (``(start + step) - start``, relative ~1e-16
+# start / step) leaves tau a little below 2 pi in most segments of a long chain, and the
+# grid made again for each (65 sines and cosines) was a tenth of a segment's time
+_WHOLE_PERIOD = 2.0 * math.pi * (1.0 - 1e-9)
 COMPANION_SIZE = 11
+PROGRESS_SIZE = 6
+PIECE_SEGMENTS = 5  # in progress
+# The first segments of a piece are rectified through the full matrices; from this one on
+# through the matrices with the piece's torque put in (kernels.contract: as much work as
+# one full rectification, after which each costs about 0.65x at orders 2/2 and 0.55x at
+# the estimate's 4/3, measured), the same numbers to rounding
+FULL_SEGMENTS = 3
 _OFFSET, _LAST = 7, 9  # in companion
 
 
@@ -177,6 +195,7 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
     n = t.shape[0]
     big_k, iz = floats[_K], floats[_IZ]
     start, lower = progress[0], int(progress[1])
+    earlier = int(progress[PIECE_SEGMENTS])  # segments of this piece done by earlier calls
     n_time, n_state = ints[0], ints[1]
     row = np.empty((1, kernels.ROW_STATE + 4 * n_state + 2 * n_time), dtype=np.complex128)
     h_row = np.empty((1, kernels.ROW_STATE + 4 * h_ints[1] + 2 * h_ints[0]),
@@ -202,6 +221,12 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
     monomials = np.empty(max(kernels.rectify_scratch_size(ints),
                              kernels.rectify_scratch_size(h_ints) if estimate_on else 0),
                          dtype=np.complex128)
+    # the matrices with the piece's torque put in (kernels.contract), from the segment
+    # FULL_SEGMENTS on: made once a piece has that many (a short chain does not pay them)
+    low_table = np.empty(kernels.contracted_size(ints), dtype=np.complex128)
+    tables_made = False
+    high_table = np.empty(kernels.contracted_size(h_ints) if estimate_on else 0,
+                          dtype=np.complex128)
     for j in range(3):
         t3[0, j] = torque[j]
     count = 0
@@ -216,12 +241,24 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
             w3[0, j] = state[j]
         for j in range(4):
             q4[0, j] = state[3 + j]
-        kernels.rectify_using(w3, q4, t3, ints, floats, values, row, finite, monomials)
+        contracted = earlier + count >= FULL_SEGMENTS
+        if contracted and not tables_made:  # a long piece: the torque put into the matrices
+            tables_made = True
+            kernels.contract(torque, ints, floats, values, low_table, monomials)
+            if estimate_on:
+                kernels.contract(torque, h_ints, h_floats, h_values, high_table, monomials)
+        if contracted:
+            kernels.rectify_contracted(w3, q4, t3, ints, floats, low_table, row, finite,
+                                       monomials)
+        else:
+            kernels.rectify_using(w3, q4, t3, ints, floats, values, row, finite, monomials)
         spin = row[0, kernels.ROW_SPIN].real
         step = nutation_period(big_k, spin) if math.isnan(interval) else interval
         stop = min(start + step, limit)
         tau_end = big_k * spin * (stop - start)
         tau_max = min(tau_end, 2.0 * math.pi)
+        if tau_max >= _WHOLE_PERIOD:  # (off 2 pi by the rounding of the segment's end only)
+            tau_max = 2.0 * math.pi
         if tau_max != grid_end:
             kernels.transverse_grid(tau_max, eps_samples, floats, grid_re, grid_im)
             grid_end = tau_max
@@ -259,8 +296,12 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
                     hw3[0, j] = companion[j]
                 for j in range(4):
                     hq4[0, j] = companion[3 + j]
-                kernels.rectify_using(hw3, hq4, t3, h_ints, h_floats, h_values, h_row, finite,
-                                      monomials)
+                if contracted:
+                    kernels.rectify_contracted(hw3, hq4, t3, h_ints, h_floats, high_table,
+                                               h_row, finite, monomials)
+                else:
+                    kernels.rectify_using(hw3, hq4, t3, h_ints, h_floats, h_values, h_row,
+                                          finite, monomials)
                 if finite[0] or attempt == 1:
                     break
                 _restart(companion, state)
@@ -342,6 +383,7 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
             progress[2] = STOPPED_AT_LIMIT
             break
     progress[0], progress[1] = start, lower
+    progress[PIECE_SEGMENTS] = earlier + count
     return count
 
 
@@ -374,13 +416,14 @@ def run_schedule(t: FloatArray, starts: FloatArray, torques: FloatArray, interva
     eps of the segments run."""
     t_end = t[-1]
     pieces = starts.shape[0]
-    progress = np.zeros(5)
+    progress = np.zeros(PROGRESS_SIZE)
     piece = 0
     largest = -math.inf
     while True:
         start = progress[0]
         while piece + 1 < pieces and starts[piece + 1] <= start:
             piece += 1
+            progress[PIECE_SEGMENTS] = 0.0
         limit = min(starts[piece + 1] if piece + 1 < pieces else math.inf, t_end)
         done = run(t, t_end, limit, interval, eps_max, min_k, eps_samples, torques[piece],
                    ints, floats, values, h_ints, h_floats, h_values, estimate_on, state,
@@ -432,7 +475,7 @@ def forecast(t: FloatArray, omega0: FloatArray, q0: FloatArray, torque_body: Flo
     companion = np.zeros(COMPANION_SIZE)
     for j in range(7):
         companion[j] = state[j]
-    for j in range(5):
+    for j in range(PROGRESS_SIZE):
         progress[j] = 0.0
     if state[2] > 0.0:  # (else run stops at once: the general path says why)
         count_estimate = piece_segments(state[2], torque[0, 2] / floats[_IZ], t[n - 1],
@@ -480,7 +523,7 @@ def checked_forecast(t: FloatArray, omega0: FloatArray, q0: FloatArray,
     ``inputs`` ``(CHECKED_INPUTS_SIZE,)``: layout above. Where a check fails nothing is
     done and ``progress[2]`` is :data:`UNCHECKED` (the caller checks them its own way);
     else as :func:`forecast`."""
-    for j in range(5):
+    for j in range(PROGRESS_SIZE):
         progress[j] = 0.0
     progress[2] = UNCHECKED
     finite = True

@@ -7,6 +7,11 @@ state is a batch of one, so there is one path):
 
 - :func:`rectify`: states -> monomials of the symbols (R, Rc, c, cc, zeta, A, B; eqs.
   5, 10-12, 17, 37) -> coefficients, one sparse matrix product;
+  :func:`contract` and :func:`rectify_contracted` the same in two steps for a known
+  torque: the torque's monomials put into the matrix once (per slot of a row: its
+  monomial in R, Rc, A, B and its degree d in the torque symbols, each ``~ Omega**-2``),
+  then per state the fewer products of those with the state's monomials times
+  ``Omega**(-2 d)``;
 - :func:`evaluate`: times -> tau by Newton iteration from eq. (29) (stopped when the
   next step, from the curvature of t(tau), would be below the tolerance: usually one
   step), then the basis at tau (two complex exponentials per point, every other term by
@@ -26,12 +31,14 @@ one :class:`Plan` (three arrays), and every segment's numbers into one complex r
 grows with their number and is a large part of a 100-point forecast.
 
 Plan layout. ``ints``: a header of :data:`_HEADER` entries ``(n_time, n_state, n_mono,
-n_symbols, nnz, newton_iterations, t_low, a_low, b_low, n_powers, n_e, n_f, 0, 0, 0, 0)``
-(the last six as :func:`_basis_sizes` names them), then the time basis table ``(3, n_time)``
+n_symbols, nnz, newton_iterations, t_low, a_low, b_low, n_powers, n_e, n_f, n_sm, n_tm,
+n_slots, n_degrees)`` (six as :func:`_basis_sizes` names them, four of the contracted
+tables: :func:`_contracted_layout`), then the time basis table ``(3, n_time)``
 and the state basis table ``(3, n_state)`` (rows ``n, a, b``), the number of terms of
 each of the 4 state outputs ``(4,)`` and their basis indices ``(4, n_state)``, the
 monomial exponents ``(n_mono, n_symbols)``, and the CSR index arrays (``n_rows + 1``,
-``nnz``) of the matrix from monomials to a row's coefficients. The loops read these
+``nnz``) of the matrix from monomials to a row's coefficients, then the contracted
+tables (:func:`_contracted_offsets`). The loops read these
 tables by their offsets (:func:`_offsets`), not through array views of them: a view
 costs a reference count taken and dropped, and at one point or one rectification those
 were most of the time (measured: a one-point evaluation 2.6x faster without them).
@@ -66,6 +73,8 @@ __all__ = [
     "Plan",
     "body_frame",
     "check_times",
+    "contract",
+    "contracted_size",
     "evaluate",
     "evaluate_point",
     "max_zeroth_order_transverse",
@@ -73,6 +82,9 @@ __all__ = [
     "pack_plan",
     "point_work_size",
     "rectify",
+    "rectify_contracted",
+    "rectify_scratch_size",
+    "rectify_using",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -140,15 +152,43 @@ def pack_plan(*, time_table: IntArray, state_table: IntArray, time_matrix: Compl
     a_low, a_high = min(0, int(state_table[1].min())), max(0, int(state_table[1].max()))
     b_low, b_high = min(0, int(state_table[2].min())), max(0, int(state_table[2].max()))
     n_powers = max(int(time_table[0].max()), int(state_table[0].max())) + 1
+    contracted = _contracted_layout(exponents, rows, columns, matrix.shape[0])
     header = [n_time, n_state, n_mono, n_symbols, len(columns), newton_iterations, t_low,
               a_low, b_low, n_powers, max(t_high - t_low, a_high - a_low) + 1,
-              b_high - b_low + 1, 0, 0, 0, 0]
+              b_high - b_low + 1, *contracted[0]]
     ints = np.concatenate([np.array(header), time_table.ravel(), state_table.ravel(), counts,
-                           support.ravel(), exponents.ravel(), indptr, columns])
+                           support.ravel(), exponents.ravel(), indptr, columns,
+                           *contracted[1]])
     return Plan(ints=np.ascontiguousarray(ints, dtype=np.int64),
                 floats=np.ascontiguousarray(constants, dtype=np.float64),
                 values=np.ascontiguousarray(matrix[rows, columns], dtype=np.complex128),
                 n_time=n_time, n_state=n_state)
+
+
+# the symbols of a row's monomials (rectify_using), and which of them are the torque's
+_STATE_SYMBOLS, _TORQUE_SYMBOLS = (0, 1, 5, 6), (2, 3, 4)  # (R, Rc, A, B), (c, cc, zeta)
+
+
+def _contracted_layout(exponents: IntArray, rows: IntArray, columns: IntArray,
+                       n_rows: int) -> tuple[list[int], list[IntArray]]:
+    """The tables of :func:`contract` and :func:`rectify_contracted`: ``([n_sm, n_tm,
+    n_slots, n_degrees], [state monomial exponents (n_sm, 4), torque monomial exponents
+    (n_tm, 3), slot indptr (n_rows + 1), slot term (n_slots), entry slot (nnz), entry
+    torque monomial (nnz)])``. A slot is a row's (state monomial ``j``, torque degree
+    ``d``) pair, its term ``j * n_degrees + d``; every matrix entry adds to one."""
+    state_part = exponents[:, list(_STATE_SYMBOLS)]
+    torque_part = exponents[:, list(_TORQUE_SYMBOLS)]
+    state_list, state_of = np.unique(state_part, axis=0, return_inverse=True)
+    torque_list, torque_of = np.unique(torque_part, axis=0, return_inverse=True)
+    state_of, torque_of = state_of.ravel(), torque_of.ravel()
+    degree = torque_part.sum(axis=1)
+    keys = np.stack([rows, state_of[columns], degree[columns]], axis=1)
+    slots, entry_slot = np.unique(keys, axis=0, return_inverse=True)  # (row-major order)
+    slot_indptr = np.searchsorted(slots[:, 0], np.arange(n_rows + 1))
+    n_degrees = int(degree.max()) + 1 if len(degree) else 1
+    return ([len(state_list), len(torque_list), len(slots), n_degrees],
+            [state_list.ravel(), torque_list.ravel(), slot_indptr,
+             slots[:, 1] * n_degrees + slots[:, 2], entry_slot.ravel(), torque_of[columns]])
 
 
 @_inline
@@ -228,10 +268,36 @@ def rectify(omega: FloatArray, quaternion: FloatArray, torque: FloatArray, ints:
 
 @_inline
 def rectify_scratch_size(ints: IntArray) -> int:
-    """Complex scratch :func:`rectify_using` needs for a plan: the monomials and symbols
-    (numba only)."""
-    size: int = ints[2] + ints[3]
+    """Complex scratch :func:`rectify_using`, :func:`contract` and
+    :func:`rectify_contracted` need for a plan (numba only)."""
+    size: int = max(ints[2] + ints[3], ints[12] * ints[15], ints[13])
     return size
+
+
+@_inline
+def contracted_size(ints: IntArray) -> int:
+    """Complex numbers of :func:`contract`'s table for a plan (numba only)."""
+    size: int = ints[14]
+    return size
+
+
+@_inline
+def _segment_symbols(omega: FloatArray, quaternion: FloatArray, torque: FloatArray, m: int,
+                     floats: FloatArray) -> tuple[float, complex, complex, complex, complex,
+                                                  complex, complex]:
+    """The spin and the symbols of state ``m``: ``R`` (eq. 17), ``s i c``, ``c`` (eq. 10),
+    ``zeta`` (eqs. 10-12), ``A = alpha + i beta``, ``B = gamma + i delta``."""
+    big_k, sqrt_k, sign = floats[_K], math.sqrt(floats[_ASYMMETRY]), floats[_SIGN]
+    spin = omega[m, 2]
+    scale = big_k * spin * spin
+    u0 = complex(omega[m, 0] / (spin * sqrt_k), omega[m, 1] * sqrt_k / spin)  # eq. (5)
+    c = complex(torque[m, 0] / (scale * floats[_IX] * sqrt_k),
+                torque[m, 1] * sqrt_k / (scale * floats[_IY]))  # eq. (10)
+    centre = sign * 1j * c
+    radius = u0 - centre  # eq. (17)
+    zeta = complex(torque[m, 2] / (scale * floats[_IZ]))
+    return (spin, radius, centre, c, zeta, complex(quaternion[m, 3], quaternion[m, 0]),
+            complex(quaternion[m, 1], quaternion[m, 2]))
 
 
 @_jit
@@ -243,17 +309,10 @@ def rectify_using(omega: FloatArray, quaternion: FloatArray, torque: FloatArray,
     _, _, _, _, exponents_at, indptr_at, columns_at = _offsets(ints)
     n_state, n_mono, n_symbols = ints[1], ints[2], ints[3]
     n_rows = 4 * n_state + 2 * ints[0]
-    big_k, sqrt_k, sign = floats[_K], math.sqrt(floats[_ASYMMETRY]), floats[_SIGN]
-    ix, iy, iz = floats[_IX], floats[_IY], floats[_IZ]
     symbols = n_mono  # scratch: the monomials, then the symbols
     for m in range(omega.shape[0]):
-        spin = omega[m, 2]
-        scale = big_k * spin * spin
-        u0 = complex(omega[m, 0] / (spin * sqrt_k), omega[m, 1] * sqrt_k / spin)  # eq. (5)
-        c = complex(torque[m, 0] / (scale * ix * sqrt_k),
-                    torque[m, 1] * sqrt_k / (scale * iy))  # eq. (10)
-        centre = sign * 1j * c
-        radius = u0 - centre  # eq. (17)
+        spin, radius, centre, c, zeta, big_a, big_b = _segment_symbols(omega, quaternion,
+                                                                       torque, m, floats)
         rows[m, ROW_SPIN] = spin
         rows[m, ROW_RADIUS] = radius
         rows[m, ROW_CENTRE] = centre
@@ -261,9 +320,9 @@ def rectify_using(omega: FloatArray, quaternion: FloatArray, torque: FloatArray,
         scratch[symbols + 1] = radius.conjugate()
         scratch[symbols + 2] = c
         scratch[symbols + 3] = c.conjugate()
-        scratch[symbols + 4] = torque[m, 2] / (scale * iz)  # zeta, eqs. (10)-(12)
-        scratch[symbols + 5] = complex(quaternion[m, 3], quaternion[m, 0])  # A = alpha + i beta
-        scratch[symbols + 6] = complex(quaternion[m, 1], quaternion[m, 2])  # B = gamma + i delta
+        scratch[symbols + 4] = zeta
+        scratch[symbols + 5] = big_a
+        scratch[symbols + 6] = big_b
         for j in range(n_mono):
             value = 1.0 + 0.0j
             for s in range(n_symbols):
@@ -275,6 +334,80 @@ def rectify_using(omega: FloatArray, quaternion: FloatArray, torque: FloatArray,
             total = 0.0j
             for p in range(ints[indptr_at + r], ints[indptr_at + r + 1]):
                 total += values[p] * scratch[ints[columns_at + p]]
+            rows[m, ROW_STATE + r] = total
+            if r < 4 * n_state:
+                ok = ok and math.isfinite(total.real) and math.isfinite(total.imag)
+        finite[m] = ok
+
+
+@_jit
+def contract(torque: FloatArray, ints: IntArray, floats: FloatArray, values: ComplexArray,
+             contracted: ComplexArray, scratch: ComplexArray) -> None:
+    """The matrix of :func:`rectify` with a constant ``torque`` ``(3,)`` (paper frame) put
+    in: ``contracted`` (:func:`contracted_size`) holds, per slot of a row (its state
+    monomial in ``R, Rc, A, B`` and its degree ``d`` in the torque symbols), the sum of
+    the row's entries there times their torque monomials at unit spin. The torque
+    symbols ``c``, ``c*``, ``zeta`` are each the torque over ``K Omega**2`` (eqs. 10-12), so
+    a monomial of degree ``d`` at spin ``Omega`` is this one times ``Omega**(-2 d)``
+    (:func:`rectify_contracted`). ``scratch``: :func:`rectify_scratch_size`."""
+    _, torque_at, _, _, entry_slot_at, entry_torque_at = _contracted_offsets(ints)
+    nnz, n_tm, n_slots = ints[4], ints[13], ints[14]
+    big_k, sqrt_k = floats[_K], math.sqrt(floats[_ASYMMETRY])
+    c = complex(torque[0] / (big_k * floats[_IX] * sqrt_k),
+                torque[1] * sqrt_k / (big_k * floats[_IY]))
+    zeta = complex(torque[2] / (big_k * floats[_IZ]))
+    for i in range(n_tm):
+        value = 1.0 + 0.0j
+        for _ in range(ints[torque_at + 3 * i]):
+            value = value * c
+        for _ in range(ints[torque_at + 3 * i + 1]):
+            value = value * c.conjugate()
+        for _ in range(ints[torque_at + 3 * i + 2]):
+            value = value * zeta
+        scratch[i] = value
+    for k in range(n_slots):
+        contracted[k] = 0.0
+    for p in range(nnz):
+        contracted[ints[entry_slot_at + p]] += values[p] * scratch[ints[entry_torque_at + p]]
+
+
+@_jit
+def rectify_contracted(omega: FloatArray, quaternion: FloatArray, torque: FloatArray,
+                       ints: IntArray, floats: FloatArray, contracted: ComplexArray,
+                       rows: ComplexArray, finite: BoolArray, scratch: ComplexArray) -> None:
+    """:func:`rectify_using` of states under the torque :func:`contract` put into
+    ``contracted`` (the same torque in every row of ``torque``): each row a product over
+    its slots, the state monomials times the spin's ``Omega**(-2 d)``. The same numbers to
+    rounding (tested); fewer products when the torque is known beforehand (402 against
+    269 at orders 2/2, 2,234 against 1,170 at the error estimate's 4/3)."""
+    state_at, _, slot_indptr_at, slot_term_at, _, _ = _contracted_offsets(ints)
+    n_state, n_sm, n_degrees = ints[1], ints[12], ints[15]
+    n_rows = 4 * n_state + 2 * ints[0]
+    for m in range(omega.shape[0]):
+        spin, radius, centre, _, _, big_a, big_b = _segment_symbols(omega, quaternion, torque,
+                                                                    m, floats)
+        rows[m, ROW_SPIN] = spin
+        rows[m, ROW_RADIUS] = radius
+        rows[m, ROW_CENTRE] = centre
+        inverse = 1.0 / (spin * spin)
+        for j in range(n_sm):  # scratch: the terms, state monomial j times Omega**(-2 d)
+            value = 1.0 + 0.0j
+            for _ in range(ints[state_at + 4 * j]):
+                value = value * radius
+            for _ in range(ints[state_at + 4 * j + 1]):
+                value = value * radius.conjugate()
+            for _ in range(ints[state_at + 4 * j + 2]):
+                value = value * big_a
+            for _ in range(ints[state_at + 4 * j + 3]):
+                value = value * big_b
+            for d in range(n_degrees):
+                scratch[j * n_degrees + d] = value
+                value = value * inverse
+        ok = True
+        for r in range(n_rows):
+            total = 0.0j
+            for k in range(ints[slot_indptr_at + r], ints[slot_indptr_at + r + 1]):
+                total += contracted[k] * scratch[ints[slot_term_at + k]]
             rows[m, ROW_STATE + r] = total
             if r < 4 * n_state:
                 ok = ok and math.isfinite(total.real) and math.isfinite(total.imag)
@@ -379,6 +512,23 @@ def evaluate(times: FloatArray, time_offset: float, angle_offset: float, angle_d
                            angle_offset, angle_divisor, rows[m], ints, floats, out[m, 0], work)
         return
     _evaluate_blocks(times, time_offset, angle_offset, angle_divisor, rows, ints, floats, out)
+
+
+@_inline
+def _contracted_offsets(ints: IntArray) -> tuple[int, int, int, int, int, int]:
+    """Where the tables of :func:`_contracted_layout` start in ``ints``: the state and
+    torque monomial exponents, the slot indptr and term, the entry slot and torque
+    monomial."""
+    nnz, n_sm, n_tm, n_slots = ints[4], ints[12], ints[13], ints[14]
+    n_rows = 4 * ints[1] + 2 * ints[0]
+    _, _, _, _, _, _, columns_at = _offsets(ints)
+    state_at = columns_at + nnz
+    torque_at = state_at + 4 * n_sm
+    slot_indptr_at = torque_at + 3 * n_tm
+    slot_term_at = slot_indptr_at + n_rows + 1
+    entry_slot_at = slot_term_at + n_slots
+    entry_torque_at = entry_slot_at + nnz
+    return state_at, torque_at, slot_indptr_at, slot_term_at, entry_slot_at, entry_torque_at
 
 
 @_inline

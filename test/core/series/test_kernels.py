@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import pytest
 
@@ -135,3 +136,39 @@ def test_one_point_equals_a_block_of_one(body: str, order: tuple[int, int]) -> N
                 kernels._evaluate_blocks(at, offset, angle, divisor, rows, plan.ints,
                                          plan.floats, block)
                 np.testing.assert_array_equal(point, block)
+
+
+# the scratch and table sizes, as the compiled callers find them
+_SIZES = numba.njit(lambda ints: (kernels.rectify_scratch_size(ints),
+                                  kernels.contracted_size(ints)))
+
+
+@pytest.mark.parametrize("order", [(0, 0), (2, 2), (4, 3), (3, 2)], ids=str)
+@pytest.mark.parametrize("body", list(BODIES))
+def test_contracted_rectification_equals_the_full_one(body: str, order: tuple[int, int]) -> None:
+    """A long piece's segments are rectified through the matrices with the torque put in
+    (``contract``, once per piece) and the spin's ``Omega**(-2 d)``: the same rows as the
+    full product, to rounding (1e-13 of the row's largest coefficient: a few hundred to
+    a few thousand products of numbers of that size, each ~1e-16 relative), and the same
+    finiteness, at spins 0.2-5 rad/s, for torques with zero components too."""
+    solution = compile_solution(*BODIES[body], *order)
+    plan = solution.plan
+    torques = [RNG.normal(size=3) * 2e-3, np.array([0.0, 0.0, 3e-3]), np.array([1e-3, 0.0, 0.0]),
+               np.zeros(3)]
+    scratch = np.empty(_SIZES(plan.ints)[0], dtype=np.complex128)
+    table = np.empty(_SIZES(plan.ints)[1], dtype=np.complex128)
+    for torque in torques:
+        kernels.contract(torque, plan.ints, plan.floats, plan.values, table, scratch)
+        for spin in (0.2, 1.0, 5.0):
+            omega, q, _ = _state(spin)
+            full = np.empty((1, plan.row_length), dtype=np.complex128)
+            contracted = np.empty_like(full)
+            finite_full, finite_contracted = np.empty(1, np.bool_), np.empty(1, np.bool_)
+            kernels.rectify(omega[None], q[None], torque[None], plan.ints, plan.floats,
+                            plan.values, full, finite_full)
+            kernels.rectify_contracted(omega[None], q[None], torque[None], plan.ints,
+                                       plan.floats, table, contracted, finite_contracted,
+                                       scratch)
+            size = np.max(np.abs(full[0, kernels.ROW_STATE:]))
+            np.testing.assert_allclose(contracted / size, full / size, rtol=0, atol=1e-13)
+            assert finite_contracted[0] == finite_full[0]
