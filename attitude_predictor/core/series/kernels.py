@@ -270,7 +270,7 @@ def rectify(omega: FloatArray, quaternion: FloatArray, torque: FloatArray, ints:
 def rectify_scratch_size(ints: IntArray) -> int:
     """Complex scratch :func:`rectify_using`, :func:`contract` and
     :func:`rectify_contracted` need for a plan (numba only)."""
-    size: int = max(ints[2] + ints[3], ints[12] * ints[15], ints[13])
+    size: int = max(ints[2] + ints[3], ints[12] * ints[15] + 4, ints[13] + 3)
     return size
 
 
@@ -300,6 +300,36 @@ def _segment_symbols(omega: FloatArray, quaternion: FloatArray, torque: FloatArr
             complex(quaternion[m, 1], quaternion[m, 2]))
 
 
+@_inline
+def _monomial(ints: IntArray, exponents_at: int, count: int, vector: ComplexArray,
+              symbols_at: int) -> complex:
+    """The product of ``vector[symbols_at + s] ** ints[exponents_at + s]`` over ``s <
+    count``, by repeated products in that order."""
+    value = 1.0 + 0.0j
+    for s in range(count):
+        for _ in range(ints[exponents_at + s]):
+            value = value * vector[symbols_at + s]
+    return value
+
+
+@_inline
+def _sparse_rows(ints: IntArray, indptr_at: int, columns_at: int, values: ComplexArray,
+                 vector: ComplexArray, rows: ComplexArray, m: int, n_rows: int,
+                 n_checked: int) -> bool:
+    """Row ``m`` of ``rows`` from ``ROW_STATE`` on: the CSR matrix (``values``, its indptr
+    and columns in ``ints`` at the offsets given) times ``vector``; whether the first
+    ``n_checked`` rows (the state coefficients) are finite."""
+    ok = True
+    for r in range(n_rows):
+        total = 0.0j
+        for p in range(ints[indptr_at + r], ints[indptr_at + r + 1]):
+            total += values[p] * vector[ints[columns_at + p]]
+        rows[m, ROW_STATE + r] = total
+        if r < n_checked:
+            ok = ok and math.isfinite(total.real) and math.isfinite(total.imag)
+    return ok
+
+
 @_jit
 def rectify_using(omega: FloatArray, quaternion: FloatArray, torque: FloatArray,
                   ints: IntArray, floats: FloatArray, values: ComplexArray,
@@ -324,20 +354,10 @@ def rectify_using(omega: FloatArray, quaternion: FloatArray, torque: FloatArray,
         scratch[symbols + 5] = big_a
         scratch[symbols + 6] = big_b
         for j in range(n_mono):
-            value = 1.0 + 0.0j
-            for s in range(n_symbols):
-                for _ in range(ints[exponents_at + j * n_symbols + s]):
-                    value = value * scratch[symbols + s]
-            scratch[j] = value
-        ok = True
-        for r in range(n_rows):
-            total = 0.0j
-            for p in range(ints[indptr_at + r], ints[indptr_at + r + 1]):
-                total += values[p] * scratch[ints[columns_at + p]]
-            rows[m, ROW_STATE + r] = total
-            if r < 4 * n_state:
-                ok = ok and math.isfinite(total.real) and math.isfinite(total.imag)
-        finite[m] = ok
+            scratch[j] = _monomial(ints, exponents_at + j * n_symbols, n_symbols, scratch,
+                                   symbols)
+        finite[m] = _sparse_rows(ints, indptr_at, columns_at, values, scratch, rows, m,
+                                 n_rows, 4 * n_state)
 
 
 @_jit
@@ -355,16 +375,11 @@ def contract(torque: FloatArray, ints: IntArray, floats: FloatArray, values: Com
     big_k, sqrt_k = floats[_K], math.sqrt(floats[_ASYMMETRY])
     c = complex(torque[0] / (big_k * floats[_IX] * sqrt_k),
                 torque[1] * sqrt_k / (big_k * floats[_IY]))
-    zeta = complex(torque[2] / (big_k * floats[_IZ]))
+    scratch[n_tm] = c  # scratch: the torque monomials, then the symbols
+    scratch[n_tm + 1] = c.conjugate()
+    scratch[n_tm + 2] = torque[2] / (big_k * floats[_IZ])  # zeta
     for i in range(n_tm):
-        value = 1.0 + 0.0j
-        for _ in range(ints[torque_at + 3 * i]):
-            value = value * c
-        for _ in range(ints[torque_at + 3 * i + 1]):
-            value = value * c.conjugate()
-        for _ in range(ints[torque_at + 3 * i + 2]):
-            value = value * zeta
-        scratch[i] = value
+        scratch[i] = _monomial(ints, torque_at + 3 * i, 3, scratch, n_tm)
     for k in range(n_slots):
         contracted[k] = 0.0
     for p in range(nnz):
@@ -390,28 +405,19 @@ def rectify_contracted(omega: FloatArray, quaternion: FloatArray, torque: FloatA
         rows[m, ROW_RADIUS] = radius
         rows[m, ROW_CENTRE] = centre
         inverse = 1.0 / (spin * spin)
-        for j in range(n_sm):  # scratch: the terms, state monomial j times Omega**(-2 d)
-            value = 1.0 + 0.0j
-            for _ in range(ints[state_at + 4 * j]):
-                value = value * radius
-            for _ in range(ints[state_at + 4 * j + 1]):
-                value = value * radius.conjugate()
-            for _ in range(ints[state_at + 4 * j + 2]):
-                value = value * big_a
-            for _ in range(ints[state_at + 4 * j + 3]):
-                value = value * big_b
+        # scratch: the terms (state monomial j times Omega**(-2 d)), then the symbols
+        symbols = n_sm * n_degrees
+        scratch[symbols] = radius
+        scratch[symbols + 1] = radius.conjugate()
+        scratch[symbols + 2] = big_a
+        scratch[symbols + 3] = big_b
+        for j in range(n_sm):
+            value = _monomial(ints, state_at + 4 * j, 4, scratch, symbols)
             for d in range(n_degrees):
                 scratch[j * n_degrees + d] = value
                 value = value * inverse
-        ok = True
-        for r in range(n_rows):
-            total = 0.0j
-            for k in range(ints[slot_indptr_at + r], ints[slot_indptr_at + r + 1]):
-                total += contracted[k] * scratch[ints[slot_term_at + k]]
-            rows[m, ROW_STATE + r] = total
-            if r < 4 * n_state:
-                ok = ok and math.isfinite(total.real) and math.isfinite(total.imag)
-        finite[m] = ok
+        finite[m] = _sparse_rows(ints, slot_indptr_at, slot_term_at, contracted, scratch,
+                                 rows, m, n_rows, 4 * n_state)
 
 
 @_inline
