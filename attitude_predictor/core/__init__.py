@@ -1,4 +1,4 @@
-"""The numerical core: no ROS, no I/O beyond files a caller names.
+"""The numerical core (no ROS: the import layers keep it so).
 
 Importing it first registers the kernels' cache stamp
 (:mod:`attitude_predictor.core.machine_code`), before any kernel is defined.

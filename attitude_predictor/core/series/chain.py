@@ -79,8 +79,8 @@ _K, _W, _IZ = 0, 2, 6
 COMPANION_NODES = 8
 # A segment whose tau reaches this is validated on the grid of a whole nutation period,
 # [0, 2 pi]: its end time's rounding (``(start + step) - start``, relative ~1e-16
-# start / step) leaves tau a little below 2 pi in most segments of a long chain, and the
-# grid made again for each (65 sines and cosines) was a tenth of a segment's time
+# start / step) leaves tau a little below 2 pi in most segments of a long chain (83 of
+# 117 in one), and the grid was made again for each (65 sines and cosines, 0.16 us)
 _WHOLE_PERIOD = 2.0 * math.pi * (1.0 - 1e-9)
 COMPANION_SIZE = 11
 PROGRESS_SIZE = 6
