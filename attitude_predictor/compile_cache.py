@@ -10,17 +10,17 @@ Two caches:
 
 * numba's, for every ``cache=True`` kernel: files ``*.nbi`` / ``*.nbc`` in the
   ``__pycache__`` folder next to each kernel's source file (``NUMBA_CACHE_DIR``, when
-  set, instead). numba keys them on the source file's path and modification time, so
-  the editable checkout (``make venv``) and a colcon install (its own copy of the
-  sources, ``install/attitude_predictor/lib/python3.*/site-packages``) each have their
-  own, built by their own set-up step. Each entry is also stamped with a digest of all
-  of ``attitude_predictor/core`` (:mod:`attitude_predictor.core.machine_code`: a kernel
-  holds what it inlines from other files). Stale (a core source edited since, or a
-  different numba): numba compiles the kernel again on first use and rewrites the
-  entry, once.
-  Unwritable folder: numba falls back to its user-wide cache
-  (``$NUMBA_CACHE_DIR`` / ``~/.cache/numba`` style locators) and compiles once per process
-  where none is writable.
+  set, instead). numba keys them on the source file's path (and stamps them with its
+  contents), so the editable checkout (``make venv``) and a colcon install (its own
+  copy of the sources, ``install/attitude_predictor/lib/python3.*/site-packages``) each
+  have their own, built by their own set-up step. Each entry is also stamped with a
+  digest of all of ``attitude_predictor/core``
+  (:mod:`attitude_predictor.core.machine_code`: a kernel holds what it inlines from
+  other files). Stale (a core source edited since, or a different numba): numba
+  compiles the kernel again on first use and rewrites the entry, once. Unwritable
+  folder: numba falls back to its user-wide cache (``$NUMBA_CACHE_DIR`` /
+  ``~/.cache/numba`` style locators) and compiles once per process where none is
+  writable.
 * the series structures (:func:`attitude_predictor.core.series.structure.cache_directory`:
   ``$ATTITUDE_PREDICTOR_CACHE`` or ``~/.cache/attitude_predictor``, keyed by the
   derivation's source, shared by every copy of the same version). Unwritable: traced
