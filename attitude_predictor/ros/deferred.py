@@ -24,6 +24,7 @@ from __future__ import annotations
 import collections
 import threading
 from collections.abc import Callable, Iterator
+from typing import cast
 
 from attitude_predictor.core.online import (
     Forecast,
@@ -43,7 +44,7 @@ STEP_INPUTS = 4
 
 #: What a publish callback returns: None (done), or a generator of its steps.
 Steps = Iterator[None] | None
-_ENDED = object()
+_ENDED, _FAILED = object(), object()
 
 
 class DeferredPublication:
@@ -214,14 +215,8 @@ class DeferredPublication:
         name); False once the job has ended (or failed)."""
         if steps is None:
             return False
-        going = [False]
-
-        def step() -> None:
-            going[0] = next(steps, _ENDED) is not _ENDED
-
-        step.__name__ = name
-        self._guarded(step)
-        return going[0]
+        outcome = _call_guarded(self._guarded, name, lambda: next(steps, _ENDED))
+        return outcome is not _ENDED and outcome is not _FAILED
 
     def _forecast(self, request: ForecastRequest, stamp_ns: int | None) -> Iterator[None]:
         """Compute, then (a step on) publish."""
@@ -237,11 +232,19 @@ def _started(guarded: Callable[..., None], publish: Callable[[ForecastRequest, i
              request: ForecastRequest, now_ns: int) -> Steps:
     """``publish(request, now_ns)`` called through ``guarded``: its steps, or None (it
     was a plain function, or it failed)."""
-    made: list[Steps] = [None]
+    made = _call_guarded(guarded, getattr(publish, "__name__", "publish_states"),
+                         lambda: publish(request, now_ns))
+    return None if made is _FAILED else cast(Steps, made)
+
+
+def _call_guarded(guarded: Callable[..., None], name: str, fn: Callable[[], object]) -> object:
+    """``fn()`` run through ``guarded`` as a callback named ``name`` (its failure reported
+    under that name): what it returned, or ``_FAILED``."""
+    result: list[object] = [_FAILED]
 
     def call() -> None:
-        made[0] = publish(request, now_ns)
+        result[0] = fn()
 
-    call.__name__ = getattr(publish, "__name__", "publish_states")
+    call.__name__ = name
     guarded(call)
-    return made[0]
+    return result[0]

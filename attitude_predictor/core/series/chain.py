@@ -222,7 +222,8 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
                              kernels.rectify_scratch_size(h_ints) if estimate_on else 0),
                          dtype=np.complex128)
     # the matrices with the piece's torque put in (kernels.contract), from the segment
-    # FULL_SEGMENTS on: made once a piece has that many (a short chain does not pay them)
+    # FULL_SEGMENTS on: filled once a piece has that many (a short chain pays only for
+    # their allocation here)
     low_table = np.empty(kernels.contracted_size(ints), dtype=np.complex128)
     tables_made = False
     high_table = np.empty(kernels.contracted_size(h_ints) if estimate_on else 0,

@@ -282,6 +282,17 @@ def contracted_size(ints: IntArray) -> int:
 
 
 @_inline
+def _torque_symbols(torque_x: float, torque_y: float, torque_z: float, scale: float,
+                    floats: FloatArray) -> tuple[complex, complex]:
+    """``c`` (eq. 10) and ``zeta`` (eqs. 10-12) of a torque, for ``scale`` = ``K
+    Omega**2`` (at unit spin: ``K``)."""
+    sqrt_k = math.sqrt(floats[_ASYMMETRY])
+    c = complex(torque_x / (scale * floats[_IX] * sqrt_k),
+                torque_y * sqrt_k / (scale * floats[_IY]))
+    return c, complex(torque_z / (scale * floats[_IZ]))
+
+
+@_inline
 def _segment_symbols(omega: FloatArray, quaternion: FloatArray, torque: FloatArray, m: int,
                      floats: FloatArray) -> tuple[float, complex, complex, complex, complex,
                                                   complex, complex]:
@@ -291,11 +302,9 @@ def _segment_symbols(omega: FloatArray, quaternion: FloatArray, torque: FloatArr
     spin = omega[m, 2]
     scale = big_k * spin * spin
     u0 = complex(omega[m, 0] / (spin * sqrt_k), omega[m, 1] * sqrt_k / spin)  # eq. (5)
-    c = complex(torque[m, 0] / (scale * floats[_IX] * sqrt_k),
-                torque[m, 1] * sqrt_k / (scale * floats[_IY]))  # eq. (10)
+    c, zeta = _torque_symbols(torque[m, 0], torque[m, 1], torque[m, 2], scale, floats)
     centre = sign * 1j * c
     radius = u0 - centre  # eq. (17)
-    zeta = complex(torque[m, 2] / (scale * floats[_IZ]))
     return (spin, radius, centre, c, zeta, complex(quaternion[m, 3], quaternion[m, 0]),
             complex(quaternion[m, 1], quaternion[m, 2]))
 
@@ -372,12 +381,10 @@ def contract(torque: FloatArray, ints: IntArray, floats: FloatArray, values: Com
     (:func:`rectify_contracted`). ``scratch``: :func:`rectify_scratch_size`."""
     _, torque_at, _, _, entry_slot_at, entry_torque_at = _contracted_offsets(ints)
     nnz, n_tm, n_slots = ints[4], ints[13], ints[14]
-    big_k, sqrt_k = floats[_K], math.sqrt(floats[_ASYMMETRY])
-    c = complex(torque[0] / (big_k * floats[_IX] * sqrt_k),
-                torque[1] * sqrt_k / (big_k * floats[_IY]))
+    c, zeta = _torque_symbols(torque[0], torque[1], torque[2], floats[_K], floats)
     scratch[n_tm] = c  # scratch: the torque monomials, then the symbols
     scratch[n_tm + 1] = c.conjugate()
-    scratch[n_tm + 2] = torque[2] / (big_k * floats[_IZ])  # zeta
+    scratch[n_tm + 2] = zeta
     for i in range(n_tm):
         scratch[i] = _monomial(ints, torque_at + 3 * i, 3, scratch, n_tm)
     for k in range(n_slots):
