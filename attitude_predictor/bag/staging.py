@@ -288,7 +288,10 @@ def _swap_handler(signum: int) -> Iterator[None]:
 def termination_as_interrupt() -> Iterator[None]:
     """Inside: SIGTERM and SIGHUP raise ``KeyboardInterrupt`` (as SIGINT does).
 
-    Only in the main thread (elsewhere signals cannot be handled; nothing changes)."""
+    Once a termination signal has been raised, ``sys.unraisablehook`` drops the reports
+    of that interrupt and of finalisers (``__del__``), inside and, since the run then
+    ends, after the block too; every other report goes through. Only in the main thread
+    (elsewhere signals cannot be handled; nothing changes)."""
     import threading
 
     if threading.current_thread() is not threading.main_thread():
@@ -296,21 +299,26 @@ def termination_as_interrupt() -> Iterator[None]:
         return
     _raised.clear()
     previous = {s: signal.signal(s, _raise_interrupt) for s in _TERMINATION}
-    hook = sys.unraisablehook
+    hook = getattr(sys.unraisablehook, "_unfiltered", sys.unraisablehook)
 
     def unraisable(info: Any) -> None:
-        # our termination's interrupt, lost in a C callback: raise_if_terminated raises
-        # it again (its "Exception ignored" report would read as a crash)
-        if isinstance(info.exc_value, KeyboardInterrupt) and _raised:
+        if _raised and (isinstance(info.exc_value, KeyboardInterrupt)
+                        or getattr(getattr(info, "object", None), "__name__", "") == "__del__"):
+            # our termination's interrupt, lost in a C callback (raise_if_terminated
+            # raises it again), or a finaliser of an object the interrupt cut short
+            # (llvmlite's ObjectRef.__del__, seen at exit): the run ends as interrupted,
+            # and an "Exception ignored" report would read as a crash
             return
         hook(info)
 
+    unraisable._unfiltered = hook  # type: ignore[attr-defined]
     sys.unraisablehook = unraisable
     _inside[0] = True
     try:
         yield
     finally:
         _inside[0] = False
-        sys.unraisablehook = hook
+        if not _raised:  # interrupted: the filter stays while the process winds down
+            sys.unraisablehook = hook
         for s, handler in previous.items():
             signal.signal(s, handler)

@@ -134,3 +134,34 @@ def test_a_swallowed_termination_is_raised_again_at_the_next_item() -> None:
     staging.raise_if_terminated()  # outside: no effect
     with termination_as_interrupt():  # a new run starts uninterrupted
         staging.raise_if_terminated()
+
+
+def test_finalisers_of_an_interrupted_run_do_not_report() -> None:
+    # an interrupt cuts llvmlite's objects short; their __del__ may fail as the process
+    # winds down (seen once at exit: "Exception ignored in ObjectRef.__del__"), after the
+    # block; a run that ends so was interrupted, not crashed
+    def finaliser() -> None:
+        """Stands for an object's __del__ in the report."""
+
+    finaliser.__name__ = "__del__"
+    reported: list[BaseException] = []
+    previous, sys.unraisablehook = sys.unraisablehook, lambda info: reported.append(
+        info.exc_value)
+    try:
+        def report(exc: BaseException, where: object) -> None:
+            sys.unraisablehook(types.SimpleNamespace(exc_value=exc, object=where))
+
+        with termination_as_interrupt():  # not interrupted: every report goes through
+            report(RuntimeError("inside"), finaliser)
+        report(RuntimeError("after"), finaliser)
+        with contextlib.suppress(KeyboardInterrupt), termination_as_interrupt():
+            os.kill(os.getpid(), signal.SIGHUP)
+        report(RuntimeError("after the interrupt"), finaliser)  # dropped
+        report(ValueError("not a finaliser"), None)  # still reported
+        with termination_as_interrupt():  # a new run: reported again, one filter deep
+            report(RuntimeError("new run"), finaliser)
+        report(RuntimeError("new run, after"), finaliser)
+    finally:
+        sys.unraisablehook = previous
+    assert [str(e) for e in reported] == ["inside", "after", "not a finaliser", "new run",
+                                          "new run, after"]
