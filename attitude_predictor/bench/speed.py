@@ -28,7 +28,7 @@ from attitude_predictor.bench import common
 from attitude_predictor.core import propagation as prop
 from attitude_predictor.core.batch import propagate_batch
 from attitude_predictor.core.propagation import Propagator, propagate
-from attitude_predictor.core.series import chain, kernels, structure
+from attitude_predictor.core.series import chain, evaluation, kernels, rectification, structure
 
 __all__ = ["compiled_rk4", "compiled_rk4_batch", "speed_section"]
 
@@ -118,17 +118,17 @@ def _forecast_loop(count: int, t: FloatArray, omega0: FloatArray, q0: FloatArray
 @numba.njit(cache=True)
 def _evaluate_loop(count: int, times: FloatArray, rows: Any, ints: Any, floats: FloatArray,
                    out: FloatArray) -> None:
-    """:func:`kernels.evaluate` of one segment ``count`` times, in machine code."""
+    """:func:`evaluation.evaluate` of one segment ``count`` times, in machine code."""
     for _ in range(count):
-        kernels.evaluate(times, 0.0, 0.0, floats[0], rows, ints, floats, out)
+        evaluation.evaluate(times, 0.0, 0.0, floats[0], rows, ints, floats, out)
 
 
 @numba.njit(cache=True)
 def _rectify_loop(count: int, omega: FloatArray, quaternion: FloatArray, torque: FloatArray,
                   ints: Any, floats: FloatArray, values: Any, rows: Any, finite: Any) -> None:
-    """:func:`kernels.rectify` of one state ``count`` times, in machine code."""
+    """:func:`rectification.rectify` of one state ``count`` times, in machine code."""
     for _ in range(count):
-        kernels.rectify(omega, quaternion, torque, ints, floats, values, rows, finite)
+        rectification.rectify(omega, quaternion, torque, ints, floats, values, rows, finite)
 
 
 def _kernel_parts(case: common.Case, t: FloatArray, substeps: int, *, rounds: int = 7,
@@ -153,7 +153,7 @@ def _kernel_parts(case: common.Case, t: FloatArray, substeps: int, *, rounds: in
     tq = np.ascontiguousarray((torque @ frame.matrix)[None])
     rows = np.empty((1, plan.row_length), dtype=np.complex128)
     finite = np.empty(1, dtype=np.bool_)
-    kernels.rectify(w, q, tq, plan.ints, plan.floats, plan.values, rows, finite)
+    rectification.rectify(w, q, tq, plan.ints, plan.floats, plan.values, rows, finite)
     states = np.empty((1, len(t), 8))
     inertia, y0 = np.array(case.inertia), common.initial_vector(w0, q0)
     rk_out = np.empty((len(t), 7))

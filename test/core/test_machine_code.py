@@ -16,7 +16,10 @@ from numba.core.registry import CPUDispatcher
 
 from attitude_predictor.core import machine_code
 
-KERNEL_MODULES = ("attitude_predictor.core.series.kernels", "attitude_predictor.core.series.chain",
+KERNEL_MODULES = ("attitude_predictor.core.series.kernels",
+                  "attitude_predictor.core.series.rectification",
+                  "attitude_predictor.core.series.evaluation",
+                  "attitude_predictor.core.series.chain",
                   "attitude_predictor.core.series.tape", "attitude_predictor.core.batch",
                   "attitude_predictor.core.dop853", "attitude_predictor.core.quaternion",
                   "attitude_predictor.core.sigma_kernels", "attitude_predictor.core.variational",

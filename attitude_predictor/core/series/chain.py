@@ -3,14 +3,14 @@
 Inside a piece of constant torque the solution restarts ("rectifies", Sec. 2.2) from its
 own predicted state every ``interval`` seconds (NaN: one nutation period of the
 segment's spin rate, eq. 3). :func:`run` does every segment of a piece in machine code:
-rectification (:func:`kernels.rectify`), the validity measures (eq. 17, and the axial
+rectification (:func:`rectification.rectify`), the validity measures (eq. 17, and the axial
 spin change of eqs. 11, 20) and rule (:func:`~attitude_predictor.core.validity.
 segment_is_valid`), the evaluation at the piece's output times and at the segment's
 end, and the truncation-error estimate. It stops at the piece's end, at the last output
 time, at a segment that is not valid (the caller integrates it numerically) or when its
 segment log is full. The torque is constant in a piece, so from its segment
 :data:`FULL_SEGMENTS` on the rectification goes through the matrices with that torque
-put in (:func:`kernels.contract`, :func:`kernels.rectify_contracted`).
+put in (:func:`rectification.contract`, :func:`rectification.rectify_contracted`).
 
 The estimate at a point is the distance between the propagated state and the state of
 a *companion chain*: the solution of higher order (rates two orders up, attitude one)
@@ -56,7 +56,7 @@ from numpy.typing import NDArray
 from attitude_predictor.core.budget import MAX_SEGMENTS, piece_segments
 from attitude_predictor.core.dynamics import nutation_period
 from attitude_predictor.core.quaternion import angle_of, product
-from attitude_predictor.core.series import kernels
+from attitude_predictor.core.series import evaluation, kernels, rectification
 from attitude_predictor.core.validity import segment_is_valid
 
 __all__ = ["BLOCK_COLUMNS", "CHECKED_INPUTS_SIZE", "COMPANION_SIZE", "DONE", "FULL_SEGMENTS",
@@ -86,7 +86,7 @@ COMPANION_SIZE = 11
 PROGRESS_SIZE = 6
 PIECE_SEGMENTS = 5  # in progress
 # The first segments of a piece are rectified through the full matrices; from this one on
-# through the matrices with the piece's torque put in (kernels.contract: as much work as
+# through the matrices with the piece's torque put in (rectification.contract: as much work as
 # one full rectification, after which each costs about 0.65x at orders 2/2 and 0.55x at
 # the estimate's 4/3, measured), the same numbers to rounding
 FULL_SEGMENTS = 3
@@ -216,17 +216,17 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
     stencil = np.empty(4, dtype=np.int64)
     pick_space = np.empty(n + 1 if estimate_on else 0, dtype=np.int64)
     # a segment with no output row (long chains) is evaluated at its end alone
-    point_work = np.empty(max(kernels.point_work_size(ints),
-                              kernels.point_work_size(h_ints) if estimate_on else 0))
-    monomials = np.empty(max(kernels.rectify_scratch_size(ints),
-                             kernels.rectify_scratch_size(h_ints) if estimate_on else 0),
+    point_work = np.empty(max(evaluation.point_work_size(ints),
+                              evaluation.point_work_size(h_ints) if estimate_on else 0))
+    monomials = np.empty(max(rectification.rectify_scratch_size(ints),
+                             rectification.rectify_scratch_size(h_ints) if estimate_on else 0),
                          dtype=np.complex128)
-    # the matrices with the piece's torque put in (kernels.contract), from the segment
+    # the matrices with the piece's torque put in (rectification.contract), from the segment
     # FULL_SEGMENTS on: filled once a piece has that many (a short chain pays only for
     # their allocation here)
-    low_table = np.empty(kernels.contracted_size(ints), dtype=np.complex128)
+    low_table = np.empty(rectification.contracted_size(ints), dtype=np.complex128)
     tables_made = False
-    high_table = np.empty(kernels.contracted_size(h_ints) if estimate_on else 0,
+    high_table = np.empty(rectification.contracted_size(h_ints) if estimate_on else 0,
                           dtype=np.complex128)
     for j in range(3):
         t3[0, j] = torque[j]
@@ -245,14 +245,14 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
         contracted = earlier + count >= FULL_SEGMENTS
         if contracted and not tables_made:  # a long piece: the torque put into the matrices
             tables_made = True
-            kernels.contract(torque, ints, floats, values, low_table, monomials)
+            rectification.contract(torque, ints, floats, values, low_table, monomials)
             if estimate_on:
-                kernels.contract(torque, h_ints, h_floats, h_values, high_table, monomials)
+                rectification.contract(torque, h_ints, h_floats, h_values, high_table, monomials)
         if contracted:
-            kernels.rectify_contracted(w3, q4, t3, ints, floats, low_table, row, finite,
+            rectification.rectify_contracted(w3, q4, t3, ints, floats, low_table, row, finite,
                                        monomials)
         else:
-            kernels.rectify_using(w3, q4, t3, ints, floats, values, row, finite, monomials)
+            rectification.rectify_using(w3, q4, t3, ints, floats, values, row, finite, monomials)
         spin = row[0, kernels.ROW_SPIN].real
         step = nutation_period(big_k, spin) if math.isnan(interval) else interval
         stop = min(start + step, limit)
@@ -279,10 +279,10 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
         times[0, count_rows] = stop
         out = out_space[: 8 * (count_rows + 1)].reshape(1, count_rows + 1, 8)
         if count_rows == 0:
-            kernels.evaluate_point(stop, start, state[7], big_k, row[0], ints, floats,
+            evaluation.evaluate_point(stop, start, state[7], big_k, row[0], ints, floats,
                                    out[0, 0], point_work)
         else:
-            kernels.evaluate(times, start, state[7], big_k, row, ints, floats, out)
+            evaluation.evaluate(times, start, state[7], big_k, row, ints, floats, out)
         for i in range(count_rows):
             for j in range(8):
                 paper[lower + i, j] = out[0, i, j]
@@ -298,10 +298,10 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
                 for j in range(4):
                     hq4[0, j] = companion[3 + j]
                 if contracted:
-                    kernels.rectify_contracted(hw3, hq4, t3, h_ints, h_floats, high_table,
+                    rectification.rectify_contracted(hw3, hq4, t3, h_ints, h_floats, high_table,
                                                h_row, finite, monomials)
                 else:
-                    kernels.rectify_using(hw3, hq4, t3, h_ints, h_floats, h_values, h_row,
+                    rectification.rectify_using(hw3, hq4, t3, h_ints, h_floats, h_values, h_row,
                                           finite, monomials)
                 if finite[0] or attempt == 1:
                     break
@@ -320,10 +320,10 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
                 h_times[0, k] = times[0, pick_space[k]]
             high = high_space[: 8 * picks].reshape(1, picks, 8)
             if picks == 1:
-                kernels.evaluate_point(h_times[0, 0], start, 0.0, 1.0, h_row[0], h_ints,
+                evaluation.evaluate_point(h_times[0, 0], start, 0.0, 1.0, h_row[0], h_ints,
                                        h_floats, high[0, 0], point_work)
             else:
-                kernels.evaluate(h_times, start, 0.0, 1.0, h_row, h_ints, h_floats, high)
+                evaluation.evaluate(h_times, start, 0.0, 1.0, h_row, h_ints, h_floats, high)
             # at each point the rates' difference (3) and the attitude's, p^-1 (x) q (4, the
             # sign of the first point's scalar part >= 0 and each next one's nearer its
             # predecessor: continuous through a half turn): the distances at the points,

@@ -44,8 +44,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from attitude_predictor.core.dynamics import nutation_period
 from attitude_predictor.core.rigid_body import IntermediateAxisSpinError
+from attitude_predictor.core.series import evaluation, kernels, rectification
 from attitude_predictor.core.series import exppoly as ep
-from attitude_predictor.core.series import kernels
 
 __all__ = [
     "MAX_ATTITUDE_ORDER",
@@ -302,7 +302,7 @@ class CompiledSolution:
         plan = self.plan
         rows = np.empty((len(omega), plan.row_length), dtype=np.complex128)
         finite = np.empty(len(omega), dtype=np.bool_)
-        kernels.rectify(omega, quaternion, torque, plan.ints, plan.floats, plan.values, rows,
+        rectification.rectify(omega, quaternion, torque, plan.ints, plan.floats, plan.values, rows,
                         finite)
         return rows, finite
 
@@ -372,7 +372,7 @@ class Segment:
         else:
             angle_offset, divisor = spin_angle_offset, self.solution.constants.big_k
         plan = self.solution.plan
-        kernels.evaluate(times[None], time_offset, angle_offset, divisor, self._row(),
+        evaluation.evaluate(times[None], time_offset, angle_offset, divisor, self._row(),
                          plan.ints, plan.floats, out[None])
 
     def max_zeroth_order_transverse(self, tau_max: float, samples: int) -> float:
@@ -445,7 +445,7 @@ class SegmentBatch:
             raise ValueError(f"out must be a C-contiguous ({len(self)}, {times.shape[1]}, 8) "
                              f"array, got {out.shape}")
         plan = self.solution.plan
-        kernels.evaluate(times, 0.0, 0.0, 1.0, self.rows, plan.ints, plan.floats, out)
+        evaluation.evaluate(times, 0.0, 0.0, 1.0, self.rows, plan.ints, plan.floats, out)
 
     def _times(self, t: ArrayLike) -> FloatArray:
         times = np.asarray(t, dtype=np.float64)

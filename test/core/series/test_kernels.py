@@ -19,8 +19,8 @@ import numba
 import numpy as np
 import pytest
 
+from attitude_predictor.core.series import evaluation, kernels, rectification
 from attitude_predictor.core.series import exppoly as ep
-from attitude_predictor.core.series import kernels
 from attitude_predictor.core.series.perturbation import (
     body_constants,
     compile_by_derivation,
@@ -131,16 +131,16 @@ def test_one_point_equals_a_block_of_one(body: str, order: tuple[int, int]) -> N
             for shared in (True, False):
                 at = np.full((1 if shared else 3, 1), t)
                 point, block = np.empty((3, 1, 8)), np.empty((3, 1, 8))
-                kernels.evaluate(at, offset, angle, divisor, rows, plan.ints, plan.floats,
+                evaluation.evaluate(at, offset, angle, divisor, rows, plan.ints, plan.floats,
                                  point)
-                kernels._evaluate_blocks(at, offset, angle, divisor, rows, plan.ints,
+                evaluation._evaluate_blocks(at, offset, angle, divisor, rows, plan.ints,
                                          plan.floats, block)
                 np.testing.assert_array_equal(point, block)
 
 
 # the scratch and table sizes, as the compiled callers find them
-_SIZES = numba.njit(lambda ints: (kernels.rectify_scratch_size(ints),
-                                  kernels.contracted_size(ints)))
+_SIZES = numba.njit(lambda ints: (rectification.rectify_scratch_size(ints),
+                                  rectification.contracted_size(ints)))
 
 
 @pytest.mark.parametrize("order", [(0, 0), (2, 2), (4, 3), (3, 2)], ids=str)
@@ -158,15 +158,15 @@ def test_contracted_rectification_equals_the_full_one(body: str, order: tuple[in
     scratch = np.empty(_SIZES(plan.ints)[0], dtype=np.complex128)
     table = np.empty(_SIZES(plan.ints)[1], dtype=np.complex128)
     for torque in torques:
-        kernels.contract(torque, plan.ints, plan.floats, plan.values, table, scratch)
+        rectification.contract(torque, plan.ints, plan.floats, plan.values, table, scratch)
         for spin in (0.2, 1.0, 5.0):
             omega, q, _ = _state(spin)
             full = np.empty((1, plan.row_length), dtype=np.complex128)
             contracted = np.empty_like(full)
             finite_full, finite_contracted = np.empty(1, np.bool_), np.empty(1, np.bool_)
-            kernels.rectify(omega[None], q[None], torque[None], plan.ints, plan.floats,
+            rectification.rectify(omega[None], q[None], torque[None], plan.ints, plan.floats,
                             plan.values, full, finite_full)
-            kernels.rectify_contracted(omega[None], q[None], torque[None], plan.ints,
+            rectification.rectify_contracted(omega[None], q[None], torque[None], plan.ints,
                                        plan.floats, table, contracted, finite_contracted,
                                        scratch)
             size = np.max(np.abs(full[0, kernels.ROW_STATE:]))
