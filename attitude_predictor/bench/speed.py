@@ -107,11 +107,14 @@ def _forecast_loop(count: int, t: FloatArray, omega0: FloatArray, q0: FloatArray
                    torque: FloatArray, inputs: FloatArray, ints: Any, floats: FloatArray,
                    values: Any, frame: FloatArray, block: FloatArray, log: FloatArray,
                    progress: FloatArray) -> int:
-    """:func:`chain.forecast` (bare: no error estimate) ``count`` times, in machine code."""
+    """:func:`chain.forecast` (bare: no error estimate) ``count`` times, in machine code
+    (its torque's tables made by the first, as a propagator keeps them)."""
     done = 0
+    tables = np.empty(chain.tables_size(ints, ints, False), dtype=np.complex128)
+    made = np.zeros(1, dtype=np.int64)
     for _ in range(count):
         done += chain.forecast(t, omega0, q0, torque, inputs, ints, floats, values, ints,
-                               floats, values, frame, block, log, progress)
+                               floats, values, frame, tables, made, block, log, progress)
     return done
 
 

@@ -34,6 +34,9 @@ FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 _LOG_ROWS = 64
 _BLOCK = 2048  # samples per block of the perturbation path
+# Samples per shared contracted table, at least, for the batch to make the tables once
+# (each costs about one rectification; a sample then takes about 0.55-0.65x of one)
+_SAMPLES_PER_TABLE = 4
 # samples a thread takes at a time in the parallel loops: handed out as threads come free,
 # so a thread whose core is busy with another process does not hold back half the batch
 _PARALLEL_CHUNK = 64
@@ -318,11 +321,15 @@ def _perturbation_samples(
             o, q, a = (np.empty((len(members), n_times, 3)),
                        np.empty((len(members), n_times, 4)),
                        np.empty((len(members), n_times, 3)))
-        _run_samples(t, sample_starts, torques_p[members], interval, settings.eps_max,
+        local = np.ascontiguousarray(local.ravel(), dtype=np.int64)
+        member_torques = torques_p[members]
+        tables, table_of = _shared_tables(member_torques, local, low[g_low].ints, body_floats,
+                                          values_low, high[g_high].ints, values_high,
+                                          estimate_on)
+        _run_samples(t, sample_starts, member_torques, interval, settings.eps_max,
                      prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES, low[g_low].ints,
                      body_floats, values_low, high[g_high].ints, body_floats,
-                     values_high, estimate_on,
-                     np.ascontiguousarray(local.ravel(), dtype=np.int64),
+                     values_high, estimate_on, local, tables, table_of,
                      np.ascontiguousarray(states[members]), paper, group_estimate, group_eps,
                      ok, np.ascontiguousarray(packed[members]), o, q, a)
         if span is None:
@@ -333,6 +340,39 @@ def _perturbation_samples(
         eps[samples], valid[samples] = group_eps, True
         failed.append(samples[~ok])
     return sorted(alone + np.concatenate(failed).tolist())
+
+
+def _shared_tables(torques: FloatArray, bodies: NDArray[np.int64], ints: NDArray[np.int64],
+                   floats: FloatArray, values: ComplexArray, h_ints: NDArray[np.int64],
+                   h_values: ComplexArray, estimate_on: bool
+                   ) -> tuple[ComplexArray, NDArray[np.int64]]:
+    """The contracted tables (:func:`chain.make_tables`) the samples of a group share: one
+    per distinct (body, paper-frame torque) of a one-piece schedule (``torques`` ``(S, 1,
+    3)``), and each sample's (``-1``: its own, made in its chain: schedules of several
+    pieces, or too few samples per table to pay). The same tables a sample would make
+    itself: the same numbers."""
+    count = len(bodies)
+    none = np.full(count, -1, dtype=np.int64)
+    if torques.shape[1] != 1 or not count:
+        return np.empty((0, 0), dtype=np.complex128), none
+    first = torques[0, 0]
+    if bodies[0] == bodies[-1] and np.all(bodies == bodies[0]) and np.all(torques == first):
+        keys, table_of = np.concatenate([[float(bodies[0])], first])[None], np.zeros(
+            count, dtype=np.int64)  # one body, one torque: the usual case
+    else:
+        keys, table_of = np.unique(np.column_stack([bodies.astype(np.float64),
+                                                    torques[:, 0]]), axis=0,
+                                   return_inverse=True)
+        table_of = np.ascontiguousarray(table_of.ravel(), dtype=np.int64)
+        if _SAMPLES_PER_TABLE * len(keys) > count:
+            return np.empty((0, 0), dtype=np.complex128), none
+    tables = np.empty((len(keys), chain.tables_size(ints, h_ints, estimate_on)),
+                      dtype=np.complex128)
+    for k, key in enumerate(keys):
+        body = int(key[0])
+        chain.make_tables(np.ascontiguousarray(key[1:]), ints, floats[body], values[body],
+                          h_ints, floats[body], h_values[body], estimate_on, tables[k])
+    return tables, table_of
 
 
 def _rows_of(assigned: NDArray[np.int64], structure_index: int, bodies: NDArray[np.int64],
@@ -373,7 +413,7 @@ def _torques(torque: ArrayLike | Sequence[tuple[float, ArrayLike]],
 def _run_samples(t: FloatArray, starts: FloatArray, torques: FloatArray, interval: float,
                  eps_max: float, min_k: float, eps_samples: int, ints: Any, floats: Any,
                  values: Any, h_ints: Any, h_floats: Any, h_values: Any, estimate_on: bool,
-                 body: Any,
+                 body: Any, tables: Any, table_of: Any,
                  states: FloatArray,
                  paper: FloatArray, estimate: FloatArray, eps: FloatArray,
                  ok: Any, packed: FloatArray, omega: FloatArray, quaternion: FloatArray,
@@ -386,19 +426,23 @@ def _run_samples(t: FloatArray, starts: FloatArray, torques: FloatArray, interva
     between interpolated); ``estimate_on`` False: none (``estimate`` unused). Each
     sample's paper-frame states ``paper[s]`` then go to its body frame ``packed[s]``
     (:func:`kernels.body_frame`, into ``omega[s]``, ``quaternion[s]``,
-    ``acceleration[s]``) while they are in the cache: one pass over the samples."""
+    ``acceleration[s]``) while they are in the cache: one pass over the samples.
+    ``tables[table_of[s]]``: sample ``s``'s contracted tables (:func:`_shared_tables`;
+    ``table_of[s] < 0``: made in its chain)."""
     # one companion chain per sample, allocated before the parallel loop: allocated inside
     # it, numba 0.68's parallel lowering wrote out of bounds (seen with NUMBA_BOUNDSCHECK=1)
     companions = np.zeros((states.shape[0], chain.COMPANION_SIZE))
+    no_tables = np.empty(0, dtype=np.complex128)
     for s in numba.prange(states.shape[0]):
         state = states[s].copy()
         companion = companions[s]
         companion[:7] = state[:7]
         log = np.empty((_LOG_ROWS, 4))
+        given = tables[table_of[s]] if table_of[s] >= 0 else no_tables
         good, largest = chain.run_schedule(
             t, starts[s], torques[s], interval, eps_max, min_k, eps_samples, ints,
             floats[body[s]], values[body[s]], h_ints, h_floats[body[s]], h_values[body[s]],
-            estimate_on, state, paper[s], estimate[s], companion, log)
+            estimate_on, given, state, paper[s], estimate[s], companion, log)
         eps[s] = largest
         ok[s] = good
         kernels.body_frame(paper[s], t, starts[s], torques[s], packed[s], omega[s],

@@ -71,12 +71,15 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+ComplexArray = NDArray[np.complex128]
+IntArray = NDArray[np.int64]
 
 # K = nutation frequency / spin rate below which the solution is not used: the
 # constants xi, eta, zeta of eqs. (10)-(12) and kappa grow as 1/K (Iz close to Ix or Iy).
 MIN_NUTATION_RATIO = 0.01
 _EPS_SAMPLES = 65
 _LOG_ROWS = 256  # segments per compiled call
+_TABLES_KEPT = 16  # torques whose contracted tables a propagator keeps per frame entry
 
 
 @dataclass(frozen=True)
@@ -225,6 +228,10 @@ class Propagator:
         # the one-call path (inputs, both plans, the packed frame)
         self._checked_inputs: dict[int, FloatArray] = {}
         self._arguments: dict[int, tuple[Any, ...]] = {}
+        # per frame entry (by id) and body-frame torque (its bytes): the one-call path's
+        # contracted tables (chain.make_tables), made by the kernel on the first call of
+        # that torque into arrays of that call alone, kept once made (never written again)
+        self._tables: dict[int, dict[bytes, tuple[ComplexArray, IntArray]]] = {}
         # the entry of the last one-call forecast: a call of plain arrays tries it first
         self._recent: _Frame | None = None
 
@@ -301,17 +308,30 @@ class Propagator:
         if arguments is None:
             arguments = self._forecast_arguments(entry)
         kernel: Callable[..., int] = chain.forecast if checked else chain.checked_forecast
+        kept = self._tables.get(id(entry))
+        if kept is None:
+            kept = self._tables[id(entry)] = {}
+        key = torque.tobytes()
+        tables_made = kept.get(key)
+        fresh = tables_made is None
+        if tables_made is None:
+            tables_made = (np.empty(self._tables_size(arguments), dtype=np.complex128),
+                           np.zeros(1, dtype=np.int64))
         n = len(t)
         block = np.empty(chain.BLOCK_COLUMNS * n)
         progress = np.empty(chain.PROGRESS_SIZE)
         rows = _LOG_ROWS
         while True:
             log = np.empty((rows, 4))
-            done = kernel(t, w0, q0, torque, *arguments, block, log, progress)
+            done = kernel(t, w0, q0, torque, *arguments, *tables_made, block, log, progress)
             status = int(progress[2])
             if status != chain.LOG_FULL or rows > work.MAX_SEGMENTS:
                 break
             rows = min(16 * rows, work.MAX_SEGMENTS + 1)
+        if fresh and tables_made[1][0] == 1:
+            if len(kept) >= _TABLES_KEPT:  # (a node whose torque changes often)
+                kept.clear()
+            kept[key] = tables_made
         if status == chain.NOT_NORMALISED:
             raise quat.QuaternionError("cannot normalise a zero or non-finite quaternion")
         if status != chain.DONE or done > work.MAX_SEGMENTS:
@@ -331,6 +351,10 @@ class Propagator:
             attitude_error_estimate=estimate[:, 1] if on else None, rate_covariance=None,
             attitude_covariance=None, covariance_valid=None)
         return result
+
+    def _tables_size(self, arguments: tuple[Any, ...]) -> int:
+        """Complex numbers of the contracted tables of :meth:`_forecast`'s ``arguments``."""
+        return int(chain.tables_size(arguments[1], arguments[4], self.error_estimate))
 
     def _forecast_arguments(self, entry: _Frame) -> tuple[Any, ...]:
         """:meth:`_forecast`'s kernel arguments of a frame entry (after the state, before the
@@ -421,12 +445,18 @@ class Propagator:
         progress = np.zeros(chain.PROGRESS_SIZE)
         interval = math.nan if self.rectify_interval is None else self.rectify_interval
         log = np.empty((_LOG_ROWS, 4))
+        # a piece's contracted tables (chain.make_tables): made by its first call
+        tables = (np.empty(0, dtype=np.complex128) if compiled is None else np.empty(
+            chain.tables_size(compiled.plan.ints, compiled.plan.ints if higher is None
+                              else higher.plan.ints, higher is not None),
+            dtype=np.complex128))
+        made = False
         piece = 0
         while True:
             start = float(progress[0])
             while piece + 1 < len(schedule) and schedule[piece + 1][0] <= start:
                 piece += 1
-                progress[chain.PIECE_SEGMENTS] = 0.0  # a new piece
+                made = False
             torque = schedule[piece][1]
             piece_end = schedule[piece + 1][0] if piece + 1 < len(schedule) else math.inf
             limit = min(piece_end, t_end)
@@ -437,9 +467,10 @@ class Propagator:
                 done = chain.run(t, t_end, limit, interval, self.eps_max, MIN_NUTATION_RATIO,
                                  _EPS_SAMPLES, torque, plan.ints, plan.floats, plan.values,
                                  h_plan.ints, h_plan.floats, h_plan.values, higher is not None,
-                                 state, progress, paper,
+                                 tables, made, state, progress, paper,
                                  paper[:, :2] if estimate is None else estimate, companion,
                                  log)
+                made = True
                 segments.extend(SegmentReport(start=a, end=b, method="perturbation", eps=e,
                                               axial_spin_change=x)
                                 for a, b, e, x in log[:done].tolist())

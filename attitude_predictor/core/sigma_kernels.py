@@ -61,6 +61,7 @@ def run_points(t: FloatArray, starts: FloatArray, torques: FloatArray, omega0: F
     acceleration = np.empty((n, 3))
     zero = np.zeros((1, 3))
     first = np.zeros(1)
+    no_tables = np.empty(0, dtype=np.complex128)  # (each piece's made in the chain)
     for s in range(omega0.shape[0]):
         ok[s] = False
         if not run[s]:
@@ -80,8 +81,8 @@ def run_points(t: FloatArray, starts: FloatArray, torques: FloatArray, omega0: F
         log = np.empty((_LOG_ROWS, 4))
         f, v = floats[s], values[s]
         good, _ = chain.run_schedule(t, starts, torque_p, interval, eps_max, min_k,
-                                     eps_samples, ints, f, v, ints, f, v, False, state,
-                                     paper, estimate, inherited, log)
+                                     eps_samples, ints, f, v, ints, f, v, False, no_tables,
+                                     state, paper, estimate, inherited, log)
         if good:
             ok[s] = kernels.body_frame(paper, t, first, zero, packed[s], omega[s],
                                        quaternion[s], acceleration)

@@ -187,3 +187,36 @@ def test_dense_grid_where_the_estimate_is_interpolated() -> None:
     t = np.linspace(0.0, 40.0, 201)
     batch = ap.propagate_batch((100.0, 120.0, 150.0), w, q, torque, t)
     _assert_samples_equal(batch, np.array([100.0, 120.0, 150.0]), w, q, torque)
+
+
+def test_shared_tables_give_what_each_sample_makes_itself(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # the batch makes the contracted tables once per (body, torque) and its samples share
+    # them; with sharing off each sample makes its own: the same numbers, bit for bit
+    from attitude_predictor.core import batch as batch_module
+
+    w, q = _states(24)
+    w[::5] *= -1.0  # two paper frames: two paper-frame torques
+    inertia = np.array([[100.0, 120.0, 150.0], [150.0, 170.0, 100.0]])[np.arange(24) % 2]
+    torque = np.array([0.1, -0.05, 0.02])
+    shared = ap.propagate_batch(inertia, w, q, torque, TIMES)
+    monkeypatch.setattr(batch_module, "_SAMPLES_PER_TABLE", 10**9)
+    alone = ap.propagate_batch(inertia, w, q, torque, TIMES)
+    for name in ("omega", "quaternion", "rate_error_estimate", "attitude_error_estimate",
+                 "eps"):
+        assert np.array_equal(getattr(shared, name), getattr(alone, name)), name
+    tables, table_of = batch_module._shared_tables(
+        np.array([[[0.1, 0.0, 0.0]]] * 8), np.zeros(8, dtype=np.int64),
+        *(_plan_arguments()))
+    assert tables.shape[0] == 1 and np.all(table_of == 0)
+
+
+def _plan_arguments() -> tuple[object, ...]:
+    from attitude_predictor.core.propagation import Propagator
+
+    p = Propagator((100.0, 120.0, 150.0))
+    entry = p._frame(np.array([0.0, 0.0, 1.0]))
+    low, high = entry.compiled, p._higher_of(entry)
+    assert low is not None and high is not None
+    return (low.plan.ints, low.plan.floats[None], low.plan.values[None], high.plan.ints,
+            high.plan.values[None], True)

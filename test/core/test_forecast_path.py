@@ -145,3 +145,22 @@ def test_repeat_call_of_the_same_inertia_object() -> None:
     assert np.array_equal(changed.omega,
                           ap.propagate((100.0, 120.0, 160.0), w, _Q0, torque, t).omega)
     assert not np.array_equal(changed.omega, first.omega)
+
+
+def test_kept_tables_are_each_torques_own() -> None:
+    """The one-call path keeps the contracted tables of each torque it met (made by that
+    torque's first call): a call with another torque makes and keeps its own, and every
+    call gives what a new propagator gives, bit for bit; a torque met again reuses its
+    tables."""
+    inertia = (100.0, 120.0, 150.0)
+    w, t = np.array([0.02, -0.01, 1.0]), np.linspace(0.0, 30.0, 40)
+    first, second = np.array([0.1, -0.05, 0.02]), np.array([-0.03, 0.08, -0.01])
+    p = Propagator(inertia)
+    for torque in (first, second, first, -first, np.zeros(3), second):
+        again = p.propagate(w, _Q0, torque, t)
+        fresh = Propagator(inertia).propagate(w, _Q0, torque, t)
+        for name in _FIELDS:
+            assert np.array_equal(getattr(again, name), getattr(fresh, name)), name
+    (kept,) = p._tables.values()  # one frame entry
+    assert len(kept) == 4  # first, second, -first, zero
+    assert all(made[0] == 1 for _, made in kept.values())

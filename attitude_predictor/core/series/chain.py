@@ -8,9 +8,11 @@ spin change of eqs. 11, 20) and rule (:func:`~attitude_predictor.core.validity.
 segment_is_valid`), the evaluation at the piece's output times and at the segment's
 end, and the truncation-error estimate. It stops at the piece's end, at the last output
 time, at a segment that is not valid (the caller integrates it numerically) or when its
-segment log is full. The torque is constant in a piece, so from its segment
-:data:`FULL_SEGMENTS` on the rectification goes through the matrices with that torque
-put in (:func:`rectification.contract`, :func:`rectification.rectify_contracted`).
+segment log is full. The torque is constant in a piece, so every segment is rectified
+through the matrices with that torque put in (:func:`rectification.contract`, made once
+per piece, or given: ``tables``, :func:`tables_size`;
+:func:`rectification.rectify_contracted`): every path (one call, the general path, the
+batch) gives the same numbers, whichever of them made the tables.
 
 The estimate at a point is the distance between the propagated state and the state of
 a *companion chain*: the solution of higher order (rates two orders up, attitude one)
@@ -35,11 +37,7 @@ every row is such a point.
 ``state`` ``(8,)``: rates (3), quaternion (4; x, y, z, w) and spin angle at ``progress[0]``
 (the start time), paper frame; ``progress`` ``(PROGRESS_SIZE,)``: start time, first
 output row not yet written, status (:data:`STOPPED_AT_LIMIT`, ...), the ``eps`` and
-axial measure of a segment found invalid, and the segments of the piece done so far
-(by earlier calls too: a caller that resumes a piece after :data:`LOG_FULL` keeps it, a
-caller that starts a new piece sets it to 0), which decides the segments rectified
-through the contracted matrices, so that a piece gives the same numbers however its
-calls are cut. ``log`` ``(S, 4)``: start, end, eps, axial of each segment
+axial measure of a segment found invalid. ``log`` ``(S, 4)``: start, end, eps, axial of each segment
 done. ``estimate`` ``(N, 2)`` (rates rad/s, attitude rad); ``companion``
 ``(COMPANION_SIZE,)``: the companion chain's rates (3) and quaternion (4) at the start
 time, the estimate it carries from earlier restarts (2) and the estimate reached at the
@@ -59,10 +57,10 @@ from attitude_predictor.core.quaternion import angle_of, product
 from attitude_predictor.core.series import evaluation, kernels, rectification
 from attitude_predictor.core.validity import segment_is_valid
 
-__all__ = ["BLOCK_COLUMNS", "CHECKED_INPUTS_SIZE", "COMPANION_SIZE", "DONE", "FULL_SEGMENTS",
-           "INPUTS_SIZE", "INVALID", "LOG_FULL", "NOT_NORMALISED", "OVER_BUDGET",
-           "PIECE_SEGMENTS", "PROGRESS_SIZE", "STOPPED_AT_LIMIT", "UNCHECKED", "block_views",
-           "checked_forecast", "forecast", "numerical_segment", "run", "run_schedule"]
+__all__ = ["BLOCK_COLUMNS", "CHECKED_INPUTS_SIZE", "COMPANION_SIZE", "DONE", "INPUTS_SIZE",
+           "INVALID", "LOG_FULL", "NOT_NORMALISED", "OVER_BUDGET", "PROGRESS_SIZE",
+           "STOPPED_AT_LIMIT", "UNCHECKED", "block_views", "checked_forecast", "forecast",
+           "make_tables", "numerical_segment", "run", "run_schedule", "tables_size"]
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
@@ -83,13 +81,7 @@ COMPANION_NODES = 8
 # 117 in one), and the grid was made again for each (65 sines and cosines, 0.16 us)
 _WHOLE_PERIOD = 2.0 * math.pi * (1.0 - 1e-9)
 COMPANION_SIZE = 11
-PROGRESS_SIZE = 6
-PIECE_SEGMENTS = 5  # in progress
-# The first segments of a piece are rectified through the full matrices; from this one on
-# through the matrices with the piece's torque put in (rectification.contract: as much work as
-# one full rectification, after which each costs about 0.65x at orders 2/2 and 0.55x at
-# the estimate's 4/3, measured), the same numbers to rounding
-FULL_SEGMENTS = 3
+PROGRESS_SIZE = 5
 _OFFSET, _LAST = 7, 9  # in companion
 
 
@@ -174,6 +166,36 @@ def _lagrange(x: float, nodes_x: FloatArray, values: FloatArray, stencil: IntArr
             out[j] += weight * values[stencil[p], j]
 
 
+@kernels._inline
+def tables_size(ints: IntArray, h_ints: IntArray, estimate_on: bool) -> int:
+    """Complex numbers of a piece's contracted tables (:func:`make_tables`): the plan's,
+    then the companion's when the estimate is on (also callable from Python)."""
+    size: int = rectification.contracted_size(ints)
+    if estimate_on:
+        size += rectification.contracted_size(h_ints)
+    return size
+
+
+@kernels._jit
+def make_tables(torque: FloatArray, ints: IntArray, floats: FloatArray,
+                values: ComplexArray, h_ints: IntArray, h_floats: FloatArray,
+                h_values: ComplexArray, estimate_on: bool, tables: ComplexArray) -> None:
+    """The rectification's matrices with the constant paper-frame ``torque`` ``(3,)`` put
+    in (:func:`rectification.contract`), for the plan and (estimate on) the companion's,
+    into ``tables`` (:func:`tables_size`): what :func:`run` rectifies a piece through.
+    (Costs about one full rectification; each rectification through them then about
+    0.65x of a full one at orders 2/2 and 0.55x at the estimate's 4/3, measured.)"""
+    low = rectification.contracted_size(ints)
+    scratch = np.empty(max(rectification.rectify_scratch_size(ints),
+                           rectification.rectify_scratch_size(h_ints) if estimate_on else 0),
+                       dtype=np.complex128)
+    rectification.contract(torque, ints, floats, values, tables[:low], scratch)
+    if estimate_on:
+        rectification.contract(torque, h_ints, h_floats, h_values,
+                               tables[low: low + rectification.contracted_size(h_ints)],
+                               scratch)
+
+
 @kernels._jit
 def numerical_segment(companion: FloatArray, state: FloatArray, out: FloatArray) -> None:
     """After a numerical segment ending in ``state``: its rows ``out`` ``(n, 2)`` keep the
@@ -188,14 +210,15 @@ def numerical_segment(companion: FloatArray, state: FloatArray, out: FloatArray)
 def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: float,
         min_k: float, eps_samples: int, torque: FloatArray, ints: IntArray,
         floats: FloatArray, values: ComplexArray, h_ints: IntArray, h_floats: FloatArray,
-        h_values: ComplexArray, estimate_on: bool, state: FloatArray, progress: FloatArray,
-        paper: FloatArray, estimate: FloatArray, companion: FloatArray,
-        log: FloatArray) -> int:
-    """Segments of one piece (module docstring); returns the number logged."""
+        h_values: ComplexArray, estimate_on: bool, tables: ComplexArray, tables_made: bool,
+        state: FloatArray, progress: FloatArray, paper: FloatArray, estimate: FloatArray,
+        companion: FloatArray, log: FloatArray) -> int:
+    """Segments of one piece (module docstring); returns the number logged. ``tables``
+    (:func:`tables_size`): the piece's contracted matrices (:func:`make_tables` of
+    ``torque``) if ``tables_made``, else made into it here."""
     n = t.shape[0]
     big_k, iz = floats[_K], floats[_IZ]
     start, lower = progress[0], int(progress[1])
-    earlier = int(progress[PIECE_SEGMENTS])  # segments of this piece done by earlier calls
     n_time, n_state = ints[0], ints[1]
     row = np.empty((1, kernels.ROW_STATE + 4 * n_state + 2 * n_time), dtype=np.complex128)
     h_row = np.empty((1, kernels.ROW_STATE + 4 * h_ints[1] + 2 * h_ints[0]),
@@ -221,13 +244,12 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
     monomials = np.empty(max(rectification.rectify_scratch_size(ints),
                              rectification.rectify_scratch_size(h_ints) if estimate_on else 0),
                          dtype=np.complex128)
-    # the matrices with the piece's torque put in (rectification.contract), from the segment
-    # FULL_SEGMENTS on: filled once a piece has that many (a short chain pays only for
-    # their allocation here)
-    low_table = np.empty(rectification.contracted_size(ints), dtype=np.complex128)
-    tables_made = False
-    high_table = np.empty(rectification.contracted_size(h_ints) if estimate_on else 0,
-                          dtype=np.complex128)
+    if not tables_made:
+        make_tables(torque, ints, floats, values, h_ints, h_floats, h_values, estimate_on,
+                    tables)
+    low = rectification.contracted_size(ints)
+    low_table = tables[:low]
+    high_table = tables[low: tables_size(ints, h_ints, estimate_on)]
     for j in range(3):
         t3[0, j] = torque[j]
     count = 0
@@ -242,17 +264,8 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
             w3[0, j] = state[j]
         for j in range(4):
             q4[0, j] = state[3 + j]
-        contracted = earlier + count >= FULL_SEGMENTS
-        if contracted and not tables_made:  # a long piece: the torque put into the matrices
-            tables_made = True
-            rectification.contract(torque, ints, floats, values, low_table, monomials)
-            if estimate_on:
-                rectification.contract(torque, h_ints, h_floats, h_values, high_table, monomials)
-        if contracted:
-            rectification.rectify_contracted(w3, q4, t3, ints, floats, low_table, row, finite,
-                                       monomials)
-        else:
-            rectification.rectify_using(w3, q4, t3, ints, floats, values, row, finite, monomials)
+        rectification.rectify_contracted(w3, q4, t3, ints, floats, low_table, row, finite,
+                                         monomials)
         spin = row[0, kernels.ROW_SPIN].real
         step = nutation_period(big_k, spin) if math.isnan(interval) else interval
         stop = min(start + step, limit)
@@ -297,12 +310,8 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
                     hw3[0, j] = companion[j]
                 for j in range(4):
                     hq4[0, j] = companion[3 + j]
-                if contracted:
-                    rectification.rectify_contracted(hw3, hq4, t3, h_ints, h_floats, high_table,
-                                               h_row, finite, monomials)
-                else:
-                    rectification.rectify_using(hw3, hq4, t3, h_ints, h_floats, h_values, h_row,
-                                          finite, monomials)
+                rectification.rectify_contracted(hw3, hq4, t3, h_ints, h_floats, high_table,
+                                                 h_row, finite, monomials)
                 if finite[0] or attempt == 1:
                     break
                 _restart(companion, state)
@@ -384,7 +393,6 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
             progress[2] = STOPPED_AT_LIMIT
             break
     progress[0], progress[1] = start, lower
-    progress[PIECE_SEGMENTS] = earlier + count
     return count
 
 
@@ -409,26 +417,34 @@ def run_schedule(t: FloatArray, starts: FloatArray, torques: FloatArray, interva
                  eps_max: float, min_k: float, eps_samples: int, ints: IntArray,
                  floats: FloatArray, values: ComplexArray, h_ints: IntArray,
                  h_floats: FloatArray, h_values: ComplexArray, estimate_on: bool,
-                 state: FloatArray, paper: FloatArray, estimate: FloatArray,
-                 companion: FloatArray, log: FloatArray) -> tuple[bool, float]:
+                 given: ComplexArray, state: FloatArray, paper: FloatArray,
+                 estimate: FloatArray, companion: FloatArray,
+                 log: FloatArray) -> tuple[bool, float]:
     """:func:`run` over the pieces of one torque schedule (``starts`` ``(P,)``, unused
     pieces starting at inf; ``torques`` ``(P, 3)``, paper frame) from ``state`` to
     ``t[-1]``: whether every segment was a valid perturbation segment, and the largest
-    eps of the segments run."""
+    eps of the segments run. ``given``: the tables of a schedule of one piece
+    (:func:`make_tables` of ``torques[0]``; shared by the samples of a batch), or empty:
+    each piece's are made here."""
     t_end = t[-1]
     pieces = starts.shape[0]
     progress = np.zeros(PROGRESS_SIZE)
+    shared = pieces == 1 and given.shape[0] > 0
+    tables = given if shared else np.empty(tables_size(ints, h_ints, estimate_on),
+                                           dtype=np.complex128)
+    made = shared
     piece = 0
     largest = -math.inf
     while True:
         start = progress[0]
         while piece + 1 < pieces and starts[piece + 1] <= start:
             piece += 1
-            progress[PIECE_SEGMENTS] = 0.0
+            made = False
         limit = min(starts[piece + 1] if piece + 1 < pieces else math.inf, t_end)
         done = run(t, t_end, limit, interval, eps_max, min_k, eps_samples, torques[piece],
-                   ints, floats, values, h_ints, h_floats, h_values, estimate_on, state,
-                   progress, paper, estimate, companion, log)
+                   ints, floats, values, h_ints, h_floats, h_values, estimate_on, tables,
+                   made, state, progress, paper, estimate, companion, log)
+        made = True
         for i in range(done):
             largest = max(largest, log[i, 2])
         status = int(progress[2])
@@ -442,14 +458,18 @@ def run_schedule(t: FloatArray, starts: FloatArray, torques: FloatArray, interva
 def forecast(t: FloatArray, omega0: FloatArray, q0: FloatArray, torque_body: FloatArray,
              inputs: FloatArray, ints: IntArray, floats: FloatArray,
              values: ComplexArray, h_ints: IntArray, h_floats: FloatArray,
-             h_values: ComplexArray, frame: FloatArray, block: FloatArray,
-             log: FloatArray, progress: FloatArray) -> int:
+             h_values: ComplexArray, frame: FloatArray, tables: ComplexArray,
+             tables_made: IntArray, block: FloatArray, log: FloatArray,
+             progress: FloatArray) -> int:
     """One constant-torque propagation from the epoch, body frame in and out.
 
     ``omega0``, ``q0`` (unit), ``torque_body``: the body-frame state and torque;
     ``inputs`` ``(INPUTS_SIZE,)``: the interval (NaN: a nutation period), ``eps_max``, the
     smallest ``K``, the validity samples and the estimate switch (1.0: on); ``frame``: as
-    :func:`kernels.body_frame`. The rates, quaternion and torque go to the paper frame
+    :func:`kernels.body_frame`; ``tables`` (:func:`tables_size`): the contracted matrices
+    of this torque (:func:`make_tables` of its paper-frame value) where ``tables_made[0]``
+    is 1, else made into it here and ``tables_made[0]`` set to 1 (a caller keeps them per
+    torque). The rates, quaternion and torque go to the paper frame
     (``w_paper = w M``, ``q_paper = q (x) frame quaternion``), :func:`run` does the
     segments, and :func:`kernels.body_frame` maps the states back, into ``block``
     (:func:`block_views`). Returns the number of segments logged; ``progress[2]`` is
@@ -488,11 +508,14 @@ def forecast(t: FloatArray, omega0: FloatArray, q0: FloatArray, torque_body: Flo
     if on:
         for i in range(n):
             estimate[i, 0], estimate[i, 1] = 0.0, 0.0
+    if tables_made[0] != 1:
+        make_tables(torque[0], ints, floats, values, h_ints, h_floats, h_values, on, tables)
+        tables_made[0] = 1
     t_end = t[n - 1]
     count = run(t, t_end, t_end, inputs[_IN_INTERVAL],
                 inputs[_IN_EPS_MAX], inputs[_IN_MIN_K], int(inputs[_IN_SAMPLES]), torque[0],
-                ints, floats, values, h_ints, h_floats, h_values, on, state, progress, paper,
-                estimate, companion, log)
+                ints, floats, values, h_ints, h_floats, h_values, on, tables, True, state,
+                progress, paper, estimate, companion, log)
     if int(progress[2]) != DONE:
         return count
     starts = np.zeros(1)
@@ -514,7 +537,8 @@ def checked_forecast(t: FloatArray, omega0: FloatArray, q0: FloatArray,
                      torque_body: FloatArray, inputs: FloatArray, ints: IntArray,
                      floats: FloatArray, values: ComplexArray, h_ints: IntArray,
                      h_floats: FloatArray, h_values: ComplexArray, frame: FloatArray,
-                     block: FloatArray, log: FloatArray, progress: FloatArray) -> int:
+                     tables: ComplexArray, tables_made: IntArray, block: FloatArray,
+                     log: FloatArray, progress: FloatArray) -> int:
     """:func:`forecast` of inputs as a caller got them, checked here: ``omega0`` and
     ``torque_body`` finite, ``q0`` finite with a norm within the tolerance of 1 (then
     divided by it, as :func:`inputs._unit_quaternion`), ``t`` as
@@ -551,4 +575,4 @@ def checked_forecast(t: FloatArray, omega0: FloatArray, q0: FloatArray,
     q = np.empty(4)
     q[0], q[1], q[2], q[3] = x / norm, y / norm, z / norm, w / norm
     return forecast(t, omega0, q, torque_body, inputs, ints, floats, values, h_ints, h_floats,
-                    h_values, frame, block, log, progress)
+                    h_values, frame, tables, tables_made, block, log, progress)
