@@ -37,8 +37,8 @@ every row is such a point.
 ``state`` ``(8,)``: rates (3), quaternion (4; x, y, z, w) and spin angle at ``progress[0]``
 (the start time), paper frame; ``progress`` ``(PROGRESS_SIZE,)``: start time, first
 output row not yet written, status (:data:`STOPPED_AT_LIMIT`, ...), the ``eps`` and
-axial measure of a segment found invalid. ``log`` ``(S, 4)``: start, end, eps, axial of each segment
-done. ``estimate`` ``(N, 2)`` (rates rad/s, attitude rad); ``companion``
+axial measure of a segment found invalid. ``log`` ``(S, 4)``: start, end, eps, axial
+of each segment done. ``estimate`` ``(N, 2)`` (rates rad/s, attitude rad); ``companion``
 ``(COMPANION_SIZE,)``: the companion chain's rates (3) and quaternion (4) at the start
 time, the estimate it carries from earlier restarts (2) and the estimate reached at the
 start time (2).
@@ -293,7 +293,7 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
         out = out_space[: 8 * (count_rows + 1)].reshape(1, count_rows + 1, 8)
         if count_rows == 0:
             evaluation.evaluate_point(stop, start, state[7], big_k, row[0], ints, floats,
-                                   out[0, 0], point_work)
+                                      out[0, 0], point_work)
         else:
             evaluation.evaluate(times, start, state[7], big_k, row, ints, floats, out)
         for i in range(count_rows):
@@ -330,7 +330,7 @@ def run(t: FloatArray, t_end: float, limit: float, interval: float, eps_max: flo
             high = high_space[: 8 * picks].reshape(1, picks, 8)
             if picks == 1:
                 evaluation.evaluate_point(h_times[0, 0], start, 0.0, 1.0, h_row[0], h_ints,
-                                       h_floats, high[0, 0], point_work)
+                                          h_floats, high[0, 0], point_work)
             else:
                 evaluation.evaluate(h_times, start, 0.0, 1.0, h_row, h_ints, h_floats, high)
             # at each point the rates' difference (3) and the attitude's, p^-1 (x) q (4, the
