@@ -82,7 +82,7 @@ _K, _ASYMMETRY, _W, _SIGN, _IX, _IY, _IZ = range(7)
 
 
 def _jit(function: _F) -> _F:
-    """A compiled loop, its machine code cached next to this file."""
+    """A compiled loop, its machine code cached next to its source file."""
     return cast(_F, numba.njit(cache=True, nogil=True, error_model="numpy")(function))
 
 
@@ -147,7 +147,8 @@ _STATE_SYMBOLS, _TORQUE_SYMBOLS = (0, 1, 5, 6), (2, 3, 4)  # (R, Rc, A, B), (c, 
 
 def _contracted_layout(exponents: IntArray, rows: IntArray, columns: IntArray,
                        n_rows: int) -> tuple[list[int], list[IntArray]]:
-    """The tables of :func:`contract` and :func:`rectify_contracted`: ``([n_sm, n_tm,
+    """The tables of :func:`rectification.contract` and
+    :func:`rectification.rectify_contracted`: ``([n_sm, n_tm,
     n_slots, n_degrees], [state monomial exponents (n_sm, 4), torque monomial exponents
     (n_tm, 3), slot indptr (n_rows + 1), slot term (n_slots), entry slot (nnz), entry
     torque monomial (nnz)])``. A slot is a row's (state monomial ``j``, torque degree
