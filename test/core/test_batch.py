@@ -199,13 +199,25 @@ def test_shared_tables_give_what_each_sample_makes_itself(
     w[::5] *= -1.0  # two paper frames: two paper-frame torques
     inertia = np.array([[100.0, 120.0, 150.0], [150.0, 170.0, 100.0]])[np.arange(24) % 2]
     torque = np.array([0.1, -0.05, 0.02])
+    made = batch_module._shared_tables
+    counts: list[int] = []
+
+    def counted(*args: object) -> object:
+        tables, table_of = made(*args)  # type: ignore[arg-type]
+        counts.append(int(np.count_nonzero(table_of >= 0)))
+        return tables, table_of
+
+    monkeypatch.setattr(batch_module, "_shared_tables", counted)
     shared = ap.propagate_batch(inertia, w, q, torque, TIMES)
+    assert sum(counts) == 24  # every sample took a shared table
     monkeypatch.setattr(batch_module, "_SAMPLES_PER_TABLE", 10**9)
+    counts.clear()
     alone = ap.propagate_batch(inertia, w, q, torque, TIMES)
+    assert sum(counts) == 0  # every sample made its own
     for name in ("omega", "quaternion", "rate_error_estimate", "attitude_error_estimate",
                  "eps"):
         assert np.array_equal(getattr(shared, name), getattr(alone, name)), name
-    tables, table_of = batch_module._shared_tables(
+    tables, table_of = made(
         np.array([[[0.1, 0.0, 0.0]]] * 8), np.zeros(8, dtype=np.int64),
         *(_plan_arguments()))
     assert tables.shape[0] == 1 and np.all(table_of == 0)

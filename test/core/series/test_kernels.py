@@ -132,9 +132,9 @@ def test_one_point_equals_a_block_of_one(body: str, order: tuple[int, int]) -> N
                 at = np.full((1 if shared else 3, 1), t)
                 point, block = np.empty((3, 1, 8)), np.empty((3, 1, 8))
                 evaluation.evaluate(at, offset, angle, divisor, rows, plan.ints, plan.floats,
-                                 point)
+                                    point)
                 evaluation._evaluate_blocks(at, offset, angle, divisor, rows, plan.ints,
-                                         plan.floats, block)
+                                            plan.floats, block)
                 np.testing.assert_array_equal(point, block)
 
 
@@ -164,11 +164,11 @@ def test_contracted_rectification_equals_the_full_one(body: str, order: tuple[in
             full = np.empty((1, plan.row_length), dtype=np.complex128)
             contracted = np.empty_like(full)
             finite_full, finite_contracted = np.empty(1, np.bool_), np.empty(1, np.bool_)
-            rectification.rectify(omega[None], q[None], torque[None], plan.ints, plan.floats,
-                            plan.values, full, finite_full)
+            rectification.rectify(omega[None], q[None], torque[None], plan.ints,
+                                  plan.floats, plan.values, full, finite_full)
             rectification.rectify_contracted(omega[None], q[None], torque[None], plan.ints,
-                                       plan.floats, table, contracted, finite_contracted,
-                                       scratch)
+                                             plan.floats, table, contracted,
+                                             finite_contracted, scratch)
             size = np.max(np.abs(full[0, kernels.ROW_STATE:]))
             np.testing.assert_allclose(contracted / size, full / size, rtol=0, atol=1e-13)
             assert finite_contracted[0] == finite_full[0]
