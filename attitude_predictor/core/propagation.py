@@ -445,11 +445,12 @@ class Propagator:
         progress = np.zeros(chain.PROGRESS_SIZE)
         interval = math.nan if self.rectify_interval is None else self.rectify_interval
         log = np.empty((_LOG_ROWS, 4))
+        plan = None if compiled is None else compiled.plan
+        h_plan = plan if higher is None else higher.plan
         # a piece's contracted tables (chain.make_tables): made by its first call
-        tables = (np.empty(0, dtype=np.complex128) if compiled is None else np.empty(
-            chain.tables_size(compiled.plan.ints, compiled.plan.ints if higher is None
-                              else higher.plan.ints, higher is not None),
-            dtype=np.complex128))
+        tables = (np.empty(0, dtype=np.complex128) if plan is None or h_plan is None else
+                  np.empty(chain.tables_size(plan.ints, h_plan.ints, higher is not None),
+                           dtype=np.complex128))
         made = False
         piece = 0
         while True:
@@ -461,9 +462,7 @@ class Propagator:
             piece_end = schedule[piece + 1][0] if piece + 1 < len(schedule) else math.inf
             limit = min(piece_end, t_end)
             eps = axial = math.inf
-            if compiled is not None:
-                plan = compiled.plan
-                h_plan = plan if higher is None else higher.plan
+            if plan is not None and h_plan is not None:
                 done = chain.run(t, t_end, limit, interval, self.eps_max, MIN_NUTATION_RATIO,
                                  _EPS_SAMPLES, torque, plan.ints, plan.floats, plan.values,
                                  h_plan.ints, h_plan.floats, h_plan.values, higher is not None,

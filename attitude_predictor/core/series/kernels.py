@@ -141,7 +141,8 @@ def pack_plan(*, time_table: IntArray, state_table: IntArray, time_matrix: Compl
                 n_time=n_time, n_state=n_state)
 
 
-# the symbols of a row's monomials (rectify_using), and which of them are the torque's
+# the symbols of a row's monomials (rectification.rectify), and which of them are the
+# torque's
 _STATE_SYMBOLS, _TORQUE_SYMBOLS = (0, 1, 5, 6), (2, 3, 4)  # (R, Rc, A, B), (c, cc, zeta)
 
 

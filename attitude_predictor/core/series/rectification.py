@@ -3,7 +3,7 @@
 A segment's row (:mod:`attitude_predictor.core.series.kernels`, row layout) comes from
 its state in the paper frame: the symbols R, Rc, c, cc, zeta, A, B (eqs. 5, 10-12, 17,
 37), their monomials, and one sparse matrix product from those to the coefficients
-(:func:`rectify`, :func:`rectify_using`). :func:`contract` and
+(:func:`rectify`). :func:`contract` and
 :func:`rectify_contracted` do the same in two steps for a known torque: the torque's
 monomials put into the matrix once (per slot of a row: its monomial in R, Rc, A, B and
 its degree d in the torque symbols, each ``~ Omega**-2``), then per state the fewer
@@ -43,7 +43,6 @@ __all__ = [
     "rectify",
     "rectify_contracted",
     "rectify_scratch_size",
-    "rectify_using",
 ]
 
 
@@ -54,13 +53,34 @@ def rectify(omega: FloatArray, quaternion: FloatArray, torque: FloatArray, ints:
     """Rows of ``M`` states: ``omega (M, 3)`` (``omega[:, 2] > 0``), ``quaternion (M, 4)``
     (x, y, z, w) and ``torque (M, 3)``, paper frame. ``finite[m]``: every state
     coefficient of row ``m`` is finite."""
+    _, _, _, _, exponents_at, indptr_at, columns_at = _offsets(ints)
+    n_state, n_mono, n_symbols = ints[1], ints[2], ints[3]
+    n_rows = 4 * n_state + 2 * ints[0]
     scratch = np.empty(rectify_scratch_size(ints), dtype=np.complex128)
-    rectify_using(omega, quaternion, torque, ints, floats, values, rows, finite, scratch)
+    symbols = n_mono  # scratch: the monomials, then the symbols
+    for m in range(omega.shape[0]):
+        spin, radius, centre, c, zeta, big_a, big_b = _segment_symbols(omega, quaternion,
+                                                                       torque, m, floats)
+        rows[m, ROW_SPIN] = spin
+        rows[m, ROW_RADIUS] = radius
+        rows[m, ROW_CENTRE] = centre
+        scratch[symbols] = radius
+        scratch[symbols + 1] = radius.conjugate()
+        scratch[symbols + 2] = c
+        scratch[symbols + 3] = c.conjugate()
+        scratch[symbols + 4] = zeta
+        scratch[symbols + 5] = big_a
+        scratch[symbols + 6] = big_b
+        for j in range(n_mono):
+            scratch[j] = _monomial(ints, exponents_at + j * n_symbols, n_symbols, scratch,
+                                   symbols)
+        finite[m] = _sparse_rows(ints, indptr_at, columns_at, values, scratch, rows, m,
+                                 n_rows, 4 * n_state)
 
 
 @_inline
 def rectify_scratch_size(ints: IntArray) -> int:
-    """Complex scratch :func:`rectify_using`, :func:`contract` and
+    """Complex scratch :func:`rectify`, :func:`contract` and
     :func:`rectify_contracted` need for a plan (numba only)."""
     size: int = max(ints[2] + ints[3], ints[12] * ints[15] + 4, ints[13] + 3)
     return size
@@ -132,36 +152,6 @@ def _sparse_rows(ints: IntArray, indptr_at: int, columns_at: int, values: Comple
 
 
 @_jit
-def rectify_using(omega: FloatArray, quaternion: FloatArray, torque: FloatArray,
-                  ints: IntArray, floats: FloatArray, values: ComplexArray,
-                  rows: ComplexArray, finite: BoolArray, scratch: ComplexArray) -> None:
-    """:func:`rectify` in the caller's ``scratch`` (at least :func:`rectify_scratch_size`
-    complex numbers): a chain rectifies every segment, without an allocation each."""
-    _, _, _, _, exponents_at, indptr_at, columns_at = _offsets(ints)
-    n_state, n_mono, n_symbols = ints[1], ints[2], ints[3]
-    n_rows = 4 * n_state + 2 * ints[0]
-    symbols = n_mono  # scratch: the monomials, then the symbols
-    for m in range(omega.shape[0]):
-        spin, radius, centre, c, zeta, big_a, big_b = _segment_symbols(omega, quaternion,
-                                                                       torque, m, floats)
-        rows[m, ROW_SPIN] = spin
-        rows[m, ROW_RADIUS] = radius
-        rows[m, ROW_CENTRE] = centre
-        scratch[symbols] = radius
-        scratch[symbols + 1] = radius.conjugate()
-        scratch[symbols + 2] = c
-        scratch[symbols + 3] = c.conjugate()
-        scratch[symbols + 4] = zeta
-        scratch[symbols + 5] = big_a
-        scratch[symbols + 6] = big_b
-        for j in range(n_mono):
-            scratch[j] = _monomial(ints, exponents_at + j * n_symbols, n_symbols, scratch,
-                                   symbols)
-        finite[m] = _sparse_rows(ints, indptr_at, columns_at, values, scratch, rows, m,
-                                 n_rows, 4 * n_state)
-
-
-@_jit
 def contract(torque: FloatArray, ints: IntArray, floats: FloatArray, values: ComplexArray,
              contracted: ComplexArray, scratch: ComplexArray) -> None:
     """The matrix of :func:`rectify` with a constant ``torque`` ``(3,)`` (paper frame) put
@@ -189,7 +179,7 @@ def contract(torque: FloatArray, ints: IntArray, floats: FloatArray, values: Com
 def rectify_contracted(omega: FloatArray, quaternion: FloatArray, torque: FloatArray,
                        ints: IntArray, floats: FloatArray, contracted: ComplexArray,
                        rows: ComplexArray, finite: BoolArray, scratch: ComplexArray) -> None:
-    """:func:`rectify_using` of states under the torque :func:`contract` put into
+    """:func:`rectify` of states under the torque :func:`contract` put into
     ``contracted`` (the same torque in every row of ``torque``): each row a product over
     its slots, the state monomials times the spin's ``Omega**(-2 d)``. The same numbers to
     rounding (tested); fewer products when the torque is known beforehand (402 against
