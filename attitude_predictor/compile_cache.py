@@ -107,6 +107,16 @@ def build() -> float:
                      omega0_covariance=[[1e-8, 0, 0], [0, 1e-8, 0], [0, 0, 1e-8]],
                      q0_covariance=[[1e-6, 0, 0], [0, 1e-6, 0], [0, 0, 1e-6]],
                      inertia_stddev=0.02, torque_stddev=(0.03, 0.0175))
+    # the dispersion's outcomes (its workers load them at start-up)
+    from attitude_predictor.dispersion.outcomes import compute_outcomes
+
+    grid = np.linspace(0.0, 2.0, 5)
+    compute_outcomes(times=grid, window_index=0, omega=np.tile([0.02, -0.01, 1.0], (1, 5, 1)),
+                     quaternion=np.tile([0.0, 0.0, 0.0, 1.0], (1, 5, 1)),
+                     inertia=np.array([[100.0, 120.0, 150.0]]),
+                     moments=np.array([[100.0, 120.0, 150.0]]),
+                     spin_axis_body=np.array([[0.0, 0.0, 1.0]]), spin_index=2,
+                     nominal_axis_inertial=None, limit=None)
     # the simulator (simulator_node, record): its own DOP853 calls
     from attitude_predictor.core.simulation import RigidBodySimulator
 

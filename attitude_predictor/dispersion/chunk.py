@@ -33,6 +33,7 @@ __all__ = [
     "FAILED",
     "ChunkResult",
     "ChunkTask",
+    "compiled_threads",
     "propagate_inputs",
     "propagate_isolated",
     "run_chunk",
@@ -141,7 +142,29 @@ def _propagate(task: ChunkTask, inputs: DrawnInputs) -> _batch.BatchResult:
          for i in range(n)], task.times, **settings)
 
 
+def compiled_threads() -> int | None:
+    """Threads the compiled loops of a chunk get in this thread of a Dask worker: numba's
+    pool shared by the worker's threads (all of it on a worker of one thread; a worker
+    of ``k`` threads runs ``k`` chunks at once). None outside a worker (the caller's
+    setting stays)."""
+    import numba
+
+    try:
+        from distributed import get_worker
+
+        worker_threads = max(1, int(get_worker().state.nthreads))
+    except (ImportError, ValueError):  # (not in a worker)
+        return None
+    pool: int = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
+    return max(1, pool // worker_threads)
+
+
 def run_chunk(task: ChunkTask) -> ChunkResult:
+    threads = compiled_threads()
+    if threads is not None:
+        import numba
+
+        numba.set_num_threads(threads)  # (for this thread only)
     inputs = draw_samples(seed=task.seed, start=task.start, stop=task.stop,
                           scenario=task.scenario, dispersions=task.dispersions)
     result, failures = propagate_isolated(task, inputs)

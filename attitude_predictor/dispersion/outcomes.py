@@ -22,11 +22,13 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from attitude_predictor.core import dynamics
 from attitude_predictor.core import quaternion as quat
+from attitude_predictor.core.dynamics import nutation_period
 
 __all__ = ["OUTCOMES", "WINDOW_POINTS", "compute_outcomes", "nutation_ratio", "output_times"]
 
@@ -75,27 +77,21 @@ def compute_outcomes(*, times: FloatArray, window_index: int, omega: FloatArray,
                      limit: tuple[float | None, float | None] | None
                      ) -> dict[str, FloatArray]:
     """Outcomes ``(n,)`` from ``omega`` ``(n, M, 3)`` and ``quaternion`` ``(n, M, 4)``;
-    ``spin_axis_body`` ``(n, 3)``; ``inertia`` ``(n, 3)`` moments or ``(n, 3, 3)``."""
+    ``spin_axis_body`` ``(n, 3)``; ``inertia`` ``(n, 3)`` moments or ``(n, 3, 3)``. The
+    outcomes over the grid come from one compiled pass per sample (:func:`_over_grid`);
+    a sample with NaN states has NaN outcomes (no crossing: NaN)."""
     n = omega.shape[0]
-    spin = np.einsum("nmk,nk->nm", omega, spin_axis_body)
-    duration = float(times[-1])
-    period = dynamics.nutation_period(nutation_ratio(moments, spin_index), np.abs(spin[:, -1]))
-    w_t = times[window_index:]
-    w_s = spin[:, window_index:]
-    cumulative = np.concatenate([np.zeros((n, 1)), np.cumsum(
-        0.5 * (w_s[:, 1:] + w_s[:, :-1]) * np.diff(w_t), axis=1)], axis=1)
-    start = np.clip(duration - period, w_t[0], duration)
-    at_start = _interp_rows(start, w_t, cumulative)
-    length = duration - start
-    mean = np.where(length > 0, (cumulative[:, -1] - at_start) / np.where(length > 0, length,
-                                                                          1.0), spin[:, -1])
-    if inertia.ndim == 2:
-        momentum = omega * inertia[:, None, :]
-    else:
-        momentum = np.einsum("nij,nmj->nmi", inertia, omega)
-    along = np.einsum("nmk,nk->nm", momentum, spin_axis_body)
-    across = _cross_norm(momentum, spin_axis_body[:, None, :])
-    nutation = np.arctan2(across, along)
+    tensors = (np.einsum("ni,ij->nij", inertia, np.eye(3)) if inertia.ndim == 2
+               else inertia)
+    low, high = (None, None) if limit is None else limit
+    out = np.empty((n, 6))
+    _over_grid(np.ascontiguousarray(times, dtype=np.float64), int(window_index),
+               np.ascontiguousarray(omega, dtype=np.float64),
+               np.ascontiguousarray(tensors, dtype=np.float64),
+               np.ascontiguousarray(spin_axis_body, dtype=np.float64),
+               nutation_ratio(moments, spin_index), limit is not None,
+               -math.inf if low is None else float(low),
+               math.inf if high is None else float(high), out)
     axis_end = quat.rotate(quaternion[:, -1], spin_axis_body)
     if nominal_axis_inertial is None:
         drift = np.zeros(n)
@@ -103,14 +99,99 @@ def compute_outcomes(*, times: FloatArray, window_index: int, omega: FloatArray,
         drift = np.arctan2(_cross_norm(axis_end, nominal_axis_inertial),
                            axis_end @ nominal_axis_inertial)
     return {
-        "spin_rate_end_rad_s": spin[:, -1].copy(),
-        "spin_rate_min_rad_s": spin.min(axis=1),
-        "spin_change_rad_s": mean - spin[:, 0],
-        "nutation_angle_end_rad": nutation[:, -1].copy(),
-        "nutation_angle_max_rad": nutation.max(axis=1),
+        "spin_rate_end_rad_s": out[:, 0].copy(),
+        "spin_rate_min_rad_s": out[:, 1].copy(),
+        "spin_change_rad_s": out[:, 2].copy(),
+        "nutation_angle_end_rad": out[:, 3].copy(),
+        "nutation_angle_max_rad": out[:, 4].copy(),
         "spin_axis_drift_rad": np.asarray(drift, dtype=np.float64),
-        "limit_crossing_time_s": _crossing(times, spin, limit),
+        "limit_crossing_time_s": out[:, 5].copy(),
     }
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _over_grid(times: FloatArray, window_index: int, omega: FloatArray, inertia: FloatArray,
+               axis: FloatArray, big_k: FloatArray, limited: bool, low: float, high: float,
+               out: FloatArray) -> None:  # pragma: no cover (compiled)
+    """Per sample ``i`` into ``out[i]``: the spin rate ``omega . s`` at the end and its
+    minimum; the spin change (the trapezoid of the spin rate over the window's last
+    nutation period, ``2 pi / (K |spin rate at the end|)`` (eq. 3), over its length,
+    minus the first spin rate; the whole window when it is shorter than the period); the
+    nutation angle ``atan2(|H x s|, H . s)`` (``H = I omega``) at the end and its
+    maximum; the first time the spin rate leaves ``[low, high]`` (linear between grid
+    points; the first time if it starts outside; NaN if it never does, or not
+    ``limited``). NaN states propagate as numpy's reductions do."""
+    m = times.shape[0]
+    duration = times[m - 1]
+    for i in range(omega.shape[0]):
+        sx, sy, sz = axis[i, 0], axis[i, 1], axis[i, 2]
+        first = omega[i, 0, 0] * sx + omega[i, 0, 1] * sy + omega[i, 0, 2] * sz
+        lowest = math.inf
+        top_across, top_along, broken = 0.0, 1.0, False
+        cumulative = 0.0
+        at_start = math.nan
+        crossing = math.nan
+        previous = first
+        spin = first
+        across, along = 0.0, 1.0
+        for k in range(m):
+            wx, wy, wz = omega[i, k, 0], omega[i, k, 1], omega[i, k, 2]
+            spin = wx * sx + wy * sy + wz * sz
+            if spin < lowest or spin != spin:  # (a NaN stays)
+                lowest = spin
+            hx = inertia[i, 0, 0] * wx + inertia[i, 0, 1] * wy + inertia[i, 0, 2] * wz
+            hy = inertia[i, 1, 0] * wx + inertia[i, 1, 1] * wy + inertia[i, 1, 2] * wz
+            hz = inertia[i, 2, 0] * wx + inertia[i, 2, 1] * wy + inertia[i, 2, 2] * wz
+            cx = hy * sz - hz * sy
+            cy = hz * sx - hx * sz
+            cz = hx * sy - hy * sx
+            across = math.sqrt(cx * cx + cy * cy + cz * cz)
+            along = hx * sx + hy * sy + hz * sz
+            # the largest angle atan2(across, along), in [0, pi], found without the arc
+            # tangents: it is above the largest so far where sin(difference) > 0
+            if across * top_along - along * top_across > 0.0 or k == 0:
+                top_across, top_along = across, along
+            broken = broken or across != across or along != along
+            if limited and crossing != crossing and (spin < low or spin > high):
+                if k == 0:
+                    crossing = times[0]
+                else:
+                    bound = low if spin < low else high
+                    fraction = ((bound - previous) / (spin - previous) if spin != previous
+                                else 1.0)
+                    crossing = times[k - 1] + fraction * (times[k] - times[k - 1])
+            previous = spin
+        # the window's mean over the last period: its cumulative trapezoid, read at the
+        # period's start (linear between grid points, as np.interp)
+        period = nutation_period(big_k[i], abs(spin))
+        start = duration - period  # clipped to [times[window_index], duration]
+        if start < times[window_index]:
+            start = times[window_index]
+        if start > duration:
+            start = duration
+        length = duration - start
+        left = omega[i, window_index, 0] * sx + omega[i, window_index, 1] * sy + (
+            omega[i, window_index, 2] * sz)
+        for k in range(window_index, m - 1):
+            right = omega[i, k + 1, 0] * sx + omega[i, k + 1, 1] * sy + omega[i, k + 1, 2] * sz
+            step = 0.5 * (right + left) * (times[k + 1] - times[k])
+            if times[k] <= start < times[k + 1] or (k == m - 2 and start >= times[k + 1]):
+                if start == times[k + 1]:
+                    at_start = cumulative + step
+                else:
+                    at_start = ((cumulative + step) - cumulative) / (times[k + 1] - times[k]) * (
+                        start - times[k]) + cumulative
+            cumulative += step
+            left = right
+        if m - 1 == window_index:
+            at_start = cumulative
+        mean = (cumulative - at_start) / length if length > 0 else spin
+        out[i, 0] = spin
+        out[i, 1] = lowest
+        out[i, 2] = mean - first
+        out[i, 3] = math.atan2(across, along)
+        out[i, 4] = math.nan if broken else math.atan2(top_across, top_along)
+        out[i, 5] = crossing
 
 
 def _cross_norm(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -120,39 +201,3 @@ def _cross_norm(a: FloatArray, b: FloatArray) -> FloatArray:
     y = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
     z = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
     return np.asarray(np.sqrt(x * x + y * y + z * z), dtype=np.float64)
-
-
-def _interp_rows(x: FloatArray, xp: FloatArray, fp: FloatArray) -> FloatArray:
-    """``np.interp(x[i], xp, fp[i])`` for every row ``i`` at once (``xp`` increasing,
-    ``x`` within ``[xp[0], xp[-1]]``)."""
-    j = np.clip(np.searchsorted(xp, x, side="right") - 1, 0, len(xp) - 2)
-    rows = np.arange(len(x))
-    left, right = fp[rows, j], fp[rows, j + 1]
-    slope = (right - left) / (xp[j + 1] - xp[j])
-    return np.asarray(np.where(x == xp[j + 1], right, slope * (x - xp[j]) + left),
-                      dtype=np.float64)
-
-
-def _crossing(times: FloatArray, spin: FloatArray,
-              limit: tuple[float | None, float | None] | None) -> FloatArray:
-    n = spin.shape[0]
-    out = np.full(n, np.nan)
-    if limit is None:
-        return out
-    low, high = limit
-    outside = np.zeros(spin.shape, dtype=np.bool_)
-    if low is not None:
-        outside |= spin < low
-    if high is not None:
-        outside |= spin > high
-    for i in np.flatnonzero(outside.any(axis=1)):
-        k = int(np.argmax(outside[i]))
-        if k == 0:
-            out[i] = times[0]
-            continue
-        bound = low if (low is not None and spin[i, k] < low) else high
-        assert bound is not None
-        s0, s1 = spin[i, k - 1], spin[i, k]
-        fraction = (bound - s0) / (s1 - s0) if s1 != s0 else 1.0
-        out[i] = times[k - 1] + fraction * (times[k] - times[k - 1])
-    return out

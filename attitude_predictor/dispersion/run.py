@@ -9,6 +9,7 @@ worker died while computing it, or died holding its result) was recomputed.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import uuid
@@ -128,22 +129,28 @@ def default_chunk_size(samples: int, workers: int) -> int:
 
 def local_cluster(workers: int | None = None) -> Any:
     """A ``distributed.LocalCluster`` of worker processes (one thread each) on
-    127.0.0.1, no dashboard; ``workers`` defaults to this machine's cores."""
+    127.0.0.1, no dashboard; ``workers`` defaults to this machine's cores. Each worker's
+    compiled loops get its share of the cores (``NUMBA_NUM_THREADS``: the cores over the
+    workers, at least 1; unless this process's environment sets it): numba would
+    otherwise start a thread per core in every worker, and the workers' threads would
+    compete for the cores (measured: 2 workers on 2 cores, 14-17k samples/s with 2
+    threads each, 21-23k with 1)."""
     import os
 
     from distributed import LocalCluster
 
     count = workers or os.cpu_count() or 1
+    env = ({} if "NUMBA_NUM_THREADS" in os.environ
+           else {"NUMBA_NUM_THREADS": str(max(1, (os.cpu_count() or 1) // count))})
     return LocalCluster(  # type: ignore[no-untyped-call]
-        n_workers=count, threads_per_worker=1, processes=True,
-                        host="127.0.0.1", dashboard_address=None, silence_logs=40)
+        n_workers=count, threads_per_worker=1, processes=True, host="127.0.0.1",
+        dashboard_address=None, silence_logs=40, env=env)
 
 
-def _warm(scenario: Scenario, method: str) -> int:
-    """Load the compiled kernels in a worker (part of start-up, not of the run)."""
-    Propagator(scenario.inertia, method=cast(Method, method), error_estimate=False).propagate(
-        scenario.initial_rates, scenario.initial_attitude,
-        list(scenario.torque_schedule) or (0.0, 0.0, 0.0), [0.0, 1.0])
+def _warm(task: ChunkTask) -> int:
+    """Load the compiled kernels in a worker: a chunk of one sample, the run's path (part
+    of start-up, not of the run)."""
+    run_chunk(dataclasses.replace(task, stop=task.start + 1))
     return 0
 
 
@@ -159,7 +166,7 @@ def run_dispersion(scenario: Scenario, *, client: Any, samples: int, seed: int =
     tasks, _, limit = plan(scenario, method=method, seed=seed, samples=samples,
                            chunk_size=size)
     client.register_plugin(RecomputeCounter(), name=_PLUGIN)
-    client.run(_warm, scenario, method)
+    client.run(_warm, tasks[0])
     prefix = f"dispersion-chunk-{uuid.uuid4().hex}-"
     started = time.perf_counter()
     futures = client.map(run_chunk, tasks, key=[f"{prefix}{i}" for i in range(len(tasks))],

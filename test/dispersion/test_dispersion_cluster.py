@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from attitude_predictor.core.scenario import load_scenario
-from attitude_predictor.dispersion.chunk import run_chunk
+from attitude_predictor.dispersion.chunk import compiled_threads, run_chunk
 from attitude_predictor.dispersion.outcomes import OUTCOMES
 from attitude_predictor.dispersion.report import PERCENTILES, wilson_interval, write_report
 from attitude_predictor.dispersion.run import local_cluster, plan, run_dispersion
@@ -115,6 +115,31 @@ def test_killed_worker_loses_no_sample(client: Any, scenario: Any,
     assert run.recomputed_chunks >= 1
     assert np.array_equal(run.inputs["index"], np.arange(SAMPLES))
     _same(run.outcomes, serial)
+
+
+def _numba_threads() -> int:
+    import numba
+
+    return int(numba.config.NUMBA_NUM_THREADS)
+
+
+def test_each_worker_gets_its_share_of_the_cores(client: Any) -> None:
+    # two worker processes of one thread each: a compiled loop of one gets the cores over
+    # the workers (unless the environment sets numba's threads), and a chunk all of them
+    share = max(1, (os.cpu_count() or 1) // 2)
+    if "NUMBA_NUM_THREADS" not in os.environ:
+        assert set(client.run(_numba_threads).values()) == {share}
+    pool = client.run(_numba_threads)
+    for worker, threads in pool.items():
+        assert client.submit(compiled_threads, pure=False, workers=[worker]).result() == threads
+    # a worker of two threads runs two chunks at once: each gets half of its pool
+    # (threads of this process: in-process transport, no sockets)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address="127.0.0.1:0") as cluster, \
+            distributed.Client(cluster) as threaded:
+        assert threaded.submit(compiled_threads, pure=False).result() == max(
+            1, _numba_threads() // 2)
+    assert compiled_threads() is None  # (outside a worker: the caller's setting stays)
 
 
 def test_wilson_interval_known_values() -> None:
