@@ -8,24 +8,21 @@ what it would need, instead of running for minutes until a counter trips.
   lasts ``rectify_interval`` or, by default, one nutation period ``2 pi / (K Omega)``
   with the spin rate ``Omega`` changing at ``Tz / Iz`` (eq. 2, the axial torque's
   spin-up); the integral of ``K |Omega| / (2 pi)`` over the piece counts the periods.
-* Numerical steps (DOP853): at most ``max_steps`` per call. Before a numerical
-  integration a short probe integrates the first ``1 / PROBE_FRACTION`` of it with
-  ``max_steps / PROBE_FRACTION`` steps (times :data:`PROBE_MARGIN`); if the probe
-  runs out, the whole would need more than ``max_steps`` at the same step rate, and
-  :class:`~attitude_predictor.core.reference.StepBudgetExceeded` is raised then.
+* Numerical steps (DOP853): at most ``max_steps`` per call. The first ``1 /
+  PROBE_FRACTION`` of a numerical integration may take ``max_steps / PROBE_FRACTION``
+  steps (times :data:`PROBE_MARGIN`, :func:`probe_of`); if it needs more, the whole
+  would need more than ``max_steps`` at the same step rate, and the integration stops
+  there with :class:`~attitude_predictor.core.reference.StepBudgetExceeded`.
 """
 
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Sequence
 
 import numpy as np
 from numba.extending import register_jitable
 from numpy.typing import NDArray
-
-from attitude_predictor.core import dop853, reference
 
 __all__ = [
     "MAX_SEGMENTS",
@@ -35,7 +32,7 @@ __all__ = [
     "check_segments",
     "estimate_segments",
     "piece_segments",
-    "probe_steps",
+    "probe_of",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -113,25 +110,14 @@ def check_segments(*, spin: float, big_k: float, iz: float,
             "rectify_interval, or check omega0 and torque")
 
 
-def probe_steps(tensor: FloatArray, omega: FloatArray, quaternion: FloatArray,
-                torque: FloatArray, duration: float, max_steps: int) -> None:
-    """Integrate the first ``duration / PROBE_FRACTION`` s with ``PROBE_MARGIN *
-    max_steps / PROBE_FRACTION`` steps; raise ``StepBudgetExceeded`` naming the
-    estimate if that is not enough (the whole would need > ``max_steps``)."""
+def probe_of(duration: float, max_steps: int) -> tuple[float, int] | None:
+    """The probe of a numerical integration over ``duration`` s with ``max_steps``: its
+    first ``duration / PROBE_FRACTION`` s may take at most ``PROBE_MARGIN * max_steps /
+    PROBE_FRACTION`` steps (at least 50), checked by the integration itself
+    (:func:`attitude_predictor.core.dop853.integrate_segment`, which raises
+    ``StepBudgetExceeded`` naming the estimate as soon as they do not suffice); None
+    where the probe's budget would not be below the whole's."""
     probe_budget = max(PROBE_MARGIN * max_steps // PROBE_FRACTION, 50)
     if probe_budget >= max_steps or not duration > 0.0:
-        return
-    window = duration / PROBE_FRACTION
-    try:
-        with warnings.catch_warnings(), np.errstate(all="ignore"):
-            warnings.simplefilter("ignore", RuntimeWarning)  # overflow of absurd input
-            dop853.integrate_segment(tensor, omega, quaternion, torque, window,
-                                     np.array([window]), max_steps=probe_budget)
-    except reference.StepBudgetExceeded:
-        rate = float(np.linalg.norm(omega))
-        raise reference.StepBudgetExceeded(
-            f"numerical propagation over {duration:g} s would need more than "
-            f"{max_steps} steps: its first {window:g} s already need more than "
-            f"{probe_budget} (|omega| {rate:.3g} rad/s, |torque| "
-            f"{float(np.linalg.norm(torque)):.3g} N m); check omega0, torque, inertia "
-            "and the times") from None
+        return None
+    return duration / PROBE_FRACTION, probe_budget

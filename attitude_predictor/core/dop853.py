@@ -51,7 +51,7 @@ _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0
 _EXPONENT = -1.0 / 8.0  # -1 / (error estimator order 7 + 1)
 _N = 10  # rates, quaternion, rate integral
 
-OK, BUDGET, TOO_SMALL = 0, 1, 2  # status of _run
+OK, BUDGET, TOO_SMALL, PROBE, NOT_UNIT = 0, 1, 2, 3, 4  # status of _run
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -76,15 +76,20 @@ def _rms(x: FloatArray, scale: FloatArray) -> float:
 @numba.njit(cache=True, error_model="numpy")  # IEEE: inf/NaN, no ZeroDivisionError
 def _run(tensor: FloatArray, inverse: FloatArray, torque: FloatArray, y0: FloatArray,
          duration: float, times: FloatArray, rtol: float, atol: float, max_steps: int,
-         out: FloatArray, end: FloatArray) -> tuple[int, int]:
+         probe_time: float, probe_steps: int, out: FloatArray, end: FloatArray
+         ) -> tuple[int, int]:
     """Integrate from ``y0`` over [0, duration]; ``out[i]`` the state at ``times[i]``
-    (sorted, within [0, duration]), ``end`` the final state. Returns (status, steps)."""
+    (sorted, within [0, duration]), ``end`` the final state, their quaternions scaled to
+    unit norm. Returns (status, steps): :data:`BUDGET` past ``max_steps``,
+    :data:`PROBE` where the first ``probe_time`` s need more than ``probe_steps``
+    (the work budget's probe, :func:`attitude_predictor.core.budget.probe_of`),
+    :data:`NOT_UNIT` where a reported quaternion has a zero or non-finite norm."""
     n = times.shape[0]
     for i in range(n):
         out[i, :] = y0
     end[:] = y0
     if not duration > 0.0:
-        return OK, 0
+        return _unit_quaternions(out, end), 0
     k = np.empty((_EXTENDED, _N))
     y = y0.copy()
     y_new = np.empty(_N)
@@ -118,6 +123,8 @@ def _run(tensor: FloatArray, inverse: FloatArray, torque: FloatArray, y0: FloatA
     while t < duration:
         if steps >= max_steps:
             return BUDGET, steps
+        if steps >= probe_steps and t < probe_time:
+            return PROBE, steps
         min_step = 10.0 * (np.nextafter(t, np.inf) - t)
         if h_abs < min_step:
             h_abs = min_step
@@ -182,7 +189,24 @@ def _run(tensor: FloatArray, inverse: FloatArray, torque: FloatArray, y0: FloatA
     for r in range(i, n):
         out[r, :] = y
     end[:] = y
-    return OK, steps
+    return _unit_quaternions(out, end), steps
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _unit_quaternions(out: FloatArray, end: FloatArray) -> int:
+    """Scale the quaternions (columns 3..6) of ``out``'s rows and of ``end`` to unit
+    norm, as :func:`quaternion.normalize`; :data:`NOT_UNIT` if a norm is zero or not
+    finite, else :data:`OK`."""
+    status = OK
+    for r in range(out.shape[0] + 1):
+        row = end if r == out.shape[0] else out[r]
+        norm = math.sqrt(row[3] * row[3] + row[4] * row[4] + row[5] * row[5]
+                         + row[6] * row[6])
+        if not (math.isfinite(norm) and norm != 0.0):
+            status = NOT_UNIT
+        for j in range(3, 7):
+            row[j] = row[j] / norm
+    return status
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -232,25 +256,38 @@ def dense_value(f: FloatArray, x: float, j: int) -> float:  # pragma: no cover (
 
 
 def _solution(states: FloatArray, end: FloatArray, steps: int) -> SegmentSolution:
+    """The result of unit-quaternion ``states`` ``(N, 10)`` and ``end`` ``(10,)``."""
     return SegmentSolution(
-        omega=states[:, :3].copy(), quaternion=quat.normalize(states[:, 3:7]),
+        omega=states[:, :3].copy(), quaternion=states[:, 3:7].copy(),
         rate_integral=states[:, 7:].copy(), end_omega=end[:3].copy(),
-        end_quaternion=quat.normalize(end[3:7]), end_rate_integral=end[7:].copy(), steps=steps)
+        end_quaternion=end[3:7].copy(), end_rate_integral=end[7:].copy(), steps=steps)
 
 
 def _segment(tensor: FloatArray, inverse: FloatArray, y0: FloatArray, torque: FloatArray,
              duration: float, times: FloatArray, rtol: float, atol: float,
-             max_steps: int) -> tuple[FloatArray, FloatArray, int]:
+             max_steps: int, probe: tuple[float, int] | None = None
+             ) -> tuple[FloatArray, FloatArray, int]:
     out = np.empty((len(times), _N))
     end = np.empty(_N)
+    probe_time, probe_steps = (-1.0, max_steps) if probe is None else probe
     status, steps = _run(tensor, inverse, torque, y0, float(duration), times, float(rtol),
-                         float(atol), int(max_steps), out, end)
+                         float(atol), int(max_steps), float(probe_time), int(probe_steps),
+                         out, end)
     if status == BUDGET:
         raise StepBudgetExceeded(
             f"numerical propagation needed more than {max_steps} steps for {duration:g} s")
+    if status == PROBE:
+        raise StepBudgetExceeded(
+            f"numerical propagation over {duration:g} s would need more than "
+            f"{max_steps} steps: its first {probe_time:g} s already need more than "
+            f"{probe_steps} (|omega| {float(np.linalg.norm(y0[:3])):.3g} rad/s, |torque| "
+            f"{float(np.linalg.norm(torque)):.3g} N m); check omega0, torque, inertia "
+            "and the times")
     if status == TOO_SMALL:
         raise StepBudgetExceeded("numerical propagation failed: required step size is "
                                  "less than spacing between numbers")
+    if status == NOT_UNIT:
+        raise quat.QuaternionError("cannot normalise a zero or non-finite quaternion")
     return out, end, steps
 
 
@@ -265,20 +302,26 @@ def integrate_segment(
     rtol: float = DEFAULT_RTOL,
     atol: float = DEFAULT_ATOL,
     max_steps: int = DEFAULT_MAX_STEPS,
+    probe: tuple[float, int] | None = None,
+    inverse: FloatArray | None = None,
 ) -> SegmentSolution:
     """Integrate one constant-torque segment of length ``duration`` from its start
     (as :func:`reference.integrate_segment`, compiled).
 
     ``times`` (sorted, within [0, duration]) are where the state is reported, from the
-    dense output. Raises :class:`StepBudgetExceeded` past ``max_steps``.
+    dense output. Raises :class:`StepBudgetExceeded` past ``max_steps``, or at once where
+    the first ``probe[0]`` s need more than ``probe[1]`` steps
+    (:func:`attitude_predictor.core.budget.probe_of`). ``inverse``: ``tensor``'s inverse,
+    if the caller keeps it.
     """
     tensor = np.ascontiguousarray(tensor, dtype=np.float64)
     y0 = np.concatenate([np.asarray(omega0, dtype=np.float64),
                          np.asarray(q0, dtype=np.float64), np.zeros(3)])
-    out, end, steps = _segment(tensor, np.asarray(np.linalg.inv(tensor), dtype=np.float64), y0,
-                               np.ascontiguousarray(torque, dtype=np.float64), duration,
-                               np.ascontiguousarray(times, dtype=np.float64), rtol, atol,
-                               max_steps)
+    out, end, steps = _segment(
+        tensor, np.asarray(np.linalg.inv(tensor) if inverse is None else inverse,
+                           dtype=np.float64), y0,
+        np.ascontiguousarray(torque, dtype=np.float64), duration,
+        np.ascontiguousarray(times, dtype=np.float64), rtol, atol, max_steps, probe)
     return _solution(out, end, steps)
 
 
@@ -292,9 +335,11 @@ def integrate(
     rtol: float = DEFAULT_RTOL,
     atol: float = DEFAULT_ATOL,
     max_steps: int = DEFAULT_MAX_STEPS,
+    probe: tuple[float, int] | None = None,
 ) -> SegmentSolution:
     """Integrate a piecewise-constant torque schedule, restarting at every switch (as
-    :func:`reference.integrate`, compiled; ``max_steps`` is the budget of the call)."""
+    :func:`reference.integrate`, compiled; ``max_steps`` is the budget of the call;
+    ``probe`` as :func:`integrate_segment`'s, in the first piece)."""
     times = np.ascontiguousarray(times, dtype=np.float64)
     tensor = np.ascontiguousarray(tensor, dtype=np.float64)
     inverse = np.asarray(np.linalg.inv(tensor), dtype=np.float64)
@@ -314,12 +359,11 @@ def integrate(
         upper = int(np.searchsorted(times, stop, side="right" if final else "left"))
         out, end, steps = _segment(tensor, inverse, y, np.ascontiguousarray(
             torque, dtype=np.float64), stop - start, times[lower:upper] - start, rtol, atol,
-            budget)
+            budget, probe if index == 0 else None)
         budget -= steps
         states[lower:upper, :7] = out[:, :7]
-        states[lower:upper, 3:7] = quat.normalize(out[:, 3:7])
         states[lower:upper, 7:] = integral + out[:, 7:]
-        y = np.concatenate([end[:3], quat.normalize(end[3:7]), np.zeros(3)])
+        y = np.concatenate([end[:7], np.zeros(3)])
         integral = integral + end[7:]
         start = stop
         if final:

@@ -486,10 +486,10 @@ class Propagator:
             upper = n if final else int(np.searchsorted(t, limit, side="left"))
             rows = paper[lower:upper]
             local = np.append(t[lower:upper] - start, limit - start)
-            work.probe_steps(np.diag(frame.moments), state[:3], state[3:7], torque,
-                             limit - start, budget)
-            sol = dop853.integrate_segment(np.diag(frame.moments), state[:3], state[3:7],
-                                              torque, limit - start, local, max_steps=budget)
+            sol = dop853.integrate_segment(
+                frame.tensor, state[:3], state[3:7], torque, limit - start, local,
+                max_steps=budget, probe=work.probe_of(limit - start, budget),
+                inverse=frame.inverse)
             budget -= sol.steps
             rows[:, :3], rows[:, 3:7] = sol.omega[:-1], sol.quaternion[:-1]
             rows[:, 7] = state[7] + sol.rate_integral[:-1, 2]
@@ -525,10 +525,9 @@ class Propagator:
                    schedule: TorqueSchedule, t: FloatArray,
                    torques: FloatArray) -> PropagationResult:
         frame = entry.frame
-        work.probe_steps(np.diag(frame.moments), w0 @ frame.matrix, entry.to_paper @ q0,
-                         schedule[0][1], float(t[-1]), self.max_steps)
-        sol = dop853.integrate(np.diag(frame.moments), w0 @ frame.matrix,
-                                  entry.to_paper @ q0, schedule, t, max_steps=self.max_steps)
+        sol = dop853.integrate(frame.tensor, w0 @ frame.matrix, entry.to_paper @ q0, schedule,
+                               t, max_steps=self.max_steps,
+                               probe=work.probe_of(float(t[-1]), self.max_steps))
         spin = sol.omega[:, 2]
         transverse = np.hypot(sol.omega[:, 0], sol.omega[:, 1])
         positive = spin > 0.0

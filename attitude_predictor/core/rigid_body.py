@@ -10,6 +10,7 @@ see the internal frame.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -69,6 +70,16 @@ class PaperFrame:
     def quaternion(self) -> FloatArray:
         """Rotation from paper-frame vectors to body-frame vectors, (x, y, z, w)."""
         return quat.from_matrix(self.matrix)
+
+    @functools.cached_property
+    def tensor(self) -> FloatArray:
+        """The inertia tensor in the paper frame, ``diag(moments)`` (kg m^2)."""
+        return np.diag(self.moments)
+
+    @functools.cached_property
+    def inverse(self) -> FloatArray:
+        """The inverse of :attr:`tensor` (the numerical integrator's)."""
+        return np.asarray(np.linalg.inv(self.tensor), dtype=np.float64)
 
     @property
     def spin_axis_body(self) -> FloatArray:

@@ -16,6 +16,7 @@ import pytest
 from scipy.integrate._ivp import dop853_coefficients as scipy_coefficients
 
 import attitude_predictor as ap
+from attitude_predictor.core import budget as work
 from attitude_predictor.core import dop853, dop853_coefficients, dynamics, reference
 from attitude_predictor.core import quaternion as quat
 from attitude_predictor.core.reference import StepBudgetExceeded
@@ -134,3 +135,31 @@ def test_absurd_body_fails_with_the_budget_error() -> None:
         dop853.integrate_segment(tensor, np.array([0.1, 0.0, 1.0]),
                                  np.array([0.0, 0.0, 0.0, 1.0]), np.array([0.1, 0.0, 0.0]),
                                  0.01, np.array([0.01]), max_steps=800)
+
+
+def test_the_probe_stops_the_integration_where_its_window_needs_more_steps() -> None:
+    """The work budget's probe is checked by the integration itself: with the probe of
+    budget.probe_of, an integration whose first 1/1000 needs more steps than its share
+    stops there, with the error naming the estimate; a window that needs fewer goes on,
+    to the same states as with no probe."""
+    tensor, omega, q, torque = _cases()[4]  # the tumble
+    times = np.linspace(0.0, 50.0, 11)
+    free = dop853.integrate_segment(tensor, omega, q, torque, 50.0, times)
+    window = dop853.integrate_segment(tensor, omega, q, torque, 0.05, np.array([0.05]))
+    assert window.steps > 2  # (the first 0.05 s take this many steps alone)
+    with pytest.raises(StepBudgetExceeded, match=r"first 0.05 s already need more than 2 "):
+        dop853.integrate_segment(tensor, omega, q, torque, 50.0, times, probe=(0.05, 2))
+    probe = work.probe_of(50.0, free.steps)
+    assert probe is not None and probe[1] >= window.steps
+    probed = dop853.integrate_segment(tensor, omega, q, torque, 50.0, times, probe=probe)
+    assert probed.steps == free.steps
+    np.testing.assert_array_equal(probed.quaternion, free.quaternion)
+    # the quaternions come out unit (scaled in the compiled loop, as quaternion.normalize)
+    np.testing.assert_allclose(np.linalg.norm(free.quaternion, axis=1), 1.0, rtol=0,
+                               atol=4e-16)
+
+
+def test_a_zero_quaternion_is_a_clear_error() -> None:
+    tensor, omega, _, torque = _cases()[0]
+    with pytest.raises(quat.QuaternionError, match="zero or non-finite"):
+        dop853.integrate_segment(tensor, omega, np.zeros(4), torque, 1.0, np.array([1.0]))
