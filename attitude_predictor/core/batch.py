@@ -83,18 +83,26 @@ def _rows(value: ArrayLike, width: int, count: int | None, name: str) -> FloatAr
     return np.ascontiguousarray(arr)
 
 
-def _inertias(inertia: ArrayLike, count: int) -> tuple[list[Any], NDArray[np.int64]]:
-    """The distinct inertias and each sample's index among them."""
+def _inertias(inertia: ArrayLike, count: int) -> tuple[FloatArray, NDArray[np.int64]]:
+    """The distinct inertias ``(D, 3)`` or ``(D, 3, 3)`` (rows in ascending order, as
+    ``np.unique(..., axis=0)`` gives them) and each sample's index among them."""
     arr = np.asarray(inertia, dtype=np.float64)
     if arr.shape in ((3,), (3, 3)):
-        return [arr], np.zeros(count, dtype=np.int64)
+        return arr[None], np.zeros(count, dtype=np.int64)
     if arr.shape not in ((count, 3), (count, 3, 3)):
         raise ValueError(f"inertia must have shape (3,), (3, 3), ({count}, 3) or "
                          f"({count}, 3, 3), got {arr.shape}")
     flat = np.ascontiguousarray(arr.reshape(count, -1))
-    distinct, index = np.unique(flat, axis=0, return_inverse=True)
-    shape = arr.shape[1:]
-    return [row.reshape(shape) for row in distinct], np.asarray(index, dtype=np.int64).ravel()
+    # the rows sorted (the first column first) and each one kept where it differs from
+    # the one before: np.unique's result, 3-4x faster than its axis=0 form (measured)
+    order = np.lexsort(flat.T[::-1])
+    ordered = flat[order]
+    new = np.empty(count, dtype=np.bool_)
+    new[:1] = True
+    np.any(ordered[1:] != ordered[:-1], axis=1, out=new[1:])
+    index = np.empty(count, dtype=np.int64)
+    index[order] = np.cumsum(new) - 1
+    return ordered[new].reshape(-1, *arr.shape[1:]), index
 
 
 def propagate_batch(
@@ -196,7 +204,7 @@ def _propagate(inertia: ArrayLike, w0: FloatArray, quaternions: FloatArray,
     valid = np.zeros(count, dtype=np.bool_)
     methods = np.full(count, "perturbation", dtype=object)
     # every body's principal frame at once (validated as RigidBody.from_inertia)
-    _, moments, axes = principal_axes(np.array(bodies))
+    _, moments, axes = principal_axes(bodies)
     if given.method == "perturbation":
         alone: list[int] = []
         previous = numba.set_parallel_chunksize(_PARALLEL_CHUNK)
@@ -336,8 +344,9 @@ def _perturbation_samples(
             omega[samples], quaternion[samples], acceleration[samples] = o, q, a
             if estimate_on:
                 estimate[samples] = group_estimate
-        spin_rate[samples], spin_angle[samples] = paper[..., 2], paper[..., 7]
-        eps[samples], valid[samples] = group_eps, True
+        rows = samples if span is None else span
+        spin_rate[rows], spin_angle[rows] = paper[..., 2], paper[..., 7]
+        eps[rows], valid[rows] = group_eps, True
         failed.append(samples[~ok])
     return sorted(alone + np.concatenate(failed).tolist())
 
@@ -360,6 +369,10 @@ def _shared_tables(torques: FloatArray, bodies: NDArray[np.int64], ints: NDArray
         keys, table_of = np.concatenate([[float(bodies[0])], first])[None], np.zeros(
             count, dtype=np.int64)  # one body, one torque: the usual case, without the
         # np.unique below (2.9 ms a block of 2,048 samples, measured: ~4 % of the block)
+    elif _SAMPLES_PER_TABLE * (int(bodies.max()) + 1) > count:
+        # (``bodies`` index the group's distinct bodies, each present: there are at least
+        # as many tables as bodies, too many to pay; a body per sample, as a dispersion's)
+        return np.empty((0, 0), dtype=np.complex128), none
     else:
         keys, table_of = np.unique(np.column_stack([bodies.astype(np.float64),
                                                     torques[:, 0]]), axis=0,

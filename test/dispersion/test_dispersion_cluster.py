@@ -92,8 +92,13 @@ def test_report_files_and_keys(chunked: Any, tmp_path: Any) -> None:
     assert "omega0_z_rad_s" in report["rank_correlations"]
 
 
-def test_killed_worker_loses_no_sample(client: Any, scenario: Any,
-                                       serial: dict[str, np.ndarray]) -> None:
+# The killed-worker run: chunks big enough that a worker is still computing one when the
+# first arrives (200 samples, a few ms each), and enough of them that every arrival
+# until the last is a chance to find one busy
+KILL_SAMPLES, KILL_CHUNK = 4000, 200
+
+
+def test_killed_worker_loses_no_sample(client: Any, scenario: Any) -> None:
     killed: list[int] = []
     lock = threading.Lock()
 
@@ -109,12 +114,14 @@ def test_killed_worker_loses_no_sample(client: Any, scenario: Any,
             os.kill(pid, signal.SIGKILL)
             killed.append(pid)
 
-    run = run_dispersion(scenario, client=client, samples=SAMPLES, seed=11, chunk_size=6,
-                         progress=kill_one)
-    assert killed, "no worker was busy after the first chunk"
+    run = run_dispersion(scenario, client=client, samples=KILL_SAMPLES, seed=11,
+                         chunk_size=KILL_CHUNK, progress=kill_one)
+    assert killed, "no worker was busy at any arrival"
     assert run.recomputed_chunks >= 1
-    assert np.array_equal(run.inputs["index"], np.arange(SAMPLES))
-    _same(run.outcomes, serial)
+    assert np.array_equal(run.inputs["index"], np.arange(KILL_SAMPLES))
+    tasks, _, _ = plan(scenario, method="perturbation", seed=11, samples=KILL_SAMPLES,
+                       chunk_size=KILL_SAMPLES)
+    _same(run.outcomes, run_chunk(tasks[0]).outcomes)
 
 
 def _numba_threads() -> int:
