@@ -23,7 +23,8 @@ KERNEL_MODULES = ("attitude_predictor.core.series.kernels",
                   "attitude_predictor.core.series.tape", "attitude_predictor.core.batch",
                   "attitude_predictor.core.dop853", "attitude_predictor.core.quaternion",
                   "attitude_predictor.core.sigma_kernels", "attitude_predictor.core.variational",
-                  "attitude_predictor.core.online.filter", "attitude_predictor.bench.speed")
+                  "attitude_predictor.core.online.filter", "attitude_predictor.bench.speed",
+                  "attitude_predictor.dispersion.outcomes")
 
 
 def _cached_kernels() -> list[CPUDispatcher]:
