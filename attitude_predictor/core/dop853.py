@@ -81,8 +81,9 @@ def _run(tensor: FloatArray, inverse: FloatArray, torque: FloatArray, y0: FloatA
     """Integrate from ``y0`` over [0, duration]; ``out[i]`` the state at ``times[i]``
     (sorted, within [0, duration]), ``end`` the final state, their quaternions scaled to
     unit norm. Returns (status, steps): :data:`BUDGET` past ``max_steps``,
-    :data:`PROBE` where the first ``probe_time`` s need more than ``probe_steps``
-    (the work budget's probe, :func:`attitude_predictor.core.budget.probe_of`),
+    :data:`PROBE` where the first ``probe_time`` s need more than ``probe_steps`` or
+    fail (the work budget's probe, :func:`attitude_predictor.core.budget.probe_of`),
+    :data:`TOO_SMALL` where the step falls below the spacing of the numbers after them,
     :data:`NOT_UNIT` where a reported quaternion has a zero or non-finite norm."""
     n = times.shape[0]
     for i in range(n):
@@ -131,7 +132,8 @@ def _run(tensor: FloatArray, inverse: FloatArray, torque: FloatArray, y0: FloatA
         rejected = False
         while True:
             if not h_abs >= min_step:  # (NaN too: a state that overflowed)
-                return TOO_SMALL, steps
+                # (inside the probe's window: the probe's failure, which says more)
+                return (PROBE if t < probe_time else TOO_SMALL), steps
             t_new = t + h_abs
             if t_new > duration:
                 t_new = duration

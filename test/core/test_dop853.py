@@ -135,6 +135,13 @@ def test_absurd_body_fails_with_the_budget_error() -> None:
         dop853.integrate_segment(tensor, np.array([0.1, 0.0, 1.0]),
                                  np.array([0.0, 0.0, 0.0, 1.0]), np.array([0.1, 0.0, 0.0]),
                                  0.01, np.array([0.01]), max_steps=800)
+    # with the work budget's probe, a failure inside its window is the probe's, whose
+    # message names the estimate and what to check
+    with pytest.raises(StepBudgetExceeded, match="would need more than 200000 steps"):
+        dop853.integrate_segment(tensor, np.array([0.1, 0.0, 1.0]),
+                                 np.array([0.0, 0.0, 0.0, 1.0]), np.array([0.1, 0.0, 0.0]),
+                                 0.01, np.array([0.01]), max_steps=200_000,
+                                 probe=work.probe_of(0.01, 200_000))
 
 
 def test_the_probe_stops_the_integration_where_its_window_needs_more_steps() -> None:
