@@ -116,8 +116,8 @@ def probe_of(duration: float, max_steps: int) -> tuple[float, int] | None:
     PROBE_FRACTION`` steps (at least 50), checked by the integration itself
     (:func:`attitude_predictor.core.dop853.integrate_segment`, which raises
     ``StepBudgetExceeded`` naming the estimate as soon as they do not suffice, or the
-    integration fails inside them); None
-    where the probe's budget would not be below the whole's."""
+    integration fails inside them); None where the probe's budget would not be below the
+    whole's."""
     probe_budget = max(PROBE_MARGIN * max_steps // PROBE_FRACTION, 50)
     if probe_budget >= max_steps or not duration > 0.0:
         return None

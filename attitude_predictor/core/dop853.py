@@ -338,13 +338,16 @@ def integrate(
     atol: float = DEFAULT_ATOL,
     max_steps: int = DEFAULT_MAX_STEPS,
     probe: tuple[float, int] | None = None,
+    inverse: FloatArray | None = None,
 ) -> SegmentSolution:
     """Integrate a piecewise-constant torque schedule, restarting at every switch (as
     :func:`reference.integrate`, compiled; ``max_steps`` is the budget of the call;
-    ``probe`` as :func:`integrate_segment`'s, in the first piece)."""
+    ``probe`` and ``inverse`` as :func:`integrate_segment`'s, the probe in the first
+    piece)."""
     times = np.ascontiguousarray(times, dtype=np.float64)
     tensor = np.ascontiguousarray(tensor, dtype=np.float64)
-    inverse = np.asarray(np.linalg.inv(tensor), dtype=np.float64)
+    inverse = np.asarray(np.linalg.inv(tensor) if inverse is None else inverse,
+                         dtype=np.float64)
     n = len(times)
     states = np.empty((n, _N))
     y = np.concatenate([np.asarray(omega0, dtype=np.float64),

@@ -469,7 +469,8 @@ class Propagator:
         frame = entry.frame
         sol = dop853.integrate(frame.tensor, w0 @ frame.matrix, entry.to_paper @ q0, schedule,
                                t, max_steps=self.max_steps,
-                               probe=work.probe_of(float(t[-1]), self.max_steps))
+                               probe=work.probe_of(float(t[-1]), self.max_steps),
+                               inverse=frame.inverse)
         spin = sol.omega[:, 2]
         transverse = np.hypot(sol.omega[:, 0], sol.omega[:, 1])
         positive = spin > 0.0

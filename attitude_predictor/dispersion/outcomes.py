@@ -123,20 +123,17 @@ def _over_grid(times: FloatArray, window_index: int, omega: FloatArray, inertia:
     ``limited``). NaN states propagate as numpy's reductions do."""
     m = times.shape[0]
     duration = times[m - 1]
+    spins = np.empty(m)  # the sample's spin rate at each grid time
     for i in range(omega.shape[0]):
         sx, sy, sz = axis[i, 0], axis[i, 1], axis[i, 2]
-        first = omega[i, 0, 0] * sx + omega[i, 0, 1] * sy + omega[i, 0, 2] * sz
         lowest = math.inf
         top_across, top_along, broken = 0.0, 1.0, False
-        cumulative = 0.0
-        at_start = math.nan
         crossing = math.nan
-        previous = first
-        spin = first
         across, along = 0.0, 1.0
         for k in range(m):
             wx, wy, wz = omega[i, k, 0], omega[i, k, 1], omega[i, k, 2]
             spin = wx * sx + wy * sy + wz * sz
+            spins[k] = spin
             if spin < lowest or spin != spin:  # (a NaN stays)
                 lowest = spin
             hx = inertia[i, 0, 0] * wx + inertia[i, 0, 1] * wy + inertia[i, 0, 2] * wz
@@ -156,11 +153,12 @@ def _over_grid(times: FloatArray, window_index: int, omega: FloatArray, inertia:
                 if k == 0:
                     crossing = times[0]
                 else:
+                    previous = spins[k - 1]
                     bound = low if spin < low else high
                     fraction = ((bound - previous) / (spin - previous) if spin != previous
                                 else 1.0)
                     crossing = times[k - 1] + fraction * (times[k] - times[k - 1])
-            previous = spin
+        spin = spins[m - 1]
         # the window's mean over the last period: its cumulative trapezoid, read at the
         # period's start (linear between grid points, as np.interp)
         period = nutation_period(big_k[i], abs(spin))
@@ -170,11 +168,10 @@ def _over_grid(times: FloatArray, window_index: int, omega: FloatArray, inertia:
         if start > duration:
             start = duration
         length = duration - start
-        left = omega[i, window_index, 0] * sx + omega[i, window_index, 1] * sy + (
-            omega[i, window_index, 2] * sz)
+        cumulative = 0.0
+        at_start = cumulative if m - 1 == window_index else math.nan
         for k in range(window_index, m - 1):
-            right = omega[i, k + 1, 0] * sx + omega[i, k + 1, 1] * sy + omega[i, k + 1, 2] * sz
-            step = 0.5 * (right + left) * (times[k + 1] - times[k])
+            step = 0.5 * (spins[k + 1] + spins[k]) * (times[k + 1] - times[k])
             if times[k] <= start < times[k + 1] or (k == m - 2 and start >= times[k + 1]):
                 if start == times[k + 1]:
                     at_start = cumulative + step
@@ -182,13 +179,10 @@ def _over_grid(times: FloatArray, window_index: int, omega: FloatArray, inertia:
                     at_start = ((cumulative + step) - cumulative) / (times[k + 1] - times[k]) * (
                         start - times[k]) + cumulative
             cumulative += step
-            left = right
-        if m - 1 == window_index:
-            at_start = cumulative
         mean = (cumulative - at_start) / length if length > 0 else spin
         out[i, 0] = spin
         out[i, 1] = lowest
-        out[i, 2] = mean - first
+        out[i, 2] = mean - spins[0]
         out[i, 3] = math.atan2(across, along)
         out[i, 4] = math.nan if broken else math.atan2(top_across, top_along)
         out[i, 5] = crossing
