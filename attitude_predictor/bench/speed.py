@@ -103,19 +103,127 @@ def _rk4_loop(count: int, inertia: FloatArray, torque: FloatArray, y0: FloatArra
 
 
 @numba.njit(cache=True)
-def _forecast_loop(count: int, t: FloatArray, omega0: FloatArray, q0: FloatArray,
-                   torque: FloatArray, inputs: FloatArray, ints: Any, floats: FloatArray,
-                   values: Any, frame: FloatArray, block: FloatArray, log: FloatArray,
-                   progress: FloatArray) -> int:
-    """:func:`chain.forecast` (bare: no error estimate) ``count`` times, in machine code
-    (its torque's tables made by the first, as a propagator keeps them)."""
+def _checked_loop(count: int, t: FloatArray, omega0: FloatArray, q0: FloatArray,
+                  torque: FloatArray, inputs: FloatArray, ints: Any, floats: FloatArray,
+                  values: Any, h_ints: Any, h_floats: FloatArray, h_values: Any,
+                  frame: FloatArray, tables: Any, made: Any, block: FloatArray,
+                  log: FloatArray, progress: FloatArray) -> int:
+    """:func:`chain.checked_forecast` ``count`` times with a propagator's own arguments
+    (:func:`_propagator_call`), in machine code."""
     done = 0
-    tables = np.empty(chain.tables_size(ints, ints, False), dtype=np.complex128)
-    made = np.zeros(1, dtype=np.int64)
     for _ in range(count):
-        done += chain.forecast(t, omega0, q0, torque, inputs, ints, floats, values, ints,
-                               floats, values, frame, tables, made, block, log, progress)
+        done += chain.checked_forecast(t, omega0, q0, torque, inputs, ints, floats, values,
+                                       h_ints, h_floats, h_values, frame, tables, made,
+                                       block, log, progress)
     return done
+
+
+def _propagator_call(case: common.Case, t: FloatArray, *, estimate: bool
+                     ) -> Callable[[int], object]:
+    """The one compiled call of ``Propagator(case.inertia, error_estimate=estimate)
+    .propagate`` at ``t`` as a compiled loop of ``count`` calls: the arguments and the
+    torque's contracted tables the propagator made and keeps (its private state, read
+    here only), so the loop runs exactly what a propagation runs, without Python."""
+    w0, q0, torque = np.array(case.omega0), np.array(case.q0), np.array(case.torque)
+    propagator = Propagator(case.inertia, error_estimate=estimate)
+    segments = len(propagator.propagate(w0, q0, torque, t).segments)
+    entry = propagator._recent
+    assert entry is not None
+    arguments = propagator._arguments[id(entry)]
+    tables = propagator._tables[id(entry)][torque.tobytes()]
+    block = np.empty(chain.BLOCK_COLUMNS * len(t))
+    log, progress = np.empty((segments + 1, 4)), np.empty(chain.PROGRESS_SIZE)
+    loop: Callable[..., int] = _checked_loop
+    return lambda n: loop(n, t, w0, q0, torque, *arguments, *tables, block, log, progress)
+
+
+@numba.njit(cache=True)
+def _contracted_loop(count: int, omega: FloatArray, quaternion: FloatArray,
+                     torque: FloatArray, ints: Any, floats: FloatArray, tables: Any,
+                     rows: Any, finite: Any) -> None:
+    """:func:`rectification.rectify_contracted` of one state through a piece's tables
+    ``count`` times, in machine code."""
+    scratch = np.empty(rectification.rectify_scratch_size(ints), dtype=np.complex128)
+    for _ in range(count):
+        rectification.rectify_contracted(omega, quaternion, torque, ints, floats, tables,
+                                         rows, finite, scratch)
+
+
+@numba.njit(cache=True)
+def _validity_loop(count: int, rows: Any, floats: FloatArray, samples: int) -> float:
+    """The validity measure of eq. (17) of one segment on a whole period's grid (as
+    :func:`chain.run` has it) ``count`` times, in machine code."""
+    er, ei, values = np.empty(samples), np.empty(samples), np.empty(samples)
+    kernels.transverse_grid(2.0 * math.pi, samples, floats, er, ei)
+    largest = 0.0
+    for _ in range(count):
+        largest += kernels.largest_transverse(rows, 0, floats, er, ei, values, samples)
+    return largest
+
+
+@numba.njit(cache=True)
+def _end_point_loop(count: int, time_s: float, rows: Any, ints: Any, floats: FloatArray,
+                    out: FloatArray) -> None:
+    """:func:`evaluation.evaluate_point` (a chained segment's end) ``count`` times."""
+    work = np.empty(evaluation.point_work_size(ints))
+    for _ in range(count):
+        evaluation.evaluate_point(time_s, 0.0, 0.0, floats[0], rows[0], ints, floats, out,
+                                  work)
+
+
+def _segment_parts(case: common.Case, t: FloatArray, substeps: int, segments: int, *,
+                   rounds: int = 7) -> dict[str, Any]:
+    """The bound of a chained bare forecast against the compiled RK4: the one compiled
+    call without Python, and what every chained segment must do at least (its
+    rectification through the piece's contracted tables, its validity measure, its end
+    state), each in a compiled loop, interleaved (median us per call)."""
+    w0, q0, torque = np.array(case.omega0), np.array(case.q0), np.array(case.torque)
+    bare = Propagator(case.inertia, error_estimate=False)
+    frame = bare.frame_for(w0)
+    compiled = bare.compiled(frame)
+    assert compiled is not None
+    plan = compiled.plan
+    w = np.ascontiguousarray((w0 @ frame.matrix)[None])
+    q = np.ascontiguousarray(frame.quaternion_to_paper(q0)[None])
+    tq = np.ascontiguousarray((torque @ frame.matrix)[None])
+    tables = np.empty(chain.tables_size(plan.ints, plan.ints, False), dtype=np.complex128)
+    chain.make_tables(tq[0], plan.ints, plan.floats, plan.values, plan.ints, plan.floats,
+                      plan.values, False, tables)
+    rows = np.empty((1, plan.row_length), dtype=np.complex128)
+    finite = np.empty(1, dtype=np.bool_)
+    _contracted_loop(1, w, q, tq, plan.ints, plan.floats, tables, rows, finite)
+    period = common.nutation_period(case)
+    inertia, y0 = np.array(case.inertia), common.initial_vector(w0, q0)
+    rk_out, state = np.empty((len(t), 7)), np.empty(8)
+    calls = {"one_call_in_machine_code": 50, "compiled_rk4_in_machine_code": 50,
+             "rectify_contracted": 5000, "validity": 5000, "end_point": 5000}
+    one_call = _propagator_call(case, t, estimate=False)
+    parts: dict[str, Callable[[int], object]] = {
+        "one_call_in_machine_code": one_call,
+        "compiled_rk4_in_machine_code": lambda n: _rk4_loop(n, inertia, torque, y0, t,
+                                                            substeps, rk_out),
+        "rectify_contracted": lambda n: _contracted_loop(n, w, q, tq, plan.ints,
+                                                         plan.floats, tables, rows, finite),
+        "validity": lambda n: _validity_loop(n, rows, plan.floats, prop._EPS_SAMPLES),
+        "end_point": lambda n: _end_point_loop(n, period, rows, plan.ints, plan.floats,
+                                               state),
+    }
+    timed = common.measure_together(
+        {name: functools.partial(run, calls[name]) for name, run in parts.items()},
+        repeats=rounds, min_time=0.0)
+    us = {name: found.median / calls[name] * 1e6 for name, found in timed.items()}
+    per_segment = us["rectify_contracted"] + us["validity"] + us["end_point"]
+    rk = us["compiled_rk4_in_machine_code"]
+    return {"us": us, "segments": segments, "parts_per_segment_us": per_segment,
+            "ceiling": {"no_python_speedup_vs_compiled_rk4": rk / us["one_call_in_machine_code"],
+                        "parts_only_speedup_vs_compiled_rk4": rk / (segments * per_segment)},
+            "load_average": list(os.getloadavg()),
+            "definition": "median us per call of 7 interleaved rounds, each a compiled "
+                          "loop: the bare propagator's one compiled call (chain and "
+                          "frames), the compiled RK4, and per segment its rectification "
+                          "through the piece's contracted tables, its validity measure "
+                          "(65 samples) and its end state; the ceilings are the RK4's "
+                          "time over the call's, and over the segments' parts alone"}
 
 
 @numba.njit(cache=True)
@@ -138,19 +246,14 @@ def _kernel_parts(case: common.Case, t: FloatArray, substeps: int, *, rounds: in
                   calls: int = 1000) -> dict[str, Any]:
     """The bare forecast against the compiled RK4 part by part, in machine code and
     through Python, interleaved round by round (median us per call): what the Python
-    API adds, what the one compiled call costs, and one series point against one RK4
-    step."""
+    API adds, what the one compiled call costs (bare and with the error estimate), one
+    series point against one RK4 step, and the ceilings these put on the speedups."""
     w0, q0, torque = np.array(case.omega0), np.array(case.q0), np.array(case.torque)
     bare = Propagator(case.inertia, error_estimate=False)
     frame = bare.frame_for(w0)
     compiled = bare.compiled(frame)
     assert compiled is not None
     plan = compiled.plan
-    inputs = np.array([math.nan, bare.eps_max, prop.MIN_NUTATION_RATIO, prop._EPS_SAMPLES,
-                       0.0])
-    packed = kernels.pack_frame(frame.matrix, frame.quaternion, frame.moments)
-    block = np.empty(chain.BLOCK_COLUMNS * len(t))
-    log, progress = np.empty((64, 4)), np.empty(chain.PROGRESS_SIZE)
     w = np.ascontiguousarray((w0 @ frame.matrix)[None])
     q = np.ascontiguousarray(frame.quaternion_to_paper(q0)[None])
     tq = np.ascontiguousarray((torque @ frame.matrix)[None])
@@ -163,9 +266,8 @@ def _kernel_parts(case: common.Case, t: FloatArray, substeps: int, *, rounds: in
     times = np.ascontiguousarray(t[None])
     parts: dict[str, Callable[[int], object]] = {
         "propagate_bare": lambda n: [bare.propagate(w0, q0, torque, t) for _ in range(n)],
-        "one_call_in_machine_code": lambda n: _forecast_loop(
-            n, t, w0, q0, torque, inputs, plan.ints, plan.floats, plan.values, packed, block,
-            log, progress),
+        "one_call_in_machine_code": _propagator_call(case, t, estimate=False),
+        "one_call_default_in_machine_code": _propagator_call(case, t, estimate=True),
         "evaluate_in_machine_code": lambda n: _evaluate_loop(n, times, rows, plan.ints,
                                                              plan.floats, states),
         "rectify_in_machine_code": lambda n: _rectify_loop(n, w, q, tq, plan.ints,
@@ -182,15 +284,29 @@ def _kernel_parts(case: common.Case, t: FloatArray, substeps: int, *, rounds: in
         repeats=rounds, min_time=0.0)
     median = {name: found.median / calls * 1e6 for name, found in timed.items()}
     steps = substeps * (len(t) - 1)
+    rk = median["compiled_rk4_in_machine_code"]
     return {"us": median, "points": len(t), "rk4_steps": steps,
             "series_point_ns": median["evaluate_in_machine_code"] / len(t) * 1e3,
-            "rk4_step_ns": median["compiled_rk4_in_machine_code"] / steps * 1e3,
+            "rk4_step_ns": rk / steps * 1e3,
+            "ceiling": {
+                "no_python_speedup_vs_compiled_rk4": rk / median["one_call_in_machine_code"],
+                "no_python_default_speedup_vs_compiled_rk4":
+                    rk / median["one_call_default_in_machine_code"],
+                "evaluation_only_speedup_vs_compiled_rk4":
+                    rk / median["evaluate_in_machine_code"],
+                "no_python_points_per_s_one_core":
+                    len(t) / median["one_call_default_in_machine_code"] * 1e6},
             "load_average": list(os.getloadavg()),
             "definition": "median us per call of 7 interleaved rounds of 1000 calls: the "
-                          "bare Propagator.propagate, chain.forecast (the one compiled "
-                          "call: frames, chain, body frame) and its evaluation and "
-                          "rectification in compiled loops, the compiled RK4 through its "
-                          "dispatcher (as timed for the speedups) and in a compiled loop"}
+                          "bare Propagator.propagate, its one compiled call "
+                          "(chain.checked_forecast with the propagator's own arguments: "
+                          "frames, chain, body frame; bare and with the error estimate), "
+                          "the evaluation of the 100 points and one rectification in "
+                          "compiled loops, the compiled RK4 through its dispatcher (as "
+                          "timed for the speedups) and in a compiled loop. Ceilings: the "
+                          "RK4's machine-code time over the one call's (no Python at "
+                          "all), with the estimate, and over the evaluation's alone; "
+                          "the points per second of the one call with the estimate"}
 
 
 def _matched_substeps(run: Any, q_true: FloatArray, target: float, limit: int = 1 << 16
@@ -247,6 +363,8 @@ def _forecast_case(case: common.Case, periods: float, points: int, repeats: int,
     if dop is not None:
         out["kernel_parts"] = _kernel_parts(case, t, substeps)
         out["dop853"] = dop
+    else:
+        out["segment_parts"] = _segment_parts(case, t, substeps, len(result.segments))
     return out
 
 
@@ -312,20 +430,24 @@ def _batch(states: int, repeats: int) -> dict[str, Any]:
             return propagate_batch(case.inertia, w0, q0, torque, t, **settings)
         return run
 
-    def rk4_all_cores() -> object:
-        numba.set_num_threads(threads)
-        return compiled_rk4_batch(inertia, torque, y0, t, substeps)
+    def rk4_on(count: int) -> Callable[[], object]:
+        def run() -> object:
+            numba.set_num_threads(count)
+            return compiled_rk4_batch(inertia, torque, y0, t, substeps)
+        return run
 
     # interleaved (one call each in turn), so that the ratios are of one moment of this VM
     try:
         timed = common.measure_together(
             {"one_core": on(1), "all_cores": on(threads),
              "one_core_no_estimate": on(1, error_estimate=False),
-             "compiled_rk4_all_cores": rk4_all_cores}, repeats=repeats, min_time=0.0)
+             "compiled_rk4_all_cores": rk4_on(threads),
+             "compiled_rk4_one_core": rk4_on(1)}, repeats=repeats, min_time=0.0)
     finally:
         numba.set_num_threads(threads)
     timing = {name: found.median for name, found in timed.items()}
     rk = timing.pop("compiled_rk4_all_cores")
+    rk_one = timing.pop("compiled_rk4_one_core")
     # new bodies: every sample its own inertia, minus the shared-inertia time
     # (twice: a new resonance class met in the first is derived once per machine)
     runs = []
@@ -338,7 +460,12 @@ def _batch(states: int, repeats: int) -> dict[str, Any]:
                      "structures_traced": structure.TRACED[0] - traced})
     per_body = runs[-1]["s"]
     return {"states": states, "points": 100, "threads": threads,
-            "time_s": {**timing, "compiled_rk4_all_cores": rk, "new_bodies": per_body},
+            "time_s": {**timing, "compiled_rk4_all_cores": rk,
+                       "compiled_rk4_one_core": rk_one, "new_bodies": per_body},
+            # what this machine's cores give a compiled loop with no Python at all, the
+            # same minute: the peer's batch on all threads against one
+            "all_cores_scaling": timing["one_core"] / timing["all_cores"],
+            "compiled_rk4_all_cores_scaling": rk_one / rk,
             "points_per_s": states * 100 / timing["one_core"],
             "points_per_s_all_cores": states * 100 / timing["all_cores"],
             "points_per_s_one_core_no_estimate": states * 100 / timing["one_core_no_estimate"],
@@ -384,6 +511,10 @@ def speed_section(*, quick: bool, states: int = 10_000, repeats: int = 7,
             for case in common.CASES}
     new_body = _new_body_ms(20 if not quick or states >= 1000 else 4)
     batch = _batch(states, 5)
+    # what one core can give at most: every sample is at least the one compiled call of
+    # the single forecast of the batch's body (its own arguments, no Python)
+    batch["ceiling"] = {"no_python_points_per_s_one_core": single[common.CASES[0].name][
+        "kernel_parts"]["ceiling"]["no_python_points_per_s_one_core"]}
     fallback = _fallback(repeats)
 
     def ratio(cases: dict[str, Any], num: str, den: str) -> float:

@@ -38,6 +38,16 @@ def test_tiny_run_gives_every_key_as_a_finite_float() -> None:
                                              str(results.get(f"{key}_detail"))[:2000])
         assert isinstance(results[f"{key}_detail"], dict), key
     json.dumps(results)  # plain Python values all the way down
+    # the ceilings each run measures for the compiled-RK4 comparisons: finite and positive
+    single_detail = results["single_forecast_speedup_vs_compiled_rk4_detail"]
+    long_detail = results["long_horizon_speedup_vs_compiled_rk4_detail"]
+    ceilings = ([single_detail[c.name]["kernel_parts"]["ceiling"] for c in common.CASES]
+                + [long_detail[c.name]["segment_parts"]["ceiling"] for c in common.CASES]
+                + [results["batch_points_per_s_all_cores_detail"]["ceiling"]])
+    for ceiling in ceilings:
+        assert ceiling and all(math.isfinite(v) and v > 0.0 for v in ceiling.values()), ceiling
+    batch_detail = results["batch_points_per_s_all_cores_detail"]
+    assert batch_detail["compiled_rk4_all_cores_scaling"] > 0.0
 
 
 @pytest.mark.parametrize("case", common.CASES, ids=lambda c: c.name)
