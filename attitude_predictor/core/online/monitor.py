@@ -35,7 +35,7 @@ same missing messages its own way), so ``lost`` is the largest of them:
 
 from __future__ import annotations
 
-import statistics
+import bisect
 import threading
 from collections import deque
 from collections.abc import Mapping
@@ -172,6 +172,7 @@ class Monitor:
         self._lost_sequence = dict.fromkeys(INPUTS, 0)
         self._dropouts = dict.fromkeys(INPUTS, 0)
         self._intervals: deque[int] = deque(maxlen=PERIOD_WINDOW)
+        self._ordered: list[int] = []  # the same intervals, ascending (their median)
         self._period_ns: float | None = None
         self._seen_ns: int | None = None
         # a gap not yet counted: (intervals summed from it, their number, the median then)
@@ -208,6 +209,7 @@ class Monitor:
         stream starts at ``restart_ns`` if given."""
         self._count_gap()
         self._intervals.clear()
+        self._ordered.clear()
         self._short = self._total_ns = self._total_count = 0
         self._period_ns = None
         self._seen_ns = restart_ns
@@ -251,9 +253,13 @@ class Monitor:
             self._short = spacing
             return
         self._short = 0
-        self._intervals.append(spacing)
-        if len(self._intervals) >= PERIOD_MIN_INTERVALS:
-            self._period_ns = float(statistics.median(self._intervals))
+        intervals, ordered = self._intervals, self._ordered
+        if len(intervals) == intervals.maxlen:  # the oldest leaves the window
+            del ordered[bisect.bisect_left(ordered, intervals[0])]
+        intervals.append(spacing)
+        bisect.insort(ordered, spacing)
+        if len(ordered) >= PERIOD_MIN_INTERVALS:
+            self._period_ns = float(_median(ordered))
 
     def _count_gap(self) -> None:
         """Count the gap waiting, if any (module doc)."""
@@ -289,3 +295,12 @@ class Monitor:
             propagation_failures=self.propagation_failures, renormalized=self.renormalized,
             history_truncated=self.history_truncated, forecasts=self.forecasts,
             resets_by_reason=dict(self.resets), work_limited=self.work_limited)
+
+
+def _median(ordered: list[int]) -> float:
+    """The median of ascending numbers, as :func:`statistics.median` computes it (the
+    mean of the middle two of an even count), without sorting them again."""
+    middle = len(ordered) // 2
+    if len(ordered) % 2:
+        return ordered[middle]
+    return (ordered[middle - 1] + ordered[middle]) / 2
