@@ -171,6 +171,21 @@ def _end_point_loop(count: int, time_s: float, rows: Any, ints: Any, floats: Flo
                                   work)
 
 
+def _paper_inputs(case: common.Case) -> tuple[Propagator, Any, FloatArray, FloatArray,
+                                                FloatArray]:
+    """The bare propagator of a case, its series plan, and the initial rates, quaternion
+    and torque in its paper frame as ``(1, 3)``, ``(1, 4)``, ``(1, 3)`` rows (what the
+    kernels take)."""
+    w0, q0, torque = np.array(case.omega0), np.array(case.q0), np.array(case.torque)
+    bare = Propagator(case.inertia, error_estimate=False)
+    frame = bare.frame_for(w0)
+    compiled = bare.compiled(frame)
+    assert compiled is not None
+    return (bare, compiled.plan, np.ascontiguousarray((w0 @ frame.matrix)[None]),
+            np.ascontiguousarray(frame.quaternion_to_paper(q0)[None]),
+            np.ascontiguousarray((torque @ frame.matrix)[None]))
+
+
 def _segment_parts(case: common.Case, t: FloatArray, substeps: int, segments: int, *,
                    rounds: int = 7) -> dict[str, Any]:
     """The bound of a chained bare forecast against the compiled RK4: the one compiled
@@ -178,14 +193,7 @@ def _segment_parts(case: common.Case, t: FloatArray, substeps: int, segments: in
     rectification through the piece's contracted tables, its validity measure, its end
     state), each in a compiled loop, interleaved (median us per call)."""
     w0, q0, torque = np.array(case.omega0), np.array(case.q0), np.array(case.torque)
-    bare = Propagator(case.inertia, error_estimate=False)
-    frame = bare.frame_for(w0)
-    compiled = bare.compiled(frame)
-    assert compiled is not None
-    plan = compiled.plan
-    w = np.ascontiguousarray((w0 @ frame.matrix)[None])
-    q = np.ascontiguousarray(frame.quaternion_to_paper(q0)[None])
-    tq = np.ascontiguousarray((torque @ frame.matrix)[None])
+    _, plan, w, q, tq = _paper_inputs(case)
     tables = np.empty(chain.tables_size(plan.ints, plan.ints, False), dtype=np.complex128)
     chain.make_tables(tq[0], plan.ints, plan.floats, plan.values, plan.ints, plan.floats,
                       plan.values, False, tables)
@@ -249,14 +257,7 @@ def _kernel_parts(case: common.Case, t: FloatArray, substeps: int, *, rounds: in
     API adds, what the one compiled call costs (bare and with the error estimate), one
     series point against one RK4 step, and the ceilings these put on the speedups."""
     w0, q0, torque = np.array(case.omega0), np.array(case.q0), np.array(case.torque)
-    bare = Propagator(case.inertia, error_estimate=False)
-    frame = bare.frame_for(w0)
-    compiled = bare.compiled(frame)
-    assert compiled is not None
-    plan = compiled.plan
-    w = np.ascontiguousarray((w0 @ frame.matrix)[None])
-    q = np.ascontiguousarray(frame.quaternion_to_paper(q0)[None])
-    tq = np.ascontiguousarray((torque @ frame.matrix)[None])
+    bare, plan, w, q, tq = _paper_inputs(case)
     rows = np.empty((1, plan.row_length), dtype=np.complex128)
     finite = np.empty(1, dtype=np.bool_)
     rectification.rectify(w, q, tq, plan.ints, plan.floats, plan.values, rows, finite)
