@@ -211,7 +211,7 @@ def evaluate_point(time: float, time_offset: float, angle_offset: float,
         x, er, ei, d, unconverged = _newton_update(big_t - target, slope, curvature,
                                                    iteration, x, er, ei, tolerance)
         if abs(d) > _TAYLOR_LIMIT:
-            er, ei = math.cos(x), math.sin(x)
+            er, ei = _sincos_scalar(x)
         if iteration > 0 and not unconverged:
             break
     fr, fi = _sincos_scalar(w * x)
@@ -368,10 +368,13 @@ def _evaluate_blocks(times: FloatArray, time_offset: float, angle_offset: float,
                     big_t[i] = d  # kept for the large steps below
                     unconverged += open_step
                     far += abs(d) > _TAYLOR_LIMIT
-                if far:  # eq. (29) can move tau by more: exp(i x) afresh there
-                    for i in range(count):
-                        if abs(big_t[i]) > _TAYLOR_LIMIT:
-                            er[i], ei[i] = math.cos(x[i]), math.sin(x[i])
+                if far:  # eq. (29) can move tau by more: exp(i x) afresh there, in
+                    # one vectorised pass (fr, fi are free until after the inversion)
+                    _sincos_block(x, 1.0, fr, fi, count)
+                    for i in range(count):  # (selects, no branches: vectorised)
+                        fresh = abs(big_t[i]) > _TAYLOR_LIMIT
+                        er[i] = fr[i] if fresh else er[i]
+                        ei[i] = fi[i] if fresh else ei[i]
                 if iteration > 0 and unconverged == 0:
                     break
             _sincos_block(x, w, fr, fi, count)
