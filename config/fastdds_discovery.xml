@@ -14,7 +14,8 @@
     export FASTRTPS_DEFAULT_PROFILES_FILE=<share>/attitude_predictor/config/fastdds_discovery.xml
 
   The cost is a participant announcement (a few hundred bytes) every 0.5 s per participant;
-  the lease duration (20 s) is unchanged. README "Start-up and discovery" has the measurement.
+  the lease duration (20 s) is unchanged. README, "The node at 1 kHz", item "Start-up",
+  has the measurement.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="attitude_predictor_discovery" is_default_profile="true">

@@ -1,5 +1,6 @@
 """config/fastdds_discovery.xml: a Fast DDS profile that Fast DDS takes as the default one
-and that shortens the participant announcement period (README "Start-up and discovery").
+and that shortens the participant announcement period (README, "The node at 1 kHz",
+item "Start-up").
 
 What it does to discovery is measured in the README (starts of the real node, not a
 timed test); here: that the file says what the README says it does."""
