@@ -463,9 +463,9 @@ def _batch(states: int, repeats: int) -> dict[str, Any]:
     return {"states": states, "points": 100, "threads": threads,
             "time_s": {**timing, "compiled_rk4_all_cores": rk,
                        "compiled_rk4_one_core": rk_one, "new_bodies": per_body},
+            "all_cores_scaling": timing["one_core"] / timing["all_cores"],
             # what this machine's cores give a compiled loop with no Python at all, the
             # same minute: the peer's batch on all threads against one
-            "all_cores_scaling": timing["one_core"] / timing["all_cores"],
             "compiled_rk4_all_cores_scaling": rk_one / rk,
             "points_per_s": states * 100 / timing["one_core"],
             "points_per_s_all_cores": states * 100 / timing["all_cores"],
